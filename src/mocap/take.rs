@@ -1,0 +1,197 @@
+//! The take: labelled marker trajectories in metres, NaN where a sample is missing, with the
+//! provenance of every sample (DESIGN.md "Conventions").
+
+use crate::error::{Error, Result};
+
+/// Where a sample came from. Cleaning never overwrites a `Measured` sample silently: it changes
+/// the provenance with the value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[repr(u8)]
+pub enum Provenance {
+    Measured = 0,
+    Missing = 1,
+    /// Taken over from a re-registered trajectory (thesis §7.3.1).
+    Merged = 2,
+    /// Gap filled by moving the marker with its neighbours' rigid motion (Kabsch).
+    FilledRigid = 3,
+    /// Gap filled by averaging neighbour displacements.
+    FilledNeighbours = 4,
+    /// Gap filled by linear interpolation.
+    FilledLinear = 5,
+    /// Leading gap held at the first good sample (as the thesis does).
+    FilledHold = 6,
+    /// Measured, then low-pass filtered.
+    Filtered = 7,
+}
+
+/// Length unit a file declared. Readers convert to metres and fail on anything else.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Units {
+    Metres,
+    Centimetres,
+    Millimetres,
+    Inches,
+}
+
+impl Units {
+    /// Parses a unit string as files write it ("mm", "cm", "m", "in", also "meters" ...).
+    pub fn parse(s: &str) -> Option<Units> {
+        match s.trim().trim_matches('\0').to_ascii_lowercase().as_str() {
+            "m" | "meter" | "meters" | "metre" | "metres" => Some(Units::Metres),
+            "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Some(Units::Centimetres),
+            "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => Some(Units::Millimetres),
+            "in" | "inch" | "inches" => Some(Units::Inches),
+            _ => None,
+        }
+    }
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Units::Metres => "m",
+            Units::Centimetres => "cm",
+            Units::Millimetres => "mm",
+            Units::Inches => "in",
+        }
+    }
+    /// Metres per one of this unit.
+    pub fn to_metres(self) -> f64 {
+        match self {
+            Units::Metres => 1.0,
+            Units::Centimetres => 0.01,
+            Units::Millimetres => 0.001,
+            Units::Inches => 0.0254,
+        }
+    }
+}
+
+/// A marker take: `frames × markers` samples, frame-major.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Take {
+    pub labels: Vec<String>,
+    pub rate_hz: f64,
+    /// Frame number of the first frame as the file numbered it (C3D and TRC start at 1).
+    pub first_frame: u32,
+    /// The unit the source file declared; positions are always metres.
+    pub source_units: Units,
+    positions: Vec<[f64; 3]>,
+    provenance: Vec<Provenance>,
+}
+
+impl Take {
+    /// Builds a take from frame-major positions in metres. NaN samples become `Missing`,
+    /// the rest `Measured`.
+    pub fn new(labels: Vec<String>, rate_hz: f64, positions: Vec<[f64; 3]>) -> Result<Take> {
+        let markers = labels.len();
+        if markers == 0 && !positions.is_empty() {
+            return Err(Error::Invalid("take has samples but no marker labels".into()));
+        }
+        if markers > 0 && positions.len() % markers != 0 {
+            return Err(Error::Invalid(format!(
+                "take has {} samples, not a multiple of {markers} markers",
+                positions.len()
+            )));
+        }
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(Error::Invalid(format!("take rate {rate_hz} Hz is not a positive number")));
+        }
+        let provenance = positions
+            .iter()
+            .map(|p| if p.iter().all(|v| v.is_finite()) { Provenance::Measured } else { Provenance::Missing })
+            .collect();
+        let positions = positions
+            .into_iter()
+            .map(|p| if p.iter().all(|v| v.is_finite()) { p } else { [f64::NAN; 3] })
+            .collect();
+        Ok(Take { labels, rate_hz, first_frame: 1, source_units: Units::Metres, positions, provenance })
+    }
+
+    pub fn markers(&self) -> usize {
+        self.labels.len()
+    }
+    pub fn frames(&self) -> usize {
+        if self.labels.is_empty() { 0 } else { self.positions.len() / self.labels.len() }
+    }
+    pub fn duration_s(&self) -> f64 {
+        self.frames() as f64 / self.rate_hz
+    }
+    pub fn marker_index(&self, label: &str) -> Option<usize> {
+        self.labels.iter().position(|l| l == label)
+    }
+    /// Position of `marker` at `frame` in metres; NaN when missing.
+    pub fn position(&self, frame: usize, marker: usize) -> [f64; 3] {
+        self.positions[frame * self.markers() + marker]
+    }
+    pub fn provenance(&self, frame: usize, marker: usize) -> Provenance {
+        self.provenance[frame * self.markers() + marker]
+    }
+    pub fn is_missing(&self, frame: usize, marker: usize) -> bool {
+        self.provenance(frame, marker) == Provenance::Missing
+    }
+    /// One frame's samples, one per marker.
+    pub fn frame(&self, frame: usize) -> &[[f64; 3]] {
+        let m = self.markers();
+        &self.positions[frame * m..(frame + 1) * m]
+    }
+    /// All samples, frame-major.
+    pub fn samples(&self) -> &[[f64; 3]] {
+        &self.positions
+    }
+    pub fn provenances(&self) -> &[Provenance] {
+        &self.provenance
+    }
+    /// Sets a sample and records where it came from; `None` marks it missing.
+    pub fn set(&mut self, frame: usize, marker: usize, value: Option<[f64; 3]>, provenance: Provenance) {
+        let i = frame * self.markers() + marker;
+        match value {
+            Some(p) => {
+                self.positions[i] = p;
+                self.provenance[i] = provenance;
+            }
+            None => {
+                self.positions[i] = [f64::NAN; 3];
+                self.provenance[i] = Provenance::Missing;
+            }
+        }
+    }
+    /// Fraction of samples that are missing (0 for an empty take).
+    pub fn missing_fraction(&self) -> f64 {
+        if self.provenance.is_empty() {
+            return 0.0;
+        }
+        let missing = self.provenance.iter().filter(|p| **p == Provenance::Missing).count();
+        missing as f64 / self.provenance.len() as f64
+    }
+    /// One marker's trajectory over all frames.
+    pub fn trajectory(&self, marker: usize) -> Vec<[f64; 3]> {
+        (0..self.frames()).map(|f| self.position(f, marker)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nan_samples_are_missing_and_counted() {
+        let t = Take::new(vec!["a".into(), "b".into()], 100.0, vec![[0.0; 3], [f64::NAN, 0.0, 0.0], [1.0; 3], [2.0; 3]])
+            .unwrap();
+        assert_eq!(t.frames(), 2);
+        assert!(t.is_missing(0, 1));
+        assert_eq!(t.provenance(1, 0), Provenance::Measured);
+        assert!((t.missing_fraction() - 0.25).abs() < 1e-12);
+        assert!(t.position(0, 1).iter().all(|v| v.is_nan()));
+    }
+
+    #[test]
+    fn ragged_samples_are_rejected() {
+        assert!(Take::new(vec!["a".into(), "b".into()], 100.0, vec![[0.0; 3]; 3]).is_err());
+        assert!(Take::new(vec!["a".into()], 0.0, vec![[0.0; 3]]).is_err());
+    }
+
+    #[test]
+    fn units_parse_and_scale() {
+        assert_eq!(Units::parse("mm\0"), Some(Units::Millimetres));
+        assert_eq!(Units::parse(" cm "), Some(Units::Centimetres));
+        assert_eq!(Units::parse("furlong"), None);
+        assert_eq!(Units::Millimetres.to_metres(), 0.001);
+    }
+}
