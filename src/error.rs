@@ -33,9 +33,20 @@ pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
     pub fn io(file: impl AsRef<Path>, source: std::io::Error) -> Self {
-        Error::Io { file: file.as_ref().to_path_buf(), source }
+        Error::Io {
+            file: file.as_ref().to_path_buf(),
+            source,
+        }
     }
-    pub fn format(file: impl AsRef<Path>, at: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Format { file: file.as_ref().to_path_buf(), at: at.into(), message: message.into() }
+    pub fn format(
+        file: impl AsRef<Path>,
+        at: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Error::Format {
+            file: file.as_ref().to_path_buf(),
+            at: at.into(),
+            message: message.into(),
+        }
     }
 }

@@ -1,10 +1,19 @@
 //! markerskin: projects facial motion capture directly onto arbitrary 3D faces
 //! (K. Legde, *Projecting Motion Capture*, 2020). See ARCHITECTURE.md for the module graph.
+//!
+//! Stages, in the order data flows: [`mocap`] (takes in and out), [`markerset`] (layouts and
+//! correspondences), [`mesh`] (meshes in, topology), [`deform`] (per-frame work, CPU and GPU).
+//! [`gpu`] owns the wgpu device; [`cli`] is the command-line edge.
 
+pub mod cli;
+pub mod deform;
 pub mod error;
+pub mod gpu;
 pub mod io;
 pub mod markerset;
 pub mod mesh;
 pub mod mocap;
+pub mod picture;
+pub mod shaders;
 
 pub use error::{Error, Result};

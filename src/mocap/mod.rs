@@ -16,7 +16,11 @@ pub fn read_take(path: &Path) -> Result<Take> {
         "c3d" => c3d::read_c3d(path),
         "trc" => trc::read_trc(path),
         "csv" => csv::read_csv(path),
-        other => Err(Error::format(path, "extension", format!("unknown take format '.{other}' (expected .c3d, .trc or .csv)"))),
+        other => Err(Error::format(
+            path,
+            "extension",
+            format!("unknown take format '.{other}' (expected .c3d, .trc or .csv)"),
+        )),
     }
 }
 
@@ -25,10 +29,16 @@ pub fn write_take(take: &Take, path: &Path) -> Result<()> {
     match extension(path).as_str() {
         "c3d" => c3d::write_c3d(take, path),
         "trc" => trc::write_trc(take, path),
-        other => Err(Error::format(path, "extension", format!("cannot write takes as '.{other}' (use .c3d or .trc)"))),
+        other => Err(Error::format(
+            path,
+            "extension",
+            format!("cannot write takes as '.{other}' (use .c3d or .trc)"),
+        )),
     }
 }
 
 pub(crate) fn extension(path: &Path) -> String {
-    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
+    path.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
 }

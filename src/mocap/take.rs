@@ -38,8 +38,12 @@ impl Units {
     pub fn parse(s: &str) -> Option<Units> {
         match s.trim().trim_matches('\0').to_ascii_lowercase().as_str() {
             "m" | "meter" | "meters" | "metre" | "metres" => Some(Units::Metres),
-            "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Some(Units::Centimetres),
-            "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => Some(Units::Millimetres),
+            "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => {
+                Some(Units::Centimetres)
+            }
+            "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => {
+                Some(Units::Millimetres)
+            }
             "in" | "inch" | "inches" => Some(Units::Inches),
             _ => None,
         }
@@ -82,7 +86,9 @@ impl Take {
     pub fn new(labels: Vec<String>, rate_hz: f64, positions: Vec<[f64; 3]>) -> Result<Take> {
         let markers = labels.len();
         if markers == 0 && !positions.is_empty() {
-            return Err(Error::Invalid("take has samples but no marker labels".into()));
+            return Err(Error::Invalid(
+                "take has samples but no marker labels".into(),
+            ));
         }
         if markers > 0 && positions.len() % markers != 0 {
             return Err(Error::Invalid(format!(
@@ -91,24 +97,49 @@ impl Take {
             )));
         }
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
-            return Err(Error::Invalid(format!("take rate {rate_hz} Hz is not a positive number")));
+            return Err(Error::Invalid(format!(
+                "take rate {rate_hz} Hz is not a positive number"
+            )));
         }
         let provenance = positions
             .iter()
-            .map(|p| if p.iter().all(|v| v.is_finite()) { Provenance::Measured } else { Provenance::Missing })
+            .map(|p| {
+                if p.iter().all(|v| v.is_finite()) {
+                    Provenance::Measured
+                } else {
+                    Provenance::Missing
+                }
+            })
             .collect();
         let positions = positions
             .into_iter()
-            .map(|p| if p.iter().all(|v| v.is_finite()) { p } else { [f64::NAN; 3] })
+            .map(|p| {
+                if p.iter().all(|v| v.is_finite()) {
+                    p
+                } else {
+                    [f64::NAN; 3]
+                }
+            })
             .collect();
-        Ok(Take { labels, rate_hz, first_frame: 1, source_units: Units::Metres, positions, provenance })
+        Ok(Take {
+            labels,
+            rate_hz,
+            first_frame: 1,
+            source_units: Units::Metres,
+            positions,
+            provenance,
+        })
     }
 
     pub fn markers(&self) -> usize {
         self.labels.len()
     }
     pub fn frames(&self) -> usize {
-        if self.labels.is_empty() { 0 } else { self.positions.len() / self.labels.len() }
+        if self.labels.is_empty() {
+            0
+        } else {
+            self.positions.len() / self.labels.len()
+        }
     }
     pub fn duration_s(&self) -> f64 {
         self.frames() as f64 / self.rate_hz
@@ -139,7 +170,13 @@ impl Take {
         &self.provenance
     }
     /// Sets a sample and records where it came from; `None` marks it missing.
-    pub fn set(&mut self, frame: usize, marker: usize, value: Option<[f64; 3]>, provenance: Provenance) {
+    pub fn set(
+        &mut self,
+        frame: usize,
+        marker: usize,
+        value: Option<[f64; 3]>,
+        provenance: Provenance,
+    ) {
         let i = frame * self.markers() + marker;
         match value {
             Some(p) => {
@@ -157,12 +194,18 @@ impl Take {
         if self.provenance.is_empty() {
             return 0.0;
         }
-        let missing = self.provenance.iter().filter(|p| **p == Provenance::Missing).count();
+        let missing = self
+            .provenance
+            .iter()
+            .filter(|p| **p == Provenance::Missing)
+            .count();
         missing as f64 / self.provenance.len() as f64
     }
     /// One marker's trajectory over all frames.
     pub fn trajectory(&self, marker: usize) -> Vec<[f64; 3]> {
-        (0..self.frames()).map(|f| self.position(f, marker)).collect()
+        (0..self.frames())
+            .map(|f| self.position(f, marker))
+            .collect()
     }
 }
 
@@ -172,8 +215,12 @@ mod tests {
 
     #[test]
     fn nan_samples_are_missing_and_counted() {
-        let t = Take::new(vec!["a".into(), "b".into()], 100.0, vec![[0.0; 3], [f64::NAN, 0.0, 0.0], [1.0; 3], [2.0; 3]])
-            .unwrap();
+        let t = Take::new(
+            vec!["a".into(), "b".into()],
+            100.0,
+            vec![[0.0; 3], [f64::NAN, 0.0, 0.0], [1.0; 3], [2.0; 3]],
+        )
+        .unwrap();
         assert_eq!(t.frames(), 2);
         assert!(t.is_missing(0, 1));
         assert_eq!(t.provenance(1, 0), Provenance::Measured);

@@ -1,5 +1,252 @@
-use super::Take;
+//! TRC (Motion Analysis / OpenSim track row column) reader and writer.
+//!
+//! Layout: a `PathFileType` line, a line of header keys and one of their values (DataRate,
+//! NumFrames, NumMarkers, Units, ...), a `Frame#  Time  label` line with each label over its
+//! three columns, an `X1 Y1 Z1 ...` line, then one tab-separated row per frame. Empty or NaN
+//! fields are missing samples.
+
+use super::{Take, Units};
 use crate::error::{Error, Result};
+use std::fmt::Write as _;
 use std::path::Path;
-pub fn read_trc(path: &Path) -> Result<Take> { Err(Error::format(path, "file", "TRC reading not yet available")) }
-pub fn write_trc(_take: &Take, path: &Path) -> Result<()> { Err(Error::format(path, "file", "TRC writing not yet available")) }
+
+/// Reads a TRC file into a take in metres.
+pub fn read_trc(path: &Path) -> Result<Take> {
+    let bytes = crate::io::read(path)?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        Error::format(
+            path,
+            format!("byte {}", e.valid_up_to()),
+            "TRC file is not UTF-8 text",
+        )
+    })?;
+    parse_trc(text, path)
+}
+
+/// Parses TRC text; `path` names the file in errors.
+pub fn parse_trc(text: &str, path: &Path) -> Result<Take> {
+    let lines: Vec<&str> = text.lines().collect();
+    let line = |i: usize| {
+        lines.get(i).copied().ok_or_else(|| {
+            Error::format(
+                path,
+                format!("line {}", i + 1),
+                "file ends inside the TRC header",
+            )
+        })
+    };
+    if !line(0)?.starts_with("PathFileType") {
+        return Err(Error::format(
+            path,
+            "line 1",
+            "not a TRC file (expected 'PathFileType')",
+        ));
+    }
+    let keys: Vec<&str> = line(1)?.split('\t').map(str::trim).collect();
+    let values: Vec<&str> = line(2)?.split('\t').map(str::trim).collect();
+    let header = |key: &str| -> Result<&str> {
+        keys.iter()
+            .position(|k| k.eq_ignore_ascii_case(key))
+            .and_then(|i| values.get(i).copied())
+            .ok_or_else(|| Error::format(path, format!("line 2: {key}"), "header field missing"))
+    };
+    let rate_hz: f64 = header("DataRate")?
+        .parse()
+        .ok()
+        .filter(|r: &f64| r.is_finite() && *r > 0.0)
+        .ok_or_else(|| Error::format(path, "line 3: DataRate", "not a positive number"))?;
+    let declared_markers: usize = header("NumMarkers")?
+        .parse()
+        .map_err(|_| Error::format(path, "line 3: NumMarkers", "not a whole number"))?;
+    let units_text = header("Units")?;
+    let units = Units::parse(units_text).ok_or_else(|| {
+        Error::format(
+            path,
+            "line 3: Units",
+            format!("unknown unit '{units_text}'"),
+        )
+    })?;
+    let first_frame: u32 = header("OrigDataStartFrame")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+
+    let labels: Vec<String> = line(3)?
+        .split('\t')
+        .skip(2)
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect();
+    if labels.len() != declared_markers {
+        return Err(Error::format(
+            path,
+            "line 4: marker labels",
+            format!(
+                "{} labels but NumMarkers is {declared_markers}",
+                labels.len()
+            ),
+        ));
+    }
+    let scale = units.to_metres();
+    let width = 2 + 3 * labels.len();
+    let mut positions = Vec::new();
+    for (i, row) in lines.iter().enumerate().skip(5) {
+        if row.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = row.split('\t').collect();
+        if fields.len() > width && fields[width..].iter().any(|f| !f.trim().is_empty()) {
+            return Err(Error::format(
+                path,
+                format!("line {}", i + 1),
+                format!("{} columns, expected {width}", fields.len()),
+            ));
+        }
+        for m in 0..labels.len() {
+            let mut p = [f64::NAN; 3];
+            for (k, v) in p.iter_mut().enumerate() {
+                let col = 2 + 3 * m + k;
+                let field = fields.get(col).map(|f| f.trim()).unwrap_or("");
+                if field.is_empty() || field.eq_ignore_ascii_case("nan") {
+                    continue;
+                }
+                *v = field.parse::<f64>().map_err(|_| {
+                    Error::format(
+                        path,
+                        format!("line {}, column {} ({})", i + 1, col + 1, labels[m]),
+                        format!("'{field}' is not a number"),
+                    )
+                })? * scale;
+            }
+            positions.push(p);
+        }
+    }
+    let mut take = Take::new(labels, rate_hz, positions)
+        .map_err(|e| Error::format(path, "data", e.to_string()))?;
+    take.first_frame = first_frame;
+    take.source_units = units;
+    Ok(take)
+}
+
+/// Writes a take as TRC in millimetres.
+pub fn write_trc(take: &Take, path: &Path) -> Result<()> {
+    write_trc_in(take, path, Units::Millimetres)
+}
+
+/// Writes a take as TRC in the given unit.
+pub fn write_trc_in(take: &Take, path: &Path, units: Units) -> Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    crate::io::write_atomic(path, encode_trc(take, &name, units).as_bytes())
+}
+
+/// Encodes a take as TRC text; missing samples are empty fields.
+pub fn encode_trc(take: &Take, file_name: &str, units: Units) -> String {
+    let (frames, markers) = (take.frames(), take.markers());
+    let mut s = String::with_capacity(64 + frames * (16 + markers * 36));
+    let _ = writeln!(s, "PathFileType\t4\t(X/Y/Z)\t{file_name}");
+    let _ = writeln!(s, "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames");
+    let _ = writeln!(
+        s,
+        "{r}\t{r}\t{frames}\t{markers}\t{u}\t{r}\t{f}\t{frames}",
+        r = take.rate_hz,
+        u = units.symbol(),
+        f = take.first_frame
+    );
+    s.push_str("Frame#\tTime");
+    for l in &take.labels {
+        let _ = write!(s, "\t{l}\t\t");
+    }
+    s.push_str("\n\t");
+    for m in 1..=markers {
+        let _ = write!(s, "\tX{m}\tY{m}\tZ{m}");
+    }
+    s.push_str("\n\n");
+    let inv = 1.0 / units.to_metres();
+    for f in 0..frames {
+        let _ = write!(
+            s,
+            "{}\t{:.6}",
+            take.first_frame as usize + f,
+            f as f64 / take.rate_hz
+        );
+        for p in take.frame(f) {
+            if p.iter().all(|v| v.is_finite()) {
+                // 9 decimals in mm keep well below f64 round-off of the metre values we read.
+                let _ = write!(
+                    s,
+                    "\t{:.9}\t{:.9}\t{:.9}",
+                    p[0] * inv,
+                    p[1] * inv,
+                    p[2] * inv
+                );
+            } else {
+                s.push_str("\t\t\t");
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Take {
+        let mut t = Take::new(
+            vec!["A".into(), "B c".into()],
+            60.0,
+            vec![
+                [0.01, 0.02, 0.03],
+                [f64::NAN; 3],
+                [0.011, 0.021, -0.031],
+                [0.5, 0.25, 0.125],
+            ],
+        )
+        .unwrap();
+        t.first_frame = 1;
+        t
+    }
+
+    #[test]
+    fn roundtrip_keeps_values_labels_and_gaps() {
+        let t = sample();
+        for units in [Units::Millimetres, Units::Centimetres, Units::Metres] {
+            let text = encode_trc(&t, "x.trc", units);
+            let back = parse_trc(&text, Path::new("x.trc")).unwrap();
+            assert_eq!(back.labels, t.labels);
+            assert_eq!(back.frames(), 2);
+            assert_eq!(back.source_units, units);
+            assert!(back.is_missing(0, 1));
+            for (a, b) in back.samples().iter().zip(t.samples()) {
+                for k in 0..3 {
+                    assert!((a[k] - b[k]).abs() < 1e-9 || (a[k].is_nan() && b[k].is_nan()));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_headers_and_numbers_name_the_place() {
+        let good = encode_trc(&sample(), "x.trc", Units::Millimetres);
+        let p = Path::new("x.trc");
+        let unknown_unit = good.replacen("\tmm\t", "\tfurlong\t", 1);
+        let e = parse_trc(&unknown_unit, p).unwrap_err().to_string();
+        assert!(e.contains("x.trc") && e.contains("Units"), "{e}");
+        let bad_number = good.replacen("10.000000000", "1o.0", 1);
+        let e = parse_trc(&bad_number, p).unwrap_err().to_string();
+        assert!(e.contains("line 7") && e.contains("column 3"), "{e}");
+        let wrong_count = good.replacen("\t2\tmm", "\t3\tmm", 1);
+        assert!(parse_trc(&wrong_count, p)
+            .unwrap_err()
+            .to_string()
+            .contains("NumMarkers"));
+        for cut in (0..good.len()).step_by(7) {
+            let _ = parse_trc(&good[..cut], p); // must not panic
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! `markerskin inspect FILE [--json]` and `markerskin inspect --gpu`.
+
+use crate::mesh::{load_mesh, topology::Topology};
+use crate::mocap::read_take;
+use anyhow::{bail, Result};
+use serde_json::json;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct InspectArgs {
+    /// A take (.c3d, .trc, .csv) or a mesh (.glb, .gltf, .obj).
+    file: Option<PathBuf>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// For glTF: the node whose mesh to describe (default: the mesh with most vertices).
+    #[arg(long)]
+    mesh_node: Option<String>,
+    /// List the GPU adapters wgpu can see and their limits.
+    #[arg(long)]
+    gpu: bool,
+    /// Draw the file: a take's markers at --frame, or the mesh (with --correspondence labels).
+    #[arg(long, value_name = "OUT.png")]
+    picture: Option<PathBuf>,
+    /// Marker → vertex file to label on the mesh picture.
+    #[arg(long)]
+    correspondence: Option<PathBuf>,
+    /// Marker set (preset name or TOML) used to colour markers by region.
+    #[arg(long, default_value = "animface41")]
+    markerset: String,
+    /// Frame of a take to draw.
+    #[arg(long, default_value_t = 0)]
+    frame: usize,
+    /// Picture axis pointing out of the face towards the viewer (+x, -x, +y, -y, +z, -z).
+    #[arg(long, default_value = "+z", allow_hyphen_values = true)]
+    forward: String,
+    /// Picture up axis.
+    #[arg(long, default_value = "+y", allow_hyphen_values = true)]
+    up: String,
+    /// Picture size in pixels.
+    #[arg(long, default_value_t = 900)]
+    size: u32,
+}
+
+fn axis(text: &str) -> Result<glam::Vec3> {
+    Ok(match text.trim() {
+        "+x" | "x" => glam::Vec3::X,
+        "-x" => -glam::Vec3::X,
+        "+y" | "y" => glam::Vec3::Y,
+        "-y" => -glam::Vec3::Y,
+        "+z" | "z" => glam::Vec3::Z,
+        "-z" => -glam::Vec3::Z,
+        other => bail!("axis '{other}' is not one of +x -x +y -y +z -z"),
+    })
+}
+
+fn draw(args: &InspectArgs, file: &std::path::Path, out: &std::path::Path) -> Result<()> {
+    let view = crate::picture::View {
+        forward: axis(&args.forward)?,
+        up: axis(&args.up)?,
+    };
+    if view.forward.cross(view.up).length() < 0.5 {
+        bail!("--forward and --up must be different axes");
+    }
+    let set = crate::markerset::MarkerSet::resolve(&args.markerset)?;
+    let canvas = match crate::mocap::extension(file).as_str() {
+        "c3d" | "trc" | "csv" => {
+            let take = read_take(file)?;
+            if args.frame >= take.frames() {
+                bail!(
+                    "{}: --frame {} but the take has {} frames",
+                    file.display(),
+                    args.frame,
+                    take.frames()
+                );
+            }
+            crate::picture::draw_take_frame(&take, args.frame, Some(&set), view, args.size)
+        }
+        _ => {
+            let mesh = load_mesh(file, args.mesh_node.as_deref())?;
+            match &args.correspondence {
+                Some(c) => {
+                    let corr = crate::markerset::Correspondence::load(c)?;
+                    corr.validate(c, mesh.vertex_count(), Some(&set))?;
+                    crate::picture::draw_correspondence(&mesh, &corr, Some(&set), view, args.size)
+                }
+                None => {
+                    crate::picture::MeshPicture::render(&mesh, view, args.size, args.size).canvas
+                }
+            }
+        }
+    };
+    canvas.save_png(out)?;
+    Ok(())
+}
+
+pub fn run(args: InspectArgs) -> Result<()> {
+    let mut reports = Vec::new();
+    if args.gpu {
+        let adapters = crate::gpu::list_adapters();
+        if adapters.is_empty() && crate::gpu::gpu_required() {
+            bail!("no GPU adapter found and {}=1", crate::gpu::REQUIRE_GPU_ENV);
+        }
+        reports.push(json!({ "kind": "gpu", "adapters": adapters }));
+    }
+    if let Some(file) = &args.file {
+        reports.push(describe(file, args.mesh_node.as_deref())?);
+        if let Some(out) = &args.picture {
+            draw(&args, file, out)?;
+        }
+    } else if !args.gpu {
+        bail!("inspect needs a FILE (or --gpu)");
+    }
+    for r in &reports {
+        if args.json {
+            println!("{}", serde_json::to_string(r)?);
+        } else {
+            print_text(r);
+        }
+    }
+    Ok(())
+}
+
+fn describe(file: &std::path::Path, mesh_node: Option<&str>) -> Result<serde_json::Value> {
+    let ext = crate::mocap::extension(file);
+    Ok(match ext.as_str() {
+        "c3d" | "trc" | "csv" => {
+            let take = read_take(file)?;
+            json!({
+                "kind": "take",
+                "file": file.display().to_string(),
+                "markers": take.markers(),
+                "frames": take.frames(),
+                "rate_hz": take.rate_hz,
+                "duration_s": take.duration_s(),
+                "units": take.source_units.symbol(),
+                "missing_fraction": take.missing_fraction(),
+                "labels": take.labels,
+            })
+        }
+        _ => {
+            let mesh = load_mesh(file, mesh_node)?;
+            let topology = Topology::new(&mesh);
+            let (lo, hi) = mesh.bounds();
+            json!({
+                "kind": "mesh",
+                "file": file.display().to_string(),
+                "name": mesh.name,
+                "vertices": mesh.vertex_count(),
+                "triangles": mesh.triangle_count(),
+                "has_uv": mesh.uvs.is_some(),
+                "has_normals": mesh.normals.is_some(),
+                "boundary_loops": topology.boundary_loops().iter().map(|l| l.len()).collect::<Vec<_>>(),
+                "morph_targets": mesh.morph_targets.len(),
+                "bounds_min": lo,
+                "bounds_max": hi,
+            })
+        }
+    })
+}
+
+fn print_text(report: &serde_json::Value) {
+    let Some(map) = report.as_object() else {
+        return;
+    };
+    for (key, value) in map {
+        let text = match value {
+            serde_json::Value::String(s) => s.clone(),
+            serde_json::Value::Array(items) if items.iter().all(|i| i.is_string()) => items
+                .iter()
+                .filter_map(|i| i.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            serde_json::Value::Array(items) if items.iter().any(|i| i.is_object()) => {
+                items.iter().map(|i| format!("\n  {i}")).collect::<String>()
+            }
+            other => other.to_string(),
+        };
+        println!("{key}: {text}");
+    }
+}

@@ -1,0 +1,45 @@
+//! The command-line edge: argument parsing, exit codes (0 ok, 2 bad input, one line naming the
+//! file and what is wrong) and human or JSON output. The work itself lives in the stage modules.
+
+mod inspect;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "markerskin",
+    version,
+    about = "Projects facial motion capture directly onto arbitrary 3D faces"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Describe a take (.c3d .trc .csv) or a mesh (.glb .gltf .obj); --gpu lists the adapters.
+    Inspect(inspect::InspectArgs),
+}
+
+/// Runs the CLI and returns the process exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { 2 } else { 0 };
+        }
+    };
+    let result = match cli.command {
+        Command::Inspect(args) => inspect::run(args),
+    };
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            // One line: the chain of causes joined, naming the file and field.
+            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            2
+        }
+    }
+}

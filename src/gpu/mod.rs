@@ -1,0 +1,195 @@
+//! GPU context: adapter selection (WGPU_ADAPTER_NAME honoured), the device with the adapter's
+//! full limits, and the choice between the GPU and the CPU reference path.
+//!
+//! GPU passes live with their stage (`deform::gpu`); this module only owns the device.
+
+use crate::error::{Error, Result};
+use serde::Serialize;
+
+/// Set to `1` to make a missing adapter an error instead of a fallback (CI sets it).
+pub const REQUIRE_GPU_ENV: &str = "MARKERSKIN_REQUIRE_GPU";
+
+pub fn gpu_required() -> bool {
+    std::env::var(REQUIRE_GPU_ENV).is_ok_and(|v| v.trim() == "1")
+}
+
+/// What an adapter is and the limits our passes are sized by.
+#[derive(Clone, Debug, Serialize)]
+pub struct AdapterReport {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+    pub driver_info: String,
+    pub max_storage_buffer_binding_size: u64,
+    pub max_buffer_size: u64,
+    pub max_compute_workgroups_per_dimension: u32,
+    pub max_compute_invocations_per_workgroup: u32,
+    pub max_storage_buffers_per_shader_stage: u32,
+}
+
+impl AdapterReport {
+    fn new(info: &wgpu::AdapterInfo, limits: &wgpu::Limits) -> Self {
+        AdapterReport {
+            name: info.name.clone(),
+            backend: format!("{:?}", info.backend),
+            device_type: format!("{:?}", info.device_type),
+            driver: info.driver.clone(),
+            driver_info: info.driver_info.clone(),
+            max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size as u64,
+            max_buffer_size: limits.max_buffer_size,
+            max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
+            max_compute_invocations_per_workgroup: limits.max_compute_invocations_per_workgroup,
+            max_storage_buffers_per_shader_stage: limits.max_storage_buffers_per_shader_stage,
+        }
+    }
+}
+
+/// A wgpu device and queue, made here or handed in by an embedding application.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub report: AdapterReport,
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    // No validation layers or debug labels in release runs; they slow lavapipe considerably.
+    if !cfg!(debug_assertions) {
+        desc.flags = wgpu::InstanceFlags::empty().with_env();
+    }
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter wgpu can see, for `inspect --gpu`.
+pub fn list_adapters() -> Vec<AdapterReport> {
+    let instance = instance();
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+    adapters
+        .iter()
+        .map(|a| AdapterReport::new(&a.get_info(), &a.limits()))
+        .collect()
+}
+
+async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
+    if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
+        let wanted_lc = wanted.to_lowercase();
+        let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
+        let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+        return adapters
+            .into_iter()
+            .find(|a| a.get_info().name.to_lowercase().contains(&wanted_lc))
+            .ok_or_else(|| {
+                Error::Gpu(format!(
+                    "WGPU_ADAPTER_NAME='{wanted}' matches no adapter (available: {})",
+                    names.join(", ")
+                ))
+            });
+    }
+    instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::from_env()
+                .unwrap_or(wgpu::PowerPreference::HighPerformance),
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        })
+        .await
+        .map_err(|e| Error::Gpu(format!("no GPU adapter: {e}")))
+}
+
+impl GpuContext {
+    /// Opens the preferred adapter with all of its limits.
+    pub fn new() -> Result<GpuContext> {
+        pollster::block_on(async {
+            let instance = instance();
+            let adapter = pick_adapter(&instance).await?;
+            let limits = adapter.limits();
+            let (device, queue) = adapter
+                .request_device(&wgpu::DeviceDescriptor {
+                    label: Some("markerskin"),
+                    required_limits: limits.clone(),
+                    ..Default::default()
+                })
+                .await
+                .map_err(|e| {
+                    Error::Gpu(format!(
+                        "cannot open device on '{}': {e}",
+                        adapter.get_info().name
+                    ))
+                })?;
+            Ok(GpuContext {
+                report: AdapterReport::new(&adapter.get_info(), &limits),
+                device,
+                queue,
+            })
+        })
+    }
+
+    /// Wraps a device and queue an application already owns (engine embedding).
+    pub fn from_device(
+        adapter: &wgpu::Adapter,
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+    ) -> GpuContext {
+        GpuContext {
+            report: AdapterReport::new(&adapter.get_info(), &device.limits()),
+            device,
+            queue,
+        }
+    }
+
+    /// Runs `f` and turns wgpu validation and out-of-memory errors into `Error::Gpu`
+    /// instead of wgpu's default panic.
+    pub fn checked<T>(&self, what: &str, f: impl FnOnce() -> T) -> Result<T> {
+        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let value = f();
+        let v = pollster::block_on(validation.pop());
+        let o = pollster::block_on(oom.pop());
+        match v.or(o) {
+            Some(e) => Err(Error::Gpu(format!("{what}: {e}"))),
+            None => Ok(value),
+        }
+    }
+}
+
+/// Which path does the per-frame work.
+pub enum Engine {
+    Cpu,
+    Gpu(GpuContext),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnginePreference {
+    /// GPU when an adapter exists, else the CPU path with a warning (an error when
+    /// MARKERSKIN_REQUIRE_GPU=1).
+    Auto,
+    Cpu,
+    Gpu,
+}
+
+impl Engine {
+    pub fn select(preference: EnginePreference) -> Result<Engine> {
+        match preference {
+            EnginePreference::Cpu => Ok(Engine::Cpu),
+            EnginePreference::Gpu => GpuContext::new().map(Engine::Gpu),
+            EnginePreference::Auto => match GpuContext::new() {
+                Ok(ctx) => Ok(Engine::Gpu(ctx)),
+                Err(e) if gpu_required() => Err(Error::Gpu(format!(
+                    "{e} ({REQUIRE_GPU_ENV}=1, so no CPU fallback)"
+                ))),
+                Err(e) => {
+                    eprintln!("warning: {e}; using the CPU path");
+                    Ok(Engine::Cpu)
+                }
+            },
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            Engine::Cpu => "cpu",
+            Engine::Gpu(_) => "gpu",
+        }
+    }
+}

@@ -1,1 +1,0 @@
-//! Marker sets (placeholder).

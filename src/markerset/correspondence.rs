@@ -1,0 +1,97 @@
+//! Correspondence files: marker name → vertex index of one mesh (the one manual step of the
+//! method, thesis §8.3).
+
+use super::{toml_error, MarkerSet};
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Correspondence {
+    /// The mesh file this was made for (informational).
+    #[serde(default)]
+    pub mesh: String,
+    /// glTF node whose mesh the indices refer to, when not the default (largest) one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh_node: Option<String>,
+    #[serde(default)]
+    pub markerset: String,
+    pub vertices: BTreeMap<String, u32>,
+}
+
+impl Correspondence {
+    pub fn load(path: &Path) -> Result<Correspondence> {
+        let bytes = crate::io::read(path)?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            Error::format(path, format!("byte {}", e.valid_up_to()), "not UTF-8 text")
+        })?;
+        Correspondence::from_toml(text, path)
+    }
+
+    pub fn from_toml(text: &str, path: &Path) -> Result<Correspondence> {
+        toml::from_str(text).map_err(|e| toml_error(path, &e))
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks every index is a vertex of a mesh with `vertex_count` vertices and, given a
+    /// marker set, that every name is one of its markers.
+    pub fn validate(
+        &self,
+        path: &Path,
+        vertex_count: usize,
+        set: Option<&MarkerSet>,
+    ) -> Result<()> {
+        for (name, &v) in &self.vertices {
+            if v as usize >= vertex_count {
+                return Err(Error::format(
+                    path,
+                    format!("vertices.{name}"),
+                    format!("vertex {v} out of range: the mesh has {vertex_count} vertices"),
+                ));
+            }
+            if let Some(set) = set {
+                if set.get(name).is_none() {
+                    return Err(Error::format(
+                        path,
+                        format!("vertices.{name}"),
+                        format!("'{name}' is not a marker of set '{}'", set.name),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validates_indices_and_names() {
+        let p = Path::new("c.toml");
+        let c = Correspondence::from_toml("mesh='m.glb'\n[vertices]\nChin = 5\nNoseTop = 12\n", p)
+            .unwrap();
+        let set = MarkerSet::preset("animface41").unwrap();
+        c.validate(p, 13, Some(&set)).unwrap();
+        let e = c.validate(p, 12, Some(&set)).unwrap_err().to_string();
+        assert!(
+            e.contains("vertices.NoseTop") && e.contains("out of range"),
+            "{e}"
+        );
+        let bad = Correspondence::from_toml("[vertices]\nElbow = 1\n", p).unwrap();
+        assert!(bad
+            .validate(p, 10, Some(&set))
+            .unwrap_err()
+            .to_string()
+            .contains("Elbow"));
+        assert!(Correspondence::from_toml("[vertices]\nChin = -1\n", p).is_err());
+        let back = Correspondence::from_toml(&c.to_toml(), p).unwrap();
+        assert_eq!(back, c);
+    }
+}

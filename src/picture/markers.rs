@@ -1,0 +1,106 @@
+//! Labelled marker pictures: a take's markers at one frame, and a correspondence drawn on its mesh.
+
+use super::{Canvas, MeshPicture, View};
+use crate::markerset::{Correspondence, MarkerSet, Region};
+use crate::mesh::Mesh;
+use crate::mocap::Take;
+use glam::Vec3;
+
+/// A colour per facial region, so a misplaced marker stands out.
+pub fn region_colour(region: Option<Region>) -> [u8; 3] {
+    match region {
+        Some(Region::Forehead) => [200, 40, 40],
+        Some(Region::Brows) => [220, 120, 0],
+        Some(Region::Eyes) => [0, 140, 0],
+        Some(Region::Eyelids) => [0, 170, 140],
+        Some(Region::Cheeks) => [150, 0, 170],
+        Some(Region::Nose) => [0, 70, 220],
+        Some(Region::Mouth) => [220, 0, 110],
+        Some(Region::Chin) => [110, 80, 30],
+        Some(Region::Ears) | Some(Region::HeadRig) => [90, 90, 90],
+        None => [0, 0, 0],
+    }
+}
+
+fn label(canvas: &mut Canvas, x: f32, y: f32, name: &str, colour: [u8; 3], index: usize) {
+    canvas.dot(x, y, 3.5, colour);
+    // Alternate above/below so neighbouring labels overlap less.
+    let dy = if index % 2 == 0 { -12 } else { 4 };
+    canvas.text(
+        x as i32 + 5,
+        y as i32 + dy,
+        name,
+        1,
+        colour,
+        [255, 255, 255],
+    );
+}
+
+/// The markers of `frame` seen from `view`, labelled and coloured by region.
+pub fn draw_take_frame(
+    take: &Take,
+    frame: usize,
+    set: Option<&MarkerSet>,
+    view: View,
+    size: u32,
+) -> Canvas {
+    let pts: Vec<Option<Vec3>> = take
+        .frame(frame)
+        .iter()
+        .map(|p| {
+            p.iter()
+                .all(|v| v.is_finite())
+                .then(|| Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32))
+        })
+        .collect();
+    let right = view.up.cross(view.forward).normalize();
+    let up = view.up.normalize();
+    let (mut lo, mut hi) = (
+        (f32::INFINITY, f32::INFINITY),
+        (f32::NEG_INFINITY, f32::NEG_INFINITY),
+    );
+    for p in pts.iter().flatten() {
+        let (x, y) = (p.dot(right), p.dot(up));
+        lo = (lo.0.min(x), lo.1.min(y));
+        hi = (hi.0.max(x), hi.1.max(y));
+    }
+    let scale = 0.8 * size as f32 / (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-9);
+    let mut canvas = Canvas::new(size, size, [255, 255, 255]);
+    for (i, p) in pts.iter().enumerate() {
+        let Some(p) = p else { continue };
+        let x = size as f32 * 0.5 + (p.dot(right) - 0.5 * (lo.0 + hi.0)) * scale;
+        let y = size as f32 * 0.5 - (p.dot(up) - 0.5 * (lo.1 + hi.1)) * scale;
+        let region = set.and_then(|s| s.get(&take.labels[i])).map(|m| m.region);
+        label(&mut canvas, x, y, &take.labels[i], region_colour(region), i);
+    }
+    canvas
+}
+
+/// The mesh shaded from `view` with each corresponding vertex marked and labelled; markers on
+/// the far side of the surface are drawn hollow-grey so a wrong pick is visible.
+pub fn draw_correspondence(
+    mesh: &Mesh,
+    correspondence: &Correspondence,
+    set: Option<&MarkerSet>,
+    view: View,
+    size: u32,
+) -> Canvas {
+    let picture = MeshPicture::render(mesh, view, size, size);
+    let (lo, hi) = mesh.bounds();
+    let tolerance = 0.01 * (Vec3::from(hi) - Vec3::from(lo)).length();
+    let mut canvas = picture.canvas.clone();
+    for (i, (name, &v)) in correspondence.vertices.iter().enumerate() {
+        let Some(p) = mesh.positions.get(v as usize) else {
+            continue;
+        };
+        let p = Vec3::from(*p);
+        let (x, y, _) = picture.project(p);
+        let colour = if picture.visible(p, tolerance) {
+            region_colour(set.and_then(|s| s.get(name)).map(|m| m.region))
+        } else {
+            [160, 160, 160]
+        };
+        label(&mut canvas, x, y, name, colour, i);
+    }
+    canvas
+}

@@ -1,0 +1,11 @@
+//! Pictures for looking at what a stage did: a small CPU rasterizer for meshes (shaded, with a
+//! triangle-id buffer for picking vertices) and labelled points. The wgpu stimulus renderer is
+//! a separate stage; this one needs no GPU so every stage can draw in tests and on CI.
+
+mod canvas;
+mod markers;
+mod raster;
+
+pub use canvas::Canvas;
+pub use markers::{draw_correspondence, draw_take_frame, region_colour};
+pub use raster::{MeshPicture, View};

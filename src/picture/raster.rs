@@ -1,0 +1,162 @@
+//! Orthographic mesh rasterizer with a z-buffer and a triangle-id buffer.
+
+use super::Canvas;
+use crate::mesh::Mesh;
+use glam::Vec3;
+
+/// Where the picture looks from: `forward` points from the face towards the viewer, `up` is the
+/// picture's up. Screen right is `up × forward` (the performer's left for a front view).
+#[derive(Clone, Copy, Debug)]
+pub struct View {
+    pub forward: Vec3,
+    pub up: Vec3,
+}
+
+impl View {
+    /// The glTF convention: +Y up, +Z out of the face.
+    pub const FRONT: View = View {
+        forward: Vec3::Z,
+        up: Vec3::Y,
+    };
+    fn right(&self) -> Vec3 {
+        self.up.cross(self.forward).normalize()
+    }
+}
+
+/// A rendered mesh: the shaded picture plus what lies under every pixel.
+pub struct MeshPicture {
+    pub canvas: Canvas,
+    /// Triangle index under each pixel (row-major), `u32::MAX` for background.
+    pub triangle_ids: Vec<u32>,
+    depth: Vec<f32>,
+    view: View,
+    centre: Vec3,
+    pixels_per_unit: f32,
+}
+
+impl MeshPicture {
+    /// Renders `mesh` seen from `view`, fitted into `width × height` with a margin.
+    pub fn render(mesh: &Mesh, view: View, width: u32, height: u32) -> MeshPicture {
+        let right = view.right();
+        let up = right.cross(-view.forward).normalize();
+        let view = View {
+            forward: view.forward.normalize(),
+            up,
+        };
+        let pts: Vec<Vec3> = mesh.positions.iter().map(|p| Vec3::from(*p)).collect();
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for p in &pts {
+            let s = Vec3::new(p.dot(right), p.dot(up), p.dot(view.forward));
+            lo = lo.min(s);
+            hi = hi.max(s);
+        }
+        let extent = (hi - lo).max(Vec3::splat(1e-9));
+        let pixels_per_unit = 0.92 * (width as f32 / extent.x).min(height as f32 / extent.y);
+        let mid = (lo + hi) * 0.5;
+        let centre = right * mid.x + up * mid.y + view.forward * mid.z;
+        let mut pic = MeshPicture {
+            canvas: Canvas::new(width, height, [255, 255, 255]),
+            triangle_ids: vec![u32::MAX; (width * height) as usize],
+            depth: vec![f32::NEG_INFINITY; (width * height) as usize],
+            view,
+            centre,
+            pixels_per_unit,
+        };
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let [a, b, c] = tri.map(|i| pts.get(i as usize).copied().unwrap_or(Vec3::ZERO));
+            let n = (b - a).cross(c - a).normalize_or_zero();
+            // Two-sided Lambert with a little ambient: enough to read the shape.
+            let shade = 0.25 + 0.75 * n.dot(view.forward).abs();
+            pic.fill_triangle(t as u32, [a, b, c], shade);
+        }
+        pic
+    }
+
+    /// Pixel coordinates and depth of a world point.
+    pub fn project(&self, p: Vec3) -> (f32, f32, f32) {
+        let d = p - self.centre;
+        let w = self.canvas.width() as f32;
+        let h = self.canvas.height() as f32;
+        (
+            w * 0.5 + d.dot(self.view.right()) * self.pixels_per_unit,
+            h * 0.5 - d.dot(self.view.up) * self.pixels_per_unit,
+            d.dot(self.view.forward),
+        )
+    }
+
+    /// Whether a world point is visible (not behind the rendered surface).
+    pub fn visible(&self, p: Vec3, tolerance: f32) -> bool {
+        let (x, y, z) = self.project(p);
+        let (xi, yi) = (x.round() as i64, y.round() as i64);
+        if xi < 0 || yi < 0 || xi >= self.canvas.width() as i64 || yi >= self.canvas.height() as i64
+        {
+            return false;
+        }
+        z >= self.depth[(yi as u32 * self.canvas.width() + xi as u32) as usize] - tolerance
+    }
+
+    /// The triangle under a pixel, if any.
+    pub fn triangle_at(&self, x: u32, y: u32) -> Option<u32> {
+        if x >= self.canvas.width() || y >= self.canvas.height() {
+            return None;
+        }
+        Some(self.triangle_ids[(y * self.canvas.width() + x) as usize]).filter(|&t| t != u32::MAX)
+    }
+
+    fn fill_triangle(&mut self, id: u32, tri: [Vec3; 3], shade: f32) {
+        let s = tri.map(|p| self.project(p));
+        let (w, h) = (self.canvas.width() as i32, self.canvas.height() as i32);
+        let min_x = s
+            .iter()
+            .map(|p| p.0)
+            .fold(f32::INFINITY, f32::min)
+            .floor()
+            .max(0.0) as i32;
+        let max_x = (s
+            .iter()
+            .map(|p| p.0)
+            .fold(f32::NEG_INFINITY, f32::max)
+            .ceil() as i32)
+            .min(w - 1);
+        let min_y = s
+            .iter()
+            .map(|p| p.1)
+            .fold(f32::INFINITY, f32::min)
+            .floor()
+            .max(0.0) as i32;
+        let max_y = (s
+            .iter()
+            .map(|p| p.1)
+            .fold(f32::NEG_INFINITY, f32::max)
+            .ceil() as i32)
+            .min(h - 1);
+        let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[2].0 - s[0].0) * (s[1].1 - s[0].1);
+        if area.abs() < 1e-12 {
+            return;
+        }
+        let g = (shade.clamp(0.0, 1.0) * 235.0) as u8;
+        for y in min_y..=max_y {
+            for x in min_x..=max_x {
+                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+                let e = |i: usize, j: usize| {
+                    ((s[j].0 - s[i].0) * (py - s[i].1) - (px - s[i].0) * (s[j].1 - s[i].1)) / area
+                };
+                let (l0, l1, l2) = (e(1, 2), e(2, 0), e(0, 1));
+                if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
+                    continue;
+                }
+                let z = l0 * s[0].2 + l1 * s[1].2 + l2 * s[2].2;
+                let i = (y * w + x) as usize;
+                if z > self.depth[i] {
+                    self.depth[i] = z;
+                    self.triangle_ids[i] = id;
+                    self.canvas.image.put_pixel(
+                        x as u32,
+                        y as u32,
+                        image::Rgb([g, g, (g as u16 * 9 / 10 + 20) as u8]),
+                    );
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,26 @@
+//! The WGSL sources, embedded so the binary needs no files beside it.
+
+pub const DISPLACE: &str = include_str!("../shaders/displace.wgsl");
+
+/// Every shader with its file name, for validation.
+pub const ALL: &[(&str, &str)] = &[("displace.wgsl", DISPLACE)];
+
+#[cfg(test)]
+mod tests {
+    /// Parses and validates each shader with naga, so shader errors fail `cargo test` on
+    /// machines without a GPU.
+    #[test]
+    fn shaders_validate_with_naga() {
+        for (name, source) in super::ALL {
+            let module = naga::front::wgsl::parse_str(source)
+                .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+            naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::default(),
+            )
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+            assert!(!module.entry_points.is_empty(), "{name} has no entry point");
+        }
+    }
+}

@@ -1,0 +1,84 @@
+//! The CLI contract: JSON keys, exit codes and one-line errors naming the file.
+
+use std::path::Path;
+use std::process::Command;
+
+fn markerskin(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn inspect_take_json_has_the_contract_keys() {
+    let (code, stdout, _) = markerskin(&["inspect", "assets/takes/CheeksMoCap.trc", "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["kind"], "take");
+    assert_eq!(v["markers"], 41);
+    assert_eq!(v["frames"], 1499);
+    assert_eq!(v["rate_hz"], 60.0);
+    assert_eq!(v["units"], "cm");
+    assert_eq!(v["missing_fraction"], 0.0);
+    assert_eq!(v["labels"].as_array().unwrap().len(), 41);
+}
+
+#[test]
+fn inspect_mesh_json_has_the_contract_keys() {
+    let (code, stdout, stderr) = markerskin(&["inspect", "assets/LeePerrySmith.glb", "--json"]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(v["kind"], "mesh");
+    assert_eq!(v["vertices"], 9279);
+    assert_eq!(v["triangles"], 17684);
+    assert_eq!(v["has_uv"], true);
+    assert_eq!(v["has_normals"], true);
+    assert!(!v["boundary_loops"].as_array().unwrap().is_empty());
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_naming_the_file() {
+    let dir = std::env::temp_dir().join(format!("markerskin-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("broken.trc");
+    std::fs::write(&bad, "PathFileType\t4\n").unwrap();
+    for file in [
+        bad.to_str().unwrap(),
+        "no/such/file.c3d",
+        "assets/ATTRIBUTION.md",
+    ] {
+        let (code, stdout, stderr) = markerskin(&["inspect", file]);
+        assert_eq!(code, 2, "{file}: {stderr}");
+        assert!(stdout.is_empty());
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        let name = Path::new(file).file_name().unwrap().to_str().unwrap();
+        assert!(stderr.contains(name), "{stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn take_picture_is_written() {
+    let dir = std::env::temp_dir().join(format!("markerskin-pic-{}", std::process::id()));
+    let out = dir.join("cheeks.png");
+    let (code, _, stderr) = markerskin(&[
+        "inspect",
+        "assets/takes/NoseMoCap.trc",
+        "--picture",
+        out.to_str().unwrap(),
+        "--size",
+        "300",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let img = image::open(&out).unwrap().to_rgb8();
+    // Labelled markers put coloured pixels on the white canvas.
+    assert!(img.pixels().filter(|p| p.0 != [255, 255, 255]).count() > 1000);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
