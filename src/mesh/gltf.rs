@@ -1,4 +1,650 @@
-use super::Mesh;
+//! glTF 2.0 / GLB loader. Only buffers are loaded (images are never decoded: textures are not
+//! needed and are often missing or corrupt). Accessors are read by our own bounds-checked reader
+//! so malformed files give errors, never panics.
+
+use super::{Mesh, MorphTarget};
 use crate::error::{Error, Result};
+use glam::{Mat3, Mat4, Vec3};
+use gltf::accessor::{DataType, Dimensions};
+use gltf::mesh::{Mode, Semantic};
+use gltf::{Accessor, Document, Node};
 use std::path::Path;
-pub fn load_gltf(path: &Path, _node: Option<&str>) -> Result<Mesh> { Err(Error::format(path, "file", "glTF loading not yet available")) }
+
+/// Loads one mesh instance (a node with a mesh) in world space. By default the instance with
+/// the most vertices; `node` picks by node name (the largest instance at or below that node,
+/// since exporters often name a transform and leave the mesh node under it unnamed), or else
+/// by mesh name.
+pub fn load_gltf(path: &Path, node: Option<&str>) -> Result<Mesh> {
+    let bytes = crate::io::read(path)?;
+    let (doc, blob) = parse(path, &bytes)?;
+    let buffers = gltf::import_buffers(&doc, path.parent(), blob)
+        .map_err(|e| Error::format(path, "buffers", e.to_string()))?;
+    let reader = Reader {
+        file: path,
+        buffers: &buffers,
+    };
+
+    let parents = parents(path, &doc)?;
+    let instances = mesh_instances(&doc, &scene_roots(&doc, &parents));
+    let chosen = match node {
+        Some(name) => pick_named(path, &doc, &parents, &instances, name)?,
+        None => largest(&doc, &instances)
+            .ok_or_else(|| Error::format(path, "nodes", "no node has a mesh"))?,
+    };
+    let chain = ancestry(path, &parents, chosen)?;
+    let nodes: Vec<Node> = doc.nodes().collect();
+    let world = chain.iter().rev().fold(Mat4::IDENTITY, |m, &n| {
+        m * Mat4::from_cols_array_2d(&nodes[n].transform().matrix())
+    });
+    reader.mesh(&nodes[chosen], world, display_name(&nodes, &chain))
+}
+
+/// Parses without validation first so a required extension is reported as such (validation
+/// would reject it with a generic message), then validates.
+fn parse(path: &Path, bytes: &[u8]) -> Result<(Document, Option<Vec<u8>>)> {
+    // The gltf crate validates, but it is third-party parsing of untrusted bytes: a panic in
+    // it must still come back as an error naming the file.
+    let parsed = std::panic::catch_unwind(|| gltf::Gltf::from_slice_without_validation(bytes))
+        .map_err(|_| Error::format(path, "file", "glTF parser failed on malformed data"))?;
+    let gltf = parsed.map_err(|e| Error::format(path, "file", e.to_string()))?;
+    if let Some(ext) = gltf.document.extensions_required().next() {
+        return Err(Error::UnsupportedExtension {
+            file: path.to_path_buf(),
+            extension: ext.to_string(),
+        });
+    }
+    let doc = Document::from_json(gltf.document.into_json())
+        .map_err(|e| Error::format(path, "validation", e.to_string()))?;
+    Ok((doc, gltf.blob))
+}
+
+/// Roots of the default scene, else of all scenes, else every parentless node.
+fn scene_roots(doc: &Document, parents: &[Option<usize>]) -> Vec<usize> {
+    if let Some(scene) = doc.default_scene() {
+        scene.nodes().map(|n| n.index()).collect()
+    } else if doc.scenes().len() > 0 {
+        doc.scenes()
+            .flat_map(|s| s.nodes().map(|n| n.index()))
+            .collect()
+    } else {
+        (0..parents.len())
+            .filter(|&n| parents[n].is_none())
+            .collect()
+    }
+}
+
+/// Nodes with a mesh at or below `roots`, depth first in file order, each once.
+fn mesh_instances(doc: &Document, roots: &[usize]) -> Vec<usize> {
+    let nodes: Vec<Node> = doc.nodes().collect();
+    let mut seen = vec![false; nodes.len()];
+    let mut out = Vec::new();
+    let mut stack: Vec<usize> = roots.iter().rev().copied().collect();
+    while let Some(n) = stack.pop() {
+        if std::mem::replace(&mut seen[n], true) {
+            continue;
+        }
+        if nodes[n].mesh().is_some() {
+            out.push(n);
+        }
+        let children: Vec<usize> = nodes[n].children().map(|c| c.index()).collect();
+        stack.extend(children.into_iter().rev());
+    }
+    out
+}
+
+/// Parent of each node; a node listed as a child twice makes the hierarchy invalid.
+fn parents(path: &Path, doc: &Document) -> Result<Vec<Option<usize>>> {
+    let mut parents = vec![None; doc.nodes().len()];
+    for node in doc.nodes() {
+        for child in node.children() {
+            if parents[child.index()].replace(node.index()).is_some() {
+                let at = format!("nodes[{}]", child.index());
+                return Err(Error::format(path, at, "node has more than one parent"));
+            }
+        }
+    }
+    Ok(parents)
+}
+
+/// The node and its ancestors, nearest first.
+fn ancestry(path: &Path, parents: &[Option<usize>], node: usize) -> Result<Vec<usize>> {
+    let mut chain = vec![node];
+    while let Some(p) = parents[*chain.last().expect("non-empty")] {
+        if chain.len() > parents.len() {
+            let at = format!("nodes[{node}]");
+            return Err(Error::format(path, at, "node hierarchy has a cycle"));
+        }
+        chain.push(p);
+    }
+    Ok(chain)
+}
+
+/// Node name, else mesh name, else the nearest named ancestor, else "mesh{i}".
+fn display_name(nodes: &[Node], chain: &[usize]) -> String {
+    let node = &nodes[chain[0]];
+    let mesh = node.mesh().expect("instance has a mesh");
+    node.name()
+        .or(mesh.name())
+        .or_else(|| chain.iter().find_map(|&n| nodes[n].name()))
+        .map_or_else(|| format!("mesh{}", mesh.index()), str::to_string)
+}
+
+/// The instance with the most vertices (the first on ties).
+fn largest(doc: &Document, instances: &[usize]) -> Option<usize> {
+    let mut best: Option<(usize, usize)> = None;
+    for &n in instances {
+        let count = vertex_count(doc, n);
+        if best.is_none_or(|(_, c)| count > c) {
+            best = Some((n, count));
+        }
+    }
+    best.map(|(n, _)| n)
+}
+
+fn pick_named(
+    path: &Path,
+    doc: &Document,
+    parents: &[Option<usize>],
+    instances: &[usize],
+    name: &str,
+) -> Result<usize> {
+    if let Some(node) = doc.nodes().find(|n| n.name() == Some(name)) {
+        return largest(doc, &mesh_instances(doc, &[node.index()])).ok_or_else(|| {
+            Error::format(
+                path,
+                "node",
+                format!("node '{name}' has no mesh at or below it"),
+            )
+        });
+    }
+    let by_mesh = instances.iter().copied().find(|&n| {
+        doc.nodes()
+            .nth(n)
+            .and_then(|n| n.mesh())
+            .and_then(|m| m.name())
+            == Some(name)
+    });
+    by_mesh.ok_or_else(|| {
+        let nodes: Vec<Node> = doc.nodes().collect();
+        let names: Vec<String> = instances
+            .iter()
+            .filter_map(|&n| ancestry(path, parents, n).ok())
+            .map(|chain| format!("'{}'", display_name(&nodes, &chain)))
+            .collect();
+        let msg = format!(
+            "no node or mesh named '{name}'; meshes: {}",
+            names.join(", ")
+        );
+        Error::format(path, "node", msg)
+    })
+}
+
+/// Vertices of the triangle primitives of a node's mesh (POSITION counts).
+fn vertex_count(doc: &Document, node: usize) -> usize {
+    let Some(mesh) = doc.nodes().nth(node).and_then(|n| n.mesh()) else {
+        return 0;
+    };
+    mesh.primitives()
+        .filter(|p| p.mode() == Mode::Triangles)
+        .filter_map(|p| p.get(&Semantic::Positions))
+        .map(|a| a.count())
+        .sum()
+}
+
+/// Morph target names from `mesh.extras.targetNames` (the de-facto convention).
+fn target_names(extras: &gltf::json::Extras) -> Vec<String> {
+    let Some(raw) = extras else { return Vec::new() };
+    let Ok(value) = serde_json::from_str::<serde_json::Value>(raw.get()) else {
+        return Vec::new();
+    };
+    match value.get("targetNames").and_then(|v| v.as_array()) {
+        Some(names) => names
+            .iter()
+            .map(|v| v.as_str().unwrap_or("").to_string())
+            .collect(),
+        None => Vec::new(),
+    }
+}
+
+struct Reader<'a> {
+    file: &'a Path,
+    buffers: &'a [gltf::buffer::Data],
+}
+
+/// Refuses absurd element counts before allocating (a corrupt count must not exhaust memory).
+const MAX_ELEMENTS: usize = 1 << 28;
+
+impl Reader<'_> {
+    fn err(&self, at: impl Into<String>, message: impl Into<String>) -> Error {
+        Error::format(self.file, at, message)
+    }
+
+    fn mesh(&self, node: &Node, world: Mat4, name: String) -> Result<Mesh> {
+        let gmesh = node.mesh().expect("instance has a mesh");
+        let linear = Mat3::from_mat4(world);
+        let normal_matrix = if linear.determinant().abs() > 1e-30 {
+            linear.inverse().transpose()
+        } else {
+            linear
+        };
+        // A mirroring transform flips the facing of every triangle; swap winding to keep it.
+        let flip = linear.determinant() < 0.0;
+
+        let mut out = Mesh {
+            name,
+            ..Mesh::default()
+        };
+        let (mut normals, mut uvs) = (Some(Vec::new()), Some(Vec::new()));
+        let mut targets: Vec<Vec<[f32; 3]>> = Vec::new();
+        for prim in gmesh.primitives() {
+            if prim.mode() != Mode::Triangles {
+                continue; // points, lines and strips/fans are not face surface here
+            }
+            let at = format!("meshes[{}].primitives[{}]", gmesh.index(), prim.index());
+            let pos_acc = prim
+                .get(&Semantic::Positions)
+                .ok_or_else(|| self.err(&at, "primitive has no POSITION attribute"))?;
+            let positions: Vec<[f32; 3]> = self.read(&pos_acc, &format!("{at}.POSITION"))?;
+            let count = positions.len();
+            let base = out.positions.len();
+            if base + count > u32::MAX as usize {
+                return Err(self.err(&at, "too many vertices"));
+            }
+            out.positions.extend(
+                positions
+                    .iter()
+                    .map(|&p| world.transform_point3(Vec3::from(p)).to_array()),
+            );
+
+            let attr = |sem: Semantic, what: &str| -> Option<(Accessor, String)> {
+                prim.get(&sem).map(|a| (a, format!("{at}.{what}")))
+            };
+            match (&mut normals, attr(Semantic::Normals, "NORMAL")) {
+                (Some(all), Some((acc, at_n))) => {
+                    let n: Vec<[f32; 3]> = self.read_n(&acc, &at_n, count)?;
+                    all.extend(n.iter().map(|&v| {
+                        let t = normal_matrix * Vec3::from(v);
+                        t.normalize_or(t).to_array()
+                    }));
+                }
+                (_, None) => normals = None,
+                (None, Some(_)) => {}
+            }
+            match (&mut uvs, attr(Semantic::TexCoords(0), "TEXCOORD_0")) {
+                (Some(all), Some((acc, at_t))) => all.extend(self.read_n::<2>(&acc, &at_t, count)?),
+                (_, None) => uvs = None,
+                (None, Some(_)) => {}
+            }
+
+            for (t, target) in prim.morph_targets().enumerate() {
+                if targets.len() <= t {
+                    targets.push(vec![[0.0; 3]; base]);
+                }
+                match target.positions() {
+                    Some(acc) => {
+                        let d: Vec<[f32; 3]> =
+                            self.read_n(&acc, &format!("{at}.targets[{t}].POSITION"), count)?;
+                        targets[t].extend(d.iter().map(|&v| (linear * Vec3::from(v)).to_array()));
+                    }
+                    None => targets[t].resize(base + count, [0.0; 3]),
+                }
+            }
+            for target in &mut targets {
+                target.resize(base + count, [0.0; 3]); // targets this primitive lacks
+            }
+
+            let indices: Vec<u32> = match prim.indices() {
+                Some(acc) => self.read_indices(&acc, &format!("{at}.indices"))?,
+                None => (0..count as u32).collect(),
+            };
+            if indices.len() % 3 != 0 {
+                return Err(self.err(
+                    &at,
+                    format!("{} indices is not a multiple of 3", indices.len()),
+                ));
+            }
+            if let Some(&bad) = indices.iter().find(|&&i| i as usize >= count) {
+                return Err(self.err(
+                    &at,
+                    format!("index {bad} out of range for {count} vertices"),
+                ));
+            }
+            let b = base as u32;
+            out.triangles.extend(indices.chunks_exact(3).map(|t| {
+                if flip {
+                    [t[0] + b, t[2] + b, t[1] + b]
+                } else {
+                    [t[0] + b, t[1] + b, t[2] + b]
+                }
+            }));
+        }
+        if out.triangles.is_empty() {
+            return Err(self.err(
+                format!("meshes[{}]", gmesh.index()),
+                "mesh has no triangles",
+            ));
+        }
+        out.normals = normals;
+        out.uvs = uvs;
+        let names = target_names(gmesh.extras());
+        out.morph_targets = targets
+            .into_iter()
+            .enumerate()
+            .map(|(i, position_deltas)| MorphTarget {
+                name: names
+                    .get(i)
+                    .filter(|s| !s.is_empty())
+                    .cloned()
+                    .unwrap_or_else(|| format!("target{i}")),
+                position_deltas,
+            })
+            .collect();
+        Ok(out)
+    }
+
+    /// Reads an accessor that must have exactly `count` elements (one per vertex).
+    fn read_n<const N: usize>(
+        &self,
+        acc: &Accessor,
+        at: &str,
+        count: usize,
+    ) -> Result<Vec<[f32; N]>> {
+        let v = self.read::<N>(acc, at)?;
+        if v.len() != count {
+            return Err(self.err(
+                at,
+                format!("{} elements, expected {count} (POSITION count)", v.len()),
+            ));
+        }
+        Ok(v)
+    }
+
+    /// Reads a float (or normalized integer) accessor of `N` components per element.
+    fn read<const N: usize>(&self, acc: &Accessor, at: &str) -> Result<Vec<[f32; N]>> {
+        if acc.dimensions().multiplicity() != N || acc.dimensions() == Dimensions::Mat2 {
+            return Err(self.err(
+                at,
+                format!(
+                    "accessor type {:?}, expected {N} components",
+                    acc.dimensions()
+                ),
+            ));
+        }
+        let decode: fn(&[u8]) -> f32 = match (acc.data_type(), acc.normalized()) {
+            (DataType::F32, _) => |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            (DataType::U8, true) => |b| b[0] as f32 / 255.0,
+            (DataType::I8, true) => |b| (b[0] as i8 as f32 / 127.0).max(-1.0),
+            (DataType::U16, true) => |b| u16::from_le_bytes([b[0], b[1]]) as f32 / 65535.0,
+            (DataType::I16, true) => {
+                |b| (i16::from_le_bytes([b[0], b[1]]) as f32 / 32767.0).max(-1.0)
+            }
+            (t, _) => return Err(self.err(at, format!("unsupported component type {t:?}"))),
+        };
+        let flat = self.components(acc, at, decode)?;
+        Ok(flat
+            .chunks_exact(N)
+            .map(|c| std::array::from_fn(|k| c[k]))
+            .collect())
+    }
+
+    fn read_indices(&self, acc: &Accessor, at: &str) -> Result<Vec<u32>> {
+        if acc.dimensions() != Dimensions::Scalar {
+            return Err(self.err(at, "index accessor must be SCALAR"));
+        }
+        let decode: fn(&[u8]) -> u32 = match acc.data_type() {
+            DataType::U8 => |b| b[0] as u32,
+            DataType::U16 => |b| u16::from_le_bytes([b[0], b[1]]) as u32,
+            DataType::U32 => |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            t => return Err(self.err(at, format!("index component type {t:?} is not unsigned"))),
+        };
+        self.components(acc, at, decode)
+    }
+
+    fn view_bytes(&self, view: &gltf::buffer::View, at: &str) -> Result<&[u8]> {
+        let buf = self
+            .buffers
+            .get(view.buffer().index())
+            .map(|d| d.0.as_slice())
+            .unwrap_or(&[]);
+        let (start, len) = (view.offset(), view.length());
+        start
+            .checked_add(len)
+            .and_then(|end| buf.get(start..end))
+            .ok_or_else(|| {
+                let msg = format!(
+                    "bufferView {} (offset {start}, length {len}) exceeds buffer {} ({} bytes)",
+                    view.index(),
+                    view.buffer().index(),
+                    buf.len()
+                );
+                self.err(at, msg)
+            })
+    }
+
+    /// All components of an accessor, flattened, with sparse substitution applied.
+    fn components<T: Copy + Default>(
+        &self,
+        acc: &Accessor,
+        at: &str,
+        decode: fn(&[u8]) -> T,
+    ) -> Result<Vec<T>> {
+        let dims = acc.dimensions().multiplicity();
+        let csize = acc.data_type().size();
+        let elem = dims * csize;
+        let count = acc.count();
+        if count > MAX_ELEMENTS {
+            return Err(self.err(at, format!("accessor count {count} is implausibly large")));
+        }
+        let mut out = vec![T::default(); count * dims];
+        // Reads `n` elements of `elem` bytes at `offset` with `stride` from `bytes` into `put`.
+        let strided = |bytes: &[u8],
+                       offset: usize,
+                       stride: usize,
+                       n: usize,
+                       what: &str|
+         -> Result<Vec<T>> {
+            if n == 0 {
+                return Ok(Vec::new());
+            }
+            let end = stride
+                .checked_mul(n - 1)
+                .and_then(|s| s.checked_add(offset))
+                .and_then(|s| s.checked_add(elem));
+            match end {
+                Some(end) if end <= bytes.len() => {}
+                _ => {
+                    let msg = format!("{what}: {n} elements (offset {offset}, stride {stride}) exceed the {}-byte bufferView", bytes.len());
+                    return Err(self.err(at, msg));
+                }
+            }
+            let mut v = Vec::with_capacity(n * dims);
+            for i in 0..n {
+                let e = offset + i * stride;
+                v.extend((0..dims).map(|c| decode(&bytes[e + c * csize..e + (c + 1) * csize])));
+            }
+            Ok(v)
+        };
+        if let Some(view) = acc.view() {
+            let stride = view.stride().unwrap_or(elem);
+            if stride < elem {
+                return Err(self.err(
+                    at,
+                    format!("byteStride {stride} is smaller than the element size {elem}"),
+                ));
+            }
+            out = strided(
+                self.view_bytes(&view, at)?,
+                acc.offset(),
+                stride,
+                count,
+                "accessor",
+            )?;
+        }
+        if let Some(sparse) = acc.sparse() {
+            let n = sparse.count();
+            if n > count {
+                return Err(self.err(
+                    at,
+                    format!("sparse count {n} exceeds accessor count {count}"),
+                ));
+            }
+            let iv = sparse.indices();
+            let ibytes = self.view_bytes(&iv.view(), at)?;
+            let isize = iv.index_type().size();
+            let idecode: fn(&[u8]) -> usize = match isize {
+                1 => |b| b[0] as usize,
+                2 => |b| u16::from_le_bytes([b[0], b[1]]) as usize,
+                _ => |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize,
+            };
+            let vv = sparse.values();
+            let values = strided(
+                self.view_bytes(&vv.view(), at)?,
+                vv.offset(),
+                elem,
+                n,
+                "sparse values",
+            )?;
+            let end = iv.offset().checked_add(n.saturating_mul(isize));
+            if end.is_none_or(|e| e > ibytes.len()) {
+                return Err(self.err(at, "sparse indices exceed their bufferView"));
+            }
+            for k in 0..n {
+                let s = iv.offset() + k * isize;
+                let target = idecode(&ibytes[s..s + isize]);
+                if target >= count {
+                    return Err(self.err(
+                        at,
+                        format!("sparse index {target} out of range for {count} elements"),
+                    ));
+                }
+                out[target * dims..(target + 1) * dims]
+                    .copy_from_slice(&values[k * dims..(k + 1) * dims]);
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A GLB holding `json` (with "{BIN_LEN}" replaced) and `bin`.
+    pub(crate) fn glb(json: &str, bin: &[u8]) -> Vec<u8> {
+        let mut j = json
+            .replace("{BIN_LEN}", &bin.len().to_string())
+            .into_bytes();
+        while j.len() % 4 != 0 {
+            j.push(b' ');
+        }
+        let mut b = bin.to_vec();
+        while b.len() % 4 != 0 {
+            b.push(0);
+        }
+        let total = 12 + 8 + j.len() + if b.is_empty() { 0 } else { 8 + b.len() };
+        let mut out = Vec::new();
+        out.extend_from_slice(b"glTF");
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&(total as u32).to_le_bytes());
+        out.extend_from_slice(&(j.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&j);
+        if !b.is_empty() {
+            out.extend_from_slice(&(b.len() as u32).to_le_bytes());
+            out.extend_from_slice(b"BIN\0");
+            out.extend_from_slice(&b);
+        }
+        out
+    }
+
+    /// One triangle (plus `extra` JSON at top level), u16 indices `idx`, node `xform`.
+    fn triangle_glb(idx: [u16; 3], xform: &str, extra: &str) -> Vec<u8> {
+        let mut bin = Vec::new();
+        for p in [[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] {
+            p.iter()
+                .for_each(|x| bin.extend_from_slice(&x.to_le_bytes()));
+        }
+        idx.iter()
+            .for_each(|i| bin.extend_from_slice(&i.to_le_bytes()));
+        let json = format!(
+            r#"{{"asset":{{"version":"2.0"}}{extra},"scene":0,"scenes":[{{"nodes":[0]}}],
+            "nodes":[{{"name":"tri","mesh":0{xform}}}],
+            "meshes":[{{"name":"m","primitives":[{{"attributes":{{"POSITION":0}},"indices":1}}]}}],
+            "buffers":[{{"byteLength":{{BIN_LEN}}}}],
+            "bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":36}},{{"buffer":0,"byteOffset":36,"byteLength":6}}],
+            "accessors":[{{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]}},
+                         {{"bufferView":1,"componentType":5123,"count":3,"type":"SCALAR"}}]}}"#
+        );
+        glb(&json, &bin)
+    }
+
+    fn write_temp(name: &str, bytes: &[u8]) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("markerskin-gltf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    }
+
+    #[test]
+    fn synthetic_triangle_with_transform() {
+        let p = write_temp(
+            "tri.glb",
+            &triangle_glb([0, 1, 2], r#","translation":[1,2,3],"scale":[2,2,2]"#, ""),
+        );
+        let m = load_gltf(&p, None).unwrap();
+        assert_eq!(m.name, "tri");
+        assert_eq!(
+            m.positions,
+            vec![[1.0, 2.0, 3.0], [3.0, 2.0, 3.0], [1.0, 4.0, 3.0]]
+        );
+        assert_eq!(m.triangles, vec![[0, 1, 2]]);
+        assert!(m.normals.is_none() && m.uvs.is_none());
+        let e = load_gltf(&p, Some("nope")).unwrap_err().to_string();
+        assert!(e.contains("'tri'"), "{e}");
+    }
+
+    #[test]
+    fn required_extension_refused() {
+        let extra = r#","extensionsUsed":["EXT_meshopt_compression"],"extensionsRequired":["EXT_meshopt_compression"]"#;
+        let p = write_temp("req.glb", &triangle_glb([0, 1, 2], "", extra));
+        match load_gltf(&p, None) {
+            Err(Error::UnsupportedExtension { extension, .. }) => {
+                assert_eq!(extension, "EXT_meshopt_compression")
+            }
+            other => panic!("expected UnsupportedExtension, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn index_out_of_range_names_primitive() {
+        let p = write_temp("bad_index.glb", &triangle_glb([0, 1, 7], "", ""));
+        let e = load_gltf(&p, None).unwrap_err().to_string();
+        assert!(
+            e.contains("meshes[0].primitives[0]") && e.contains("index 7"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn truncated_and_random_bytes_are_errors() {
+        let good = triangle_glb([0, 1, 2], "", "");
+        for len in 0..good.len() {
+            let p = write_temp("trunc.glb", &good[..len]);
+            assert!(load_gltf(&p, None).is_err(), "length {len}");
+        }
+        let mut x = 0x9e3779b9u32;
+        for round in 0..64 {
+            let bytes: Vec<u8> = (0..200 + round * 7)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x as u8
+                })
+                .collect();
+            let p = write_temp("random.glb", &bytes);
+            assert!(load_gltf(&p, None).is_err());
+        }
+    }
+}
