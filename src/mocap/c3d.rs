@@ -208,7 +208,7 @@ impl Layout {
                         f64::from(proc.i16(w(3))),
                     )
                 };
-                let missing = !(residual >= 0.0) || xyz == [0.0; 3];
+                let missing = residual.is_nan() || residual < 0.0 || xyz == [0.0; 3];
                 out.push(if missing {
                     [f64::NAN; 3]
                 } else {
