@@ -1,6 +1,5 @@
 //! The C3D reader on real files: figures from shared/data/SOURCES.md section 2 (measured with
-//! ezc3d 1.7.2 / py-c3d 0.6). Small files are copied into tests/data/c3d; the large ezc3d files
-//! (Vicon, BTS, Qualisys) are read from ../shared when it is there and skipped otherwise.
+//! ezc3d 1.7.2 / py-c3d 0.6), all copied into tests/data/c3d so a fresh clone checks every one.
 
 use markerskin::mocap::c3d::{encode_c3d, parse_c3d, read_c3d};
 use markerskin::mocap::{Take, Units};
@@ -10,18 +9,6 @@ fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data/c3d")
         .join(name)
-}
-
-fn shared(name: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/mocap/c3d/ezc3d-testfiles")
-        .join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping {name}: ../shared is not beside the checkout");
-        None
-    }
 }
 
 fn check(take: &Take, markers: usize, frames: usize, rate: f64, missing: f64, tolerance: f64) {
@@ -110,7 +97,7 @@ fn optotrak() {
 
 #[test]
 fn vicon() {
-    let Some(p) = shared("Vicon.c3d") else { return };
+    let p = data("Vicon.c3d");
     let t = read_c3d(&p).unwrap();
     check(&t, 51, 580, 100.0, 0.0103, 0.0005);
     assert!(t.labels.iter().any(|l| l == "Daphnee:ASISr"));
@@ -118,7 +105,7 @@ fn vicon() {
 
 #[test]
 fn bts_with_blanks_in_labels() {
-    let Some(p) = shared("BTS.c3d") else { return };
+    let p = data("BTS.c3d");
     let t = read_c3d(&p).unwrap();
     check(&t, 22, 675, 100.0, 0.516, 0.001);
     assert!(t.labels.iter().any(|l| l == "r should"), "{:?}", t.labels);
@@ -126,9 +113,7 @@ fn bts_with_blanks_in_labels() {
 
 #[test]
 fn qualisys() {
-    let Some(p) = shared("Qualisys.c3d") else {
-        return;
-    };
+    let p = data("Qualisys.c3d");
     let t = read_c3d(&p).unwrap();
     check(&t, 55, 340, 200.0, 0.0, 0.0);
 }
@@ -146,7 +131,7 @@ fn malformed_optitrack_file_is_rejected() {
 #[test]
 fn real_take_survives_write_and_read() {
     let t = read_c3d(&data("Eb015vr.c3d")).unwrap();
-    let back = parse_c3d(&encode_c3d(&t), Path::new("mem.c3d")).unwrap();
+    let back = parse_c3d(&encode_c3d(&t).unwrap(), Path::new("mem.c3d")).unwrap();
     assert_eq!(
         (&back.labels, back.rate_hz, back.first_frame),
         (&t.labels, t.rate_hz, t.first_frame)

@@ -40,7 +40,8 @@ fn inspect_mesh_json_has_the_contract_keys() {
     assert_eq!(v["triangles"], 17684);
     assert_eq!(v["has_uv"], true);
     assert_eq!(v["has_normals"], true);
-    assert!(!v["boundary_loops"].as_array().unwrap().is_empty());
+    // Welded at its UV seams the scan is closed: the neck is capped, eyes and mouth are shut.
+    assert_eq!(v["boundary_loops"], serde_json::json!([]));
 }
 
 #[test]

@@ -1,5 +1,5 @@
-//! Mesh input on real files. LeePerrySmith.glb ships in assets/; the facecap checks need the
-//! shared data set next to the repository and are `#[ignore]`d (run with `--ignored`).
+//! Mesh input on real files. LeePerrySmith.glb ships in assets/; facecap has no licence to ship,
+//! so its checks read ../shared when that is beside the checkout (as in CI) and skip otherwise.
 
 use markerskin::mesh::subdivide::{edge_count, subdivide_to, subdivided_vertex_count};
 use markerskin::mesh::topology::Topology;
@@ -13,10 +13,14 @@ fn asset(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn shared(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+fn shared(rel: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data/meshes")
-        .join(rel)
+        .join(rel);
+    if !p.exists() {
+        eprintln!("skipping: {} is not here", p.display());
+    }
+    p.exists().then_some(p)
 }
 
 fn lee() -> Mesh {
@@ -134,9 +138,11 @@ fn truncated_and_corrupt_lee_are_errors() {
 }
 
 #[test]
-#[ignore = "needs ../shared/data/meshes/facecap (not redistributable)"]
-fn facecap_needs_shared_data_refused() {
-    match load_mesh(&shared("facecap/facecap.glb"), None) {
+fn facecap_meshopt_file_is_refused() {
+    let Some(path) = shared("facecap/facecap.glb") else {
+        return;
+    };
+    match load_mesh(&path, None) {
         Err(Error::UnsupportedExtension { extension, .. }) => {
             println!("facecap.glb refused: {extension}")
         }
@@ -145,9 +151,10 @@ fn facecap_needs_shared_data_refused() {
 }
 
 #[test]
-#[ignore = "needs ../shared/data/meshes/facecap (not redistributable)"]
-fn facecap_decoded_needs_shared_data() {
-    let path = shared("facecap/facecap_decoded.glb");
+fn facecap_decoded_head() {
+    let Some(path) = shared("facecap/facecap_decoded.glb") else {
+        return;
+    };
     let m = load_mesh(&path, None).unwrap();
     assert_eq!(m.name, "head");
     assert_eq!((m.vertex_count(), m.triangle_count()), (2694, 5032));
@@ -195,25 +202,4 @@ fn facecap_decoded_needs_shared_data() {
         .to_string();
     assert!(e.contains("'head'"), "{e}");
     println!("{e}");
-}
-
-/// Timing only (meaningful with optimisation: `--release` or `--config profile.dev.opt-level=3`).
-#[test]
-#[ignore = "timing report"]
-fn lee_subdivision_timing() {
-    let m = lee();
-    for target in [100_000, 1_000_000, 4_000_000] {
-        let t0 = std::time::Instant::now();
-        let s = subdivide_to(&m, target);
-        let t1 = t0.elapsed();
-        let topo = Topology::new(&s);
-        let t2 = t0.elapsed() - t1;
-        println!(
-            "target {target}: {} vertices, {} triangles, subdivide {t1:?}, topology {t2:?} (boundary {}, seams {})",
-            s.vertex_count(),
-            s.triangle_count(),
-            topo.boundary_edges.len(),
-            topo.seam_edges
-        );
-    }
 }

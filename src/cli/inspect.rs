@@ -37,6 +37,9 @@ pub struct InspectArgs {
     /// Picture up axis.
     #[arg(long, default_value = "+y", allow_hyphen_values = true)]
     up: String,
+    /// Draw only the part of a mesh inside this world-space box: x0,x1,y0,y1,z0,z1.
+    #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1", allow_hyphen_values = true)]
+    window: Option<String>,
     /// Picture size in pixels.
     #[arg(long, default_value_t = 900)]
     size: u32,
@@ -77,7 +80,24 @@ fn draw(args: &InspectArgs, file: &std::path::Path, out: &std::path::Path) -> Re
             crate::picture::draw_take_frame(&take, args.frame, Some(&set), view, args.size)
         }
         _ => {
-            let mesh = load_mesh(file, args.mesh_node.as_deref())?;
+            let mut mesh = load_mesh(file, args.mesh_node.as_deref())?;
+            if let Some(w) = &args.window {
+                let v: Vec<f32> = w
+                    .split(',')
+                    .map(|s| s.trim().parse::<f32>())
+                    .collect::<std::result::Result<_, _>>()?;
+                if v.len() != 6 {
+                    bail!("--window needs six numbers x0,x1,y0,y1,z0,z1, got '{w}'");
+                }
+                mesh = crate::picture::crop(
+                    &mesh,
+                    glam::Vec3::new(v[0], v[2], v[4]),
+                    glam::Vec3::new(v[1], v[3], v[5]),
+                );
+                if mesh.triangles.is_empty() {
+                    bail!("{}: no triangle lies inside --window {w}", file.display());
+                }
+            }
             match &args.correspondence {
                 Some(c) => {
                     let corr = crate::markerset::Correspondence::load(c)?;

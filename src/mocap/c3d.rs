@@ -273,35 +273,21 @@ fn point_labels(params: &Parameters, points: usize) -> Vec<String> {
 
 /// Writes `take` as an Intel float C3D in millimetres (atomically).
 pub fn write_c3d(take: &Take, path: &Path) -> Result<()> {
-    if take.markers() == 0 {
-        return Err(Error::format(
-            path,
-            "POINT:USED",
-            "take has no markers to write",
-        ));
-    }
-    if take.markers() > usize::from(u16::MAX) {
-        return Err(Error::format(
-            path,
-            "POINT:USED",
-            format!("{} markers exceed C3D's 65535", take.markers()),
-        ));
-    }
-    crate::io::write_atomic(path, &encode_c3d(take))
+    let bytes = encode_c3d(take).map_err(|m| Error::format(path, "POINT:USED", m))?;
+    crate::io::write_atomic(path, &bytes)
 }
 
 /// Encodes `take` as an Intel float C3D file (POINT:SCALE -1, millimetres, residual -1 for
 /// missing samples, an empty ANALOG group). Frame numbers past 65535 are clamped in the header.
-///
-/// # Panics
-/// If the take has more than 65535 markers, which POINT:USED cannot count; `write_c3d` returns
-/// an error instead.
-pub fn encode_c3d(take: &Take) -> Vec<u8> {
+/// Fails for a take with no markers or more than POINT:USED can count (65535).
+pub fn encode_c3d(take: &Take) -> std::result::Result<Vec<u8>, String> {
     let markers = take.markers();
-    assert!(
-        markers <= usize::from(u16::MAX),
-        "C3D holds at most 65535 markers, take has {markers}"
-    );
+    if markers == 0 {
+        return Err("take has no markers to write".into());
+    }
+    if markers > usize::from(u16::MAX) {
+        return Err(format!("{markers} markers exceed C3D's 65535"));
+    }
     let frames = take.frames();
     let first = take.first_frame.min(u32::from(u16::MAX)) as u16;
     let last = (u64::from(first) + frames.max(1) as u64 - 1).min(u64::from(u16::MAX)) as u16;
@@ -338,7 +324,7 @@ pub fn encode_c3d(take: &Take) -> Vec<u8> {
         }
     }
     out.resize(out.len().div_ceil(BLOCK) * BLOCK, 0);
-    out
+    Ok(out)
 }
 
 /// The parameter section: its 4-byte header, the POINT and ANALOG groups and their parameters.
@@ -498,14 +484,14 @@ mod tests {
     #[test]
     fn roundtrip_keeps_labels_rate_frames_and_gaps() {
         let t = take(5, 40);
-        let back = parse_c3d(&encode_c3d(&t), Path::new("mem.c3d")).unwrap();
+        let back = parse_c3d(&encode_c3d(&t).unwrap(), Path::new("mem.c3d")).unwrap();
         assert_same(&t, &back);
     }
 
     #[test]
     fn roundtrip_past_255_markers_uses_labels2() {
         let t = take(600, 3);
-        let bytes = encode_c3d(&t);
+        let bytes = encode_c3d(&t).unwrap();
         assert!(bytes.windows(7).any(|w| w == b"LABELS3"));
         assert_same(&t, &parse_c3d(&bytes, Path::new("mem.c3d")).unwrap());
     }
@@ -516,7 +502,7 @@ mod tests {
         t.labels = (0..300).map(|i| format!("{i:0>200}")).collect();
         assert_same(
             &t,
-            &parse_c3d(&encode_c3d(&t), Path::new("mem.c3d")).unwrap(),
+            &parse_c3d(&encode_c3d(&t).unwrap(), Path::new("mem.c3d")).unwrap(),
         );
     }
 
@@ -533,7 +519,7 @@ mod tests {
     #[test]
     fn truncated_and_corrupted_writes_are_errors_not_panics() {
         let t = take(4, 32); // 64-byte frames, data ends on a block: no padding
-        let bytes = encode_c3d(&t);
+        let bytes = encode_c3d(&t).unwrap();
         let path = Path::new("bad.c3d");
         let data_start = bytes.len() - 32 * 64;
         for len in (0..bytes.len()).step_by(13) {
@@ -558,7 +544,7 @@ mod tests {
 
     #[test]
     fn huge_header_counts_are_rejected_before_allocating() {
-        let mut bytes = encode_c3d(&take(2, 2));
+        let mut bytes = encode_c3d(&take(2, 2)).unwrap();
         let path = Path::new("huge.c3d");
         // POINT:USED and POINT:FRAMES set to 65535 in the parameter records.
         for name in [&b"USED"[..], b"FRAMES"] {

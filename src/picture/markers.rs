@@ -22,18 +22,57 @@ pub fn region_colour(region: Option<Region>) -> [u8; 3] {
     }
 }
 
-fn label(canvas: &mut Canvas, x: f32, y: f32, name: &str, colour: [u8; 3], index: usize) {
-    canvas.dot(x, y, 3.5, colour);
-    // Alternate above/below so neighbouring labels overlap less.
-    let dy = if index % 2 == 0 { -12 } else { 4 };
-    canvas.text(
-        x as i32 + 5,
-        y as i32 + dy,
-        name,
-        1,
-        colour,
-        [255, 255, 255],
-    );
+/// A marker to draw: position in pixels, name, colour.
+struct Mark<'a> {
+    x: f32,
+    y: f32,
+    name: &'a str,
+    colour: [u8; 3],
+}
+
+/// Draws the dots, then places each label at the candidate offset that overlaps least with the
+/// dots and the labels already placed (greedy; enough to keep 41 labels readable).
+fn draw_marks(canvas: &mut Canvas, marks: &[Mark]) {
+    for m in marks {
+        canvas.dot(m.x, m.y, 3.5, m.colour);
+    }
+    let mut taken: Vec<[f32; 4]> = marks
+        .iter()
+        .map(|m| [m.x - 4.0, m.y - 4.0, m.x + 4.0, m.y + 4.0])
+        .collect();
+    let overlap = |a: &[f32; 4], b: &[f32; 4]| {
+        ((a[2].min(b[2]) - a[0].max(b[0])).max(0.0)) * ((a[3].min(b[3]) - a[1].max(b[1])).max(0.0))
+    };
+    for m in marks {
+        let w = 8.0 * m.name.len() as f32;
+        let candidates = [
+            (5.0, -12.0),
+            (5.0, 4.0),
+            (-w - 5.0, -12.0),
+            (-w - 5.0, 4.0),
+            (-w / 2.0, -18.0),
+            (-w / 2.0, 9.0),
+            (8.0, -4.0),
+            (-w - 8.0, -4.0),
+        ];
+        let best = candidates
+            .iter()
+            .map(|&(dx, dy)| [m.x + dx, m.y + dy, m.x + dx + w, m.y + dy + 8.0])
+            .min_by(|a, b| {
+                let cost = |r: &[f32; 4]| taken.iter().map(|t| overlap(r, t)).sum::<f32>();
+                cost(a).total_cmp(&cost(b))
+            })
+            .unwrap_or([m.x, m.y, m.x, m.y]);
+        canvas.text(
+            best[0] as i32,
+            best[1] as i32,
+            m.name,
+            1,
+            m.colour,
+            [255, 255, 255],
+        );
+        taken.push(best);
+    }
 }
 
 /// The markers of `frame` seen from `view`, labelled and coloured by region.
@@ -66,13 +105,20 @@ pub fn draw_take_frame(
     }
     let scale = 0.8 * size as f32 / (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-9);
     let mut canvas = Canvas::new(size, size, [255, 255, 255]);
+    let mut marks = Vec::new();
     for (i, p) in pts.iter().enumerate() {
         let Some(p) = p else { continue };
         let x = size as f32 * 0.5 + (p.dot(right) - 0.5 * (lo.0 + hi.0)) * scale;
         let y = size as f32 * 0.5 - (p.dot(up) - 0.5 * (lo.1 + hi.1)) * scale;
         let region = set.and_then(|s| s.get(&take.labels[i])).map(|m| m.region);
-        label(&mut canvas, x, y, &take.labels[i], region_colour(region), i);
+        marks.push(Mark {
+            x,
+            y,
+            name: &take.labels[i],
+            colour: region_colour(region),
+        });
     }
+    draw_marks(&mut canvas, &marks);
     canvas
 }
 
@@ -89,7 +135,8 @@ pub fn draw_correspondence(
     let (lo, hi) = mesh.bounds();
     let tolerance = 0.01 * (Vec3::from(hi) - Vec3::from(lo)).length();
     let mut canvas = picture.canvas.clone();
-    for (i, (name, &v)) in correspondence.vertices.iter().enumerate() {
+    let mut marks = Vec::new();
+    for (name, &v) in &correspondence.vertices {
         let Some(p) = mesh.positions.get(v as usize) else {
             continue;
         };
@@ -100,7 +147,8 @@ pub fn draw_correspondence(
         } else {
             [160, 160, 160]
         };
-        label(&mut canvas, x, y, name, colour, i);
+        marks.push(Mark { x, y, name, colour });
     }
+    draw_marks(&mut canvas, &marks);
     canvas
 }

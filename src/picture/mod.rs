@@ -8,4 +8,4 @@ mod raster;
 
 pub use canvas::Canvas;
 pub use markers::{draw_correspondence, draw_take_frame, region_colour};
-pub use raster::{MeshPicture, View};
+pub use raster::{crop, MeshPicture, View};

@@ -23,6 +23,27 @@ impl View {
     }
 }
 
+/// The mesh with only the triangles that lie wholly inside the box `lo..hi`; vertices keep
+/// their indices, so a picture of the crop still picks vertices of the whole mesh.
+pub fn crop(mesh: &Mesh, lo: Vec3, hi: Vec3) -> Mesh {
+    let inside = |i: u32| {
+        mesh.positions.get(i as usize).is_some_and(|p| {
+            let p = Vec3::from(*p);
+            p.cmpge(lo).all() && p.cmple(hi).all()
+        })
+    };
+    Mesh {
+        triangles: mesh
+            .triangles
+            .iter()
+            .copied()
+            .filter(|t| t.iter().all(|&i| inside(i)))
+            .collect(),
+        morph_targets: Vec::new(),
+        ..mesh.clone()
+    }
+}
+
 /// A rendered mesh: the shaded picture plus what lies under every pixel.
 pub struct MeshPicture {
     pub canvas: Canvas,
@@ -45,7 +66,13 @@ impl MeshPicture {
         };
         let pts: Vec<Vec3> = mesh.positions.iter().map(|p| Vec3::from(*p)).collect();
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-        for p in &pts {
+        // Fit what is drawn: vertices that some triangle uses (see `crop`).
+        for p in mesh
+            .triangles
+            .iter()
+            .flatten()
+            .filter_map(|&i| pts.get(i as usize))
+        {
             let s = Vec3::new(p.dot(right), p.dot(up), p.dot(view.forward));
             lo = lo.min(s);
             hi = hi.max(s);
