@@ -5,9 +5,11 @@
 //! correspondences), [`mesh`] (meshes in, topology), [`deform`] (per-frame work, CPU and GPU).
 //! [`gpu`] owns the wgpu device; [`cli`] is the command-line edge.
 
+pub mod clean;
 pub mod cli;
 pub mod deform;
 pub mod error;
+pub mod face_frame;
 pub mod gpu;
 pub mod io;
 pub mod markerset;

@@ -22,8 +22,26 @@ enum Command {
     Inspect(inspect::InspectArgs),
 }
 
+/// Library warnings (a truncated C3D read to its last whole frame, ...) go to stderr.
+struct StderrLog;
+
+impl log::Log for StderrLog {
+    fn enabled(&self, metadata: &log::Metadata) -> bool {
+        metadata.level() <= log::Level::Warn && metadata.target().starts_with("markerskin")
+    }
+    fn log(&self, record: &log::Record) {
+        if self.enabled(record.metadata()) {
+            eprintln!("warning: {}", record.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
 /// Runs the CLI and returns the process exit code.
 pub fn main() -> i32 {
+    if log::set_logger(&StderrLog).is_ok() {
+        log::set_max_level(log::LevelFilter::Warn);
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

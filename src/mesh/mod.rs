@@ -1,6 +1,7 @@
 //! Meshes in: glTF/GLB and OBJ loaders, topology (adjacency, boundary loops) and subdivision.
 
 pub mod gltf;
+mod gltf_accessor;
 mod model;
 pub mod obj;
 pub mod subdivide;
