@@ -2,8 +2,12 @@
 //! fill gaps, low-pass, split off the rigid head motion, label against a neutral reference.
 
 pub mod corrupt;
+pub mod evaluate;
 pub mod filter;
 pub mod gaps;
 pub mod label;
 pub mod merge;
+mod pipeline;
 pub mod rigid;
+
+pub use pipeline::{clean_take, rigid_indices, CleanOptions, CleanReport, CleanResult};

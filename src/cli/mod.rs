@@ -1,6 +1,7 @@
 //! The command-line edge: argument parsing, exit codes (0 ok, 2 bad input, one line naming the
 //! file and what is wrong) and human or JSON output. The work itself lives in the stage modules.
 
+mod clean;
 mod inspect;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,10 @@ struct Cli {
 enum Command {
     /// Describe a take (.c3d .trc .csv) or a mesh (.glb .gltf .obj); --gpu lists the adapters.
     Inspect(inspect::InspectArgs),
+    /// Clean a raw take: merge, fill gaps, label, low-pass, remove the rigid head motion.
+    Clean(clean::CleanArgs),
+    /// Turn a clean take into a realistic raw one with a known truth (for testing a cleaning).
+    Corrupt(clean::CorruptArgs),
 }
 
 /// Library warnings (a truncated C3D read to its last whole frame, ...) go to stderr.
@@ -51,6 +56,8 @@ pub fn main() -> i32 {
     };
     let result = match cli.command {
         Command::Inspect(args) => inspect::run(args),
+        Command::Clean(args) => clean::run_clean(args),
+        Command::Corrupt(args) => clean::run_corrupt(args),
     };
     match result {
         Ok(()) => 0,

@@ -5,7 +5,9 @@
 mod canvas;
 mod markers;
 mod raster;
+mod trajectory;
 
 pub use canvas::Canvas;
 pub use markers::{draw_correspondence, draw_take_frame, region_colour};
 pub use raster::{crop, MeshPicture, View};
+pub use trajectory::{draw_trajectories, Series};

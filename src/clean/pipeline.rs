@@ -1,0 +1,167 @@
+//! The cleaning pipeline (thesis §7.3) from a raw take to a clean, labelled, head-stabilised one:
+//! merge re-registered trajectories → fill gaps → label against the neutral reference →
+//! low-pass → estimate and remove the rigid head motion.
+//!
+//! Labelling comes before the head motion here (the thesis does it after): the rigid markers
+//! are only known by name once the trajectories are labelled, and the labeller aligns each frame
+//! to the reference itself, so it needs no stabilised input.
+
+use super::filter::{lowpass_take, FilterReport};
+use super::gaps::{fill_gaps, FillOptions, FillReport};
+use super::label::{apply_labels, label_take, LabelOptions, Labelling, Reference};
+use super::merge::{merge_trajectories, MergeOptions, MergeReport};
+use super::rigid::{best_reference_frame, estimate_head_motion, stabilise, HeadTrack};
+use crate::error::{Error, Result};
+use crate::markerset::MarkerSet;
+use crate::mocap::Take;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CleanOptions {
+    pub merge: MergeOptions,
+    pub fill: FillOptions,
+    pub label: LabelOptions,
+    /// Butterworth order and normalised cut-off (DESIGN: 2, 0.08); None skips the low-pass.
+    pub lowpass: Option<(usize, f64)>,
+    /// Estimate and remove the rigid head motion.
+    pub remove_head_motion: bool,
+    /// Frames searched for the reference frame: every Nth.
+    pub reference_search_every: usize,
+}
+
+impl Default for CleanOptions {
+    fn default() -> Self {
+        CleanOptions {
+            merge: MergeOptions::default(),
+            fill: FillOptions::default(),
+            label: LabelOptions::default(),
+            lowpass: Some((2, 0.08)),
+            remove_head_motion: true,
+            reference_search_every: 5,
+        }
+    }
+}
+
+/// Everything the pipeline decided, for `--report`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CleanReport {
+    pub markers_in: usize,
+    pub markers_out: usize,
+    pub frames: usize,
+    pub merge: MergeReport,
+    pub fill: FillReport,
+    pub labels: Option<Labelling>,
+    pub filter: Option<FilterReport>,
+    pub reference_frame: Option<usize>,
+    /// RMS residual of the rigid fit per frame, metres (null where no fit was possible).
+    pub head_motion_residual_m: Vec<Option<f64>>,
+    /// What the pipeline could not resolve; empty for a fully cleaned take.
+    pub unresolved: Vec<String>,
+}
+
+pub struct CleanResult {
+    /// The clean take: labelled, filled, filtered and (unless switched off) head-stabilised.
+    pub take: Take,
+    /// After merging, filling and labelling, before filtering and stabilisation: raw sample
+    /// values are untouched here, which is what ground-truth checks compare against.
+    pub labelled: Take,
+    pub head_track: Option<HeadTrack>,
+    pub report: CleanReport,
+}
+
+/// Cleans `raw` for marker set `set`. Without a `reference`, the raw labels must already be the
+/// set's names (a take that only needs gaps filled and head motion removed).
+pub fn clean_take(raw: &Take, set: &MarkerSet, reference: Option<&Reference>, opts: &CleanOptions) -> Result<CleanResult> {
+    if let Some(r) = reference {
+        r.validate(set)?;
+    }
+    let mut merge_opts = opts.merge.clone();
+    if merge_opts.expected_markers == 0 {
+        merge_opts.expected_markers = reference.map_or(set.markers.len(), |r| r.labels.len());
+    }
+    let (mut take, merge) = merge_trajectories(raw, &merge_opts);
+    let fill = fill_gaps(&mut take, &opts.fill);
+    let mut unresolved: Vec<String> = merge.unresolved.clone();
+    unresolved.extend(fill.unresolved.iter().map(|g| format!("gap in {} frames {}..={}: {}", g.marker, g.first_frame, g.last_frame, g.reason)));
+
+    let labels = match reference {
+        Some(r) => {
+            let labelling = label_take(&take, r, set, &opts.label)?;
+            take = apply_labels(&take, &labelling, r);
+            unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
+            Some(labelling)
+        }
+        None => {
+            let missing = set.missing_from(&take);
+            if !missing.is_empty() {
+                return Err(Error::Invalid(format!(
+                    "the take lacks markers of set '{}' ({}); give a neutral --reference to label it",
+                    set.name,
+                    missing.join(", ")
+                )));
+            }
+            None
+        }
+    };
+    let labelled = take.clone();
+
+    let filter = opts.lowpass.map(|(order, wn)| lowpass_take(&mut take, order, wn));
+
+    let (head_track, reference_frame, residual) = if opts.remove_head_motion {
+        let rigid = rigid_indices(&take, set)?;
+        let reference_frame = match reference {
+            Some(r) => {
+                let neutral: Vec<DVec3> = rigid
+                    .iter()
+                    .map(|&i| r.labels.iter().position(|l| *l == take.labels[i]).map(|j| DVec3::from(r.positions[j])))
+                    .collect::<Option<_>>()
+                    .ok_or_else(|| Error::Invalid("the reference lacks a rigid marker of the take".into()))?;
+                best_reference_frame(&take, &rigid, &neutral, opts.reference_search_every.max(1)).map(|(f, _)| f)
+            }
+            None => (0..take.frames()).find(|&f| rigid.iter().all(|&m| !take.is_missing(f, m))),
+        }
+        .ok_or_else(|| Error::Invalid("no frame has all rigid markers present, so no reference frame for the head motion".into()))?;
+        let track = estimate_head_motion(&take, &rigid, reference_frame)?;
+        take = stabilise(&take, &track);
+        let missing = track.frames.iter().filter(|t| t.is_none()).count();
+        if missing > 0 {
+            unresolved.push(format!("head motion: {missing} frames lack 3 rigid markers and were not stabilised"));
+        }
+        let residual = track.residual_m.clone();
+        (Some(track), Some(reference_frame), residual)
+    } else {
+        (None, None, Vec::new())
+    };
+
+    let report = CleanReport {
+        markers_in: raw.markers(),
+        markers_out: take.markers(),
+        frames: take.frames(),
+        merge,
+        fill,
+        labels,
+        filter,
+        reference_frame,
+        head_motion_residual_m: residual,
+        unresolved,
+    };
+    Ok(CleanResult { take, labelled, head_track, report })
+}
+
+/// Indices of the set's rigid markers in `take`; an error naming what is missing when fewer
+/// than three are there.
+pub fn rigid_indices(take: &Take, set: &MarkerSet) -> Result<Vec<usize>> {
+    let names: Vec<&str> = set.rigid_markers().collect();
+    let found: Vec<usize> = names.iter().filter_map(|n| take.marker_index(n)).collect();
+    if found.len() < 3 {
+        let missing: Vec<&str> = names.iter().copied().filter(|n| take.marker_index(n).is_none()).collect();
+        return Err(Error::Invalid(format!(
+            "head motion needs 3 rigid markers; set '{}' marks {} rigid and the take lacks {}",
+            set.name,
+            names.len(),
+            if missing.is_empty() { "none, but the set marks too few".to_string() } else { missing.join(", ") }
+        )));
+    }
+    Ok(found)
+}

@@ -1,0 +1,168 @@
+//! `markerskin clean` and `markerskin corrupt`.
+
+use crate::clean::corrupt::{corrupt, CorruptionSpec};
+use crate::clean::label::Reference;
+use crate::clean::{clean_take, CleanOptions, CleanResult};
+use crate::markerset::MarkerSet;
+use crate::mocap::{read_take, write_take, Provenance};
+use crate::picture::{draw_trajectories, Series};
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct CleanArgs {
+    /// The raw take (.c3d, .trc, .csv).
+    raw: PathBuf,
+    /// Marker set: a preset name (animface41) or a TOML file.
+    #[arg(long, default_value = "animface41")]
+    markerset: String,
+    /// A take whose frame --reference-frame is the performer's neutral pose, labelled with the
+    /// marker set's names; needed when the raw labels are not the set's names.
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    reference_frame: usize,
+    /// The clean take (.trc or .c3d).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Head track CSV: frame, time, qw, qx, qy, qz, rx, ry, rz, tx, ty, tz.
+    #[arg(long)]
+    head_track: Option<PathBuf>,
+    /// Everything the cleaning decided, as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// A picture of one marker's trajectory before and after cleaning (thesis Fig. 7.10).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// The marker to plot (default: the one with most filled samples).
+    #[arg(long)]
+    plot_marker: Option<String>,
+    /// Keep the rigid head motion in the output.
+    #[arg(long)]
+    no_head_motion_removal: bool,
+    /// Skip the Butterworth low-pass.
+    #[arg(long)]
+    no_lowpass: bool,
+    /// Gaps longer than this stay missing (seconds).
+    #[arg(long, default_value_t = 1.0)]
+    max_gap_s: f64,
+}
+
+pub fn run_clean(args: CleanArgs) -> Result<()> {
+    let set = MarkerSet::resolve(&args.markerset)?;
+    let raw = read_take(&args.raw)?;
+    let reference = match &args.reference {
+        Some(path) => {
+            let take = read_take(path)?;
+            Some(Reference::from_take_frame(&take, args.reference_frame).with_context(|| path.display().to_string())?)
+        }
+        None => None,
+    };
+    let mut opts = CleanOptions::default();
+    opts.fill.max_gap_s = args.max_gap_s;
+    opts.remove_head_motion = !args.no_head_motion_removal;
+    if args.no_lowpass {
+        opts.lowpass = None;
+    }
+    let result = clean_take(&raw, &set, reference.as_ref(), &opts).with_context(|| args.raw.display().to_string())?;
+    write_take(&result.take, &args.output)?;
+    if let (Some(path), Some(track)) = (&args.head_track, &result.head_track) {
+        crate::clean::rigid::write_head_track_csv(track, path)?;
+    }
+    if let Some(path) = &args.report {
+        crate::io::write_atomic(path, serde_json::to_string_pretty(&result.report)?.as_bytes())?;
+    }
+    if let Some(path) = &args.plot {
+        plot(&result, args.plot_marker.as_deref(), path)?;
+    }
+    let r = &result.report;
+    eprintln!(
+        "{}: {} markers in, {} out, {} merges, {} fills, {} unresolved",
+        args.output.display(),
+        r.markers_in,
+        r.markers_out,
+        r.merge.merges.len(),
+        r.fill.fills.len(),
+        r.unresolved.len()
+    );
+    Ok(())
+}
+
+fn plot(result: &CleanResult, marker: Option<&str>, path: &Path) -> Result<()> {
+    let labelled = &result.labelled;
+    let m = match marker {
+        Some(name) => labelled.marker_index(name).with_context(|| format!("--plot-marker {name}: no such marker in the clean take"))?,
+        None => (0..labelled.markers())
+            .max_by_key(|&m| (0..labelled.frames()).filter(|&f| !matches!(labelled.provenance(f, m), Provenance::Measured | Provenance::Merged | Provenance::Missing)).count())
+            .context("the clean take has no markers")?,
+    };
+    let before = labelled.trajectory(m);
+    // Measured and merged samples in one series, filled ones in another, so fills stand out.
+    let split = |keep: bool| -> Vec<[f64; 3]> {
+        (0..labelled.frames())
+            .map(|f| {
+                let measured = matches!(labelled.provenance(f, m), Provenance::Measured | Provenance::Merged);
+                if measured == keep { before[f] } else { [f64::NAN; 3] }
+            })
+            .collect()
+    };
+    let (measured, filled) = (split(true), split(false));
+    let after = result.take.trajectory(m);
+    let title = format!("{}: raw (black), filled (red), clean without head motion (blue)", labelled.labels[m]);
+    let series = [
+        Series { name: "raw", colour: [0, 0, 0], values: &measured },
+        Series { name: "filled", colour: [220, 0, 0], values: &filled },
+        Series { name: "clean", colour: [0, 90, 220], values: &after },
+    ];
+    draw_trajectories(&title, labelled.rate_hz, &series, 1000, 600).save_png(path)?;
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct CorruptArgs {
+    /// A clean, labelled take.
+    clean: PathBuf,
+    /// The raw take to write (.c3d writes gaps as zeros with residual -1, as Vicon does).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// What was done, for checking a cleaning against.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Fraction of samples dropped.
+    #[arg(long, default_value_t = 0.10)]
+    dropout: f64,
+    /// Rigid head motion added, degrees.
+    #[arg(long, default_value_t = 4.0)]
+    head_rotation_deg: f64,
+    /// Gaussian jitter, millimetres.
+    #[arg(long, default_value_t = 0.2)]
+    jitter_mm: f64,
+    /// Keep names and order (no shuffling, no re-registration).
+    #[arg(long)]
+    keep_labels: bool,
+}
+
+pub fn run_corrupt(args: CorruptArgs) -> Result<()> {
+    if !(0.0..0.9).contains(&args.dropout) {
+        bail!("--dropout {} must be in [0, 0.9)", args.dropout);
+    }
+    let clean = read_take(&args.clean)?;
+    let spec = CorruptionSpec {
+        seed: args.seed,
+        dropout_fraction: args.dropout,
+        head_rotation_deg: args.head_rotation_deg,
+        jitter_m: args.jitter_mm / 1000.0,
+        reregister: !args.keep_labels,
+        shuffle: !args.keep_labels,
+        ..CorruptionSpec::default()
+    };
+    let (raw, truth) = corrupt(&clean, &spec);
+    write_take(&raw, &args.output)?;
+    if let Some(path) = &args.truth {
+        crate::io::write_atomic(path, truth.to_json().as_bytes())?;
+    }
+    eprintln!("{}: {} markers, {:.1} % missing", args.output.display(), raw.markers(), 100.0 * raw.missing_fraction());
+    Ok(())
+}
