@@ -1,1 +1,542 @@
-//! (placeholder: being written)
+//! Rigid head motion (thesis §7.3.2): per frame, the least-squares rotation and translation of the
+//! rigid (skull) markers relative to a reference frame (Arun et al., eqs. 7.1-7.10, with the
+//! reflection fix), Euler angles as eq. 7.11, and its removal from every marker.
+
+use crate::error::{Error, Result};
+use crate::mocap::Take;
+use glam::{DMat3, DQuat, DVec3};
+use nalgebra::{Matrix3, Vector3};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// A rotation followed by a translation: `p ↦ R p + t`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct RigidTransform {
+    pub rotation: DQuat,
+    pub translation: DVec3,
+}
+
+impl RigidTransform {
+    pub const IDENTITY: RigidTransform = RigidTransform {
+        rotation: DQuat::IDENTITY,
+        translation: DVec3::ZERO,
+    };
+
+    /// `R p + t` (eq. 7.1 without noise).
+    pub fn apply(&self, p: DVec3) -> DVec3 {
+        self.rotation * p + self.translation
+    }
+
+    /// The exact inverse, `p ↦ R⁻¹ (p − t)`.
+    pub fn inverse(&self) -> RigidTransform {
+        let r = self.rotation.inverse();
+        RigidTransform {
+            rotation: r,
+            translation: -(r * self.translation),
+        }
+    }
+
+    /// `self ∘ inner`: applies `inner` first.
+    pub fn compose(&self, inner: &RigidTransform) -> RigidTransform {
+        RigidTransform {
+            rotation: (self.rotation * inner.rotation).normalize(),
+            translation: self.apply(inner.translation),
+        }
+    }
+
+    /// Rotation angle in radians, in [0, π].
+    pub fn angle(&self) -> f64 {
+        let q = self.rotation;
+        2.0 * DVec3::new(q.x, q.y, q.z).length().atan2(q.w.abs())
+    }
+
+    /// Root-mean-square distance between `apply(from[i])` and `to[i]` (0 when empty).
+    pub fn rms(&self, from: &[DVec3], to: &[DVec3]) -> f64 {
+        let n = from.len().min(to.len());
+        if n == 0 {
+            return 0.0;
+        }
+        let sum: f64 = from
+            .iter()
+            .zip(to)
+            .map(|(p, q)| (self.apply(*p) - *q).length_squared())
+            .sum();
+        (sum / n as f64).sqrt()
+    }
+}
+
+/// Least-squares rigid transform with `to[i] ≈ R from[i] + t` (Arun et al., eqs. 7.3-7.10).
+/// None for fewer than 3 pairs, unequal lengths, non-finite points, or collinear / coincident
+/// points (the rotation about their line would be arbitrary).
+pub fn kabsch(from: &[DVec3], to: &[DVec3]) -> Option<RigidTransform> {
+    if from.len() != to.len() || from.len() < 3 {
+        return None;
+    }
+    if !from.iter().chain(to).all(|p| p.is_finite()) {
+        return None;
+    }
+    let n = from.len() as f64;
+    // Centroids, eq. 7.4.
+    let cf = from.iter().copied().sum::<DVec3>() / n;
+    let ct = to.iter().copied().sum::<DVec3>() / n;
+    // H = Σ q_i q_i*ᵀ with column vectors (eqs. 7.6-7.7 use row vectors: H = Qᵀ Q*).
+    let mut h = Matrix3::<f64>::zeros();
+    for (p, q) in from.iter().zip(to) {
+        let a = *p - cf;
+        let b = *q - ct;
+        h += Vector3::new(a.x, a.y, a.z) * Vector3::new(b.x, b.y, b.z).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, v_t) = (svd.u?, svd.v_t?);
+    let s = svd.singular_values;
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&i, &j| s[j].total_cmp(&s[i]));
+    let (s0, s1) = (s[order[0]], s[order[1]]);
+    // Rank < 2 means collinear (or coincident) points.
+    if !(s0 > 0.0 && s1 > 1e-10 * s0) {
+        return None;
+    }
+    // R = V Uᵀ (eq. 7.9); a reflection (det = −1) is fixed by negating the singular vector of
+    // the smallest singular value (V* = [v1, v2, −v3]).
+    let v = v_t.transpose();
+    let mut d = Matrix3::<f64>::identity();
+    if (v * u.transpose()).determinant() < 0.0 {
+        d[(order[2], order[2])] = -1.0;
+    }
+    let r = v * d * u.transpose();
+    let m = DMat3::from_cols_slice(r.as_slice());
+    let rotation = DQuat::from_mat3(&m).normalize();
+    if !rotation.is_finite() {
+        return None;
+    }
+    // T = p* − R p, eq. 7.10.
+    Some(RigidTransform {
+        rotation,
+        translation: ct - rotation * cf,
+    })
+}
+
+/// Euler angles `[θx, θy, θz]` in radians exactly as eq. 7.11 reads them off R:
+/// θx = atan2(R[2,1], R[2,2]), θy = atan2(−R[2,0], √(R[2,1]² + R[2,2]²)),
+/// θz = atan2(R[1,0], R[0,0]) (0-based row, column). That is the decomposition
+/// R = Rz(θz) · Ry(θy) · Rx(θx): rotate about x, then y, then z, all about fixed axes.
+pub fn euler_angles(q: DQuat) -> [f64; 3] {
+    let m = DMat3::from_quat(q.normalize());
+    // glam is column-major: R[i, j] = m.col(j)[i].
+    let r = |i: usize, j: usize| m.col(j)[i];
+    [
+        r(2, 1).atan2(r(2, 2)),
+        (-r(2, 0)).atan2(r(2, 1).hypot(r(2, 2))),
+        r(1, 0).atan2(r(0, 0)),
+    ]
+}
+
+/// Per-frame head motion: `p_f ≈ R p_ref + t` for the rigid markers.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct HeadTrack {
+    pub rate_hz: f64,
+    pub reference_frame: usize,
+    /// None where fewer than 3 rigid markers are present in both this and the reference frame
+    /// (or they are collinear).
+    pub frames: Vec<Option<RigidTransform>>,
+    /// RMS residual of the rigid markers after the fit, metres.
+    pub residual_m: Vec<Option<f64>>,
+}
+
+fn present(take: &Take, frame: usize, marker: usize) -> Option<DVec3> {
+    let p = DVec3::from(take.position(frame, marker));
+    (!take.is_missing(frame, marker) && p.is_finite()).then_some(p)
+}
+
+fn marker_name(take: &Take, m: usize) -> String {
+    take.labels
+        .get(m)
+        .cloned()
+        .unwrap_or_else(|| format!("#{m}"))
+}
+
+fn names(take: &Take, markers: &[usize]) -> String {
+    markers
+        .iter()
+        .map(|&m| marker_name(take, m))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Estimates the head motion of every frame relative to `reference_frame` from the rigid markers
+/// (indices into the take), computed from the reference frame to all others as the thesis does.
+pub fn estimate_head_motion(
+    take: &Take,
+    rigid: &[usize],
+    reference_frame: usize,
+) -> Result<HeadTrack> {
+    if rigid.len() < 3 {
+        return Err(Error::Invalid(format!(
+            "head motion needs at least 3 rigid markers, got {} ({})",
+            rigid.len(),
+            names(take, rigid)
+        )));
+    }
+    if let Some(&bad) = rigid.iter().find(|&&m| m >= take.markers()) {
+        return Err(Error::Invalid(format!(
+            "rigid marker index {bad} is out of range: the take has {} markers",
+            take.markers()
+        )));
+    }
+    for (i, m) in rigid.iter().enumerate() {
+        if rigid[..i].contains(m) {
+            return Err(Error::Invalid(format!(
+                "rigid marker {} is listed twice",
+                marker_name(take, *m)
+            )));
+        }
+    }
+    if reference_frame >= take.frames() {
+        return Err(Error::Invalid(format!(
+            "reference frame {reference_frame} is out of range: the take has {} frames",
+            take.frames()
+        )));
+    }
+    let reference: Vec<Option<DVec3>> = rigid
+        .iter()
+        .map(|&m| present(take, reference_frame, m))
+        .collect();
+    let absent: Vec<usize> = rigid
+        .iter()
+        .zip(&reference)
+        .filter(|(_, p)| p.is_none())
+        .map(|(m, _)| *m)
+        .collect();
+    if rigid.len() - absent.len() < 3 {
+        return Err(Error::Invalid(format!(
+            "reference frame {reference_frame} has fewer than 3 rigid markers: missing {}",
+            names(take, &absent)
+        )));
+    }
+    let mut frames = Vec::with_capacity(take.frames());
+    let mut residual_m = Vec::with_capacity(take.frames());
+    for f in 0..take.frames() {
+        if f == reference_frame {
+            // Exactly identity, so a written track names its reference frame.
+            frames.push(Some(RigidTransform::IDENTITY));
+            residual_m.push(Some(0.0));
+            continue;
+        }
+        let (from, to): (Vec<DVec3>, Vec<DVec3>) = rigid
+            .iter()
+            .zip(&reference)
+            .filter_map(|(&m, r)| Some(((*r)?, present(take, f, m)?)))
+            .unzip();
+        let t = kabsch(&from, &to);
+        residual_m.push(t.map(|t| t.rms(&from, &to)));
+        frames.push(t);
+    }
+    Ok(HeadTrack {
+        rate_hz: take.rate_hz,
+        reference_frame,
+        frames,
+        residual_m,
+    })
+}
+
+/// The take with the head motion removed, `p' = R⁻¹ (p − t)`, which maps every frame back onto
+/// the reference head pose. The thesis' eq. 7.13 instead subtracts the head-motion displacement,
+/// `p − (R p_ref + t) + p_ref`; that equals this only for small angles (it leaves the expression
+/// displacement rotated with the head). Samples keep their provenance; frames without a
+/// transform (and frames past the track's end) are left unchanged — callers should report them.
+pub fn stabilise(take: &Take, track: &HeadTrack) -> Take {
+    let mut out = take.clone();
+    for (f, t) in track.frames.iter().enumerate().take(take.frames()) {
+        let Some(t) = t else { continue };
+        let r_inv = t.rotation.inverse();
+        for m in 0..take.markers() {
+            if let Some(p) = present(take, f, m) {
+                let q = r_inv * (p - t.translation);
+                out.set(f, m, Some(q.to_array()), take.provenance(f, m));
+            }
+        }
+    }
+    out
+}
+
+/// The frame whose rigid markers are closest to a neutral reference up to a rigid motion:
+/// `reference[i]` is the neutral position of `rigid[i]`. Looks at every `every`-th frame (0 is
+/// taken as 1) in which all rigid markers are present; returns the frame with the smallest RMS
+/// residual after the Kabsch alignment, and that residual (metres). The thesis (§7.3.2) then
+/// ranks candidates by Voronoi hit rate; this is the rigid part of that search.
+pub fn best_reference_frame(
+    take: &Take,
+    rigid: &[usize],
+    reference: &[DVec3],
+    every: usize,
+) -> Option<(usize, f64)> {
+    if rigid.len() < 3
+        || rigid.len() != reference.len()
+        || rigid.iter().any(|&m| m >= take.markers())
+    {
+        return None;
+    }
+    let mut best: Option<(usize, f64)> = None;
+    for f in (0..take.frames()).step_by(every.max(1)) {
+        let Some(pts) = rigid
+            .iter()
+            .map(|&m| present(take, f, m))
+            .collect::<Option<Vec<DVec3>>>()
+        else {
+            continue;
+        };
+        let Some(t) = kabsch(&pts, reference) else {
+            continue;
+        };
+        let rms = t.rms(&pts, reference);
+        if best.is_none_or(|(_, b)| rms < b) {
+            best = Some((f, rms));
+        }
+    }
+    best
+}
+
+pub const HEAD_TRACK_HEADER: &str = "frame,time,qw,qx,qy,qz,rx,ry,rz,tx,ty,tz";
+const COLUMNS: [&str; 12] = [
+    "frame", "time", "qw", "qx", "qy", "qz", "rx", "ry", "rz", "tx", "ty", "tz",
+];
+
+/// Writes the track as CSV (`HEAD_TRACK_HEADER`; time = frame / rate seconds, rx..rz the eq. 7.11
+/// Euler angles in radians, t in metres; empty fields where a frame has no transform). Values are
+/// written at full precision, so a read gives back the same transforms. Residuals are not
+/// written (the header is fixed).
+pub fn write_head_track_csv(track: &HeadTrack, path: &Path) -> Result<()> {
+    let mut s = String::with_capacity(64 * (track.frames.len() + 1));
+    s.push_str(HEAD_TRACK_HEADER);
+    s.push('\n');
+    for (f, t) in track.frames.iter().enumerate() {
+        let time = f as f64 / track.rate_hz;
+        let _ = write!(s, "{f},{time}");
+        match t {
+            Some(t) => {
+                let q = t.rotation;
+                let [rx, ry, rz] = euler_angles(q);
+                let v = t.translation;
+                let _ = write!(
+                    s,
+                    ",{},{},{},{},{rx},{ry},{rz},{},{},{}",
+                    q.w, q.x, q.y, q.z, v.x, v.y, v.z
+                );
+            }
+            None => s.push_str(",,,,,,,,,,"),
+        }
+        s.push('\n');
+    }
+    crate::io::write_atomic(path, s.as_bytes())
+}
+
+/// Reads a track written by [`write_head_track_csv`]. The quaternion is authoritative (the Euler
+/// columns must be numbers but are not used). The rate comes from the time column, the reference
+/// frame is the first frame with an exact identity transform (0 if none); residuals are unknown
+/// (None). Needs at least two frames to know the rate.
+pub fn read_head_track_csv(path: &Path) -> Result<HeadTrack> {
+    let bytes = crate::io::read(path)?;
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|e| Error::format(path, format!("byte {}", e.valid_up_to()), "not UTF-8 text"))?;
+    let mut lines = text.lines().map(|l| l.trim_end_matches('\r'));
+    if lines.next() != Some(HEAD_TRACK_HEADER) {
+        return Err(Error::format(
+            path,
+            "line 1",
+            format!("expected the header '{HEAD_TRACK_HEADER}'"),
+        ));
+    }
+    let at =
+        |line: usize, col: usize| format!("line {line}, column {} ({})", col + 1, COLUMNS[col]);
+    let mut frames = Vec::new();
+    let mut times = Vec::new();
+    for (i, row) in lines.enumerate() {
+        let line = i + 2;
+        if row.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = row.split(',').map(str::trim).collect();
+        if fields.len() != COLUMNS.len() {
+            return Err(Error::format(
+                path,
+                format!("line {line}"),
+                format!("expected {} fields, found {}", COLUMNS.len(), fields.len()),
+            ));
+        }
+        let frame: usize = fields[0]
+            .parse()
+            .map_err(|_| Error::format(path, at(line, 0), "not a frame number"))?;
+        if frame != frames.len() {
+            return Err(Error::format(
+                path,
+                at(line, 0),
+                format!("expected frame {}, found {frame}", frames.len()),
+            ));
+        }
+        let num = |col: usize| -> Result<f64> {
+            match fields[col].parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                _ => Err(Error::format(
+                    path,
+                    at(line, col),
+                    format!("'{}' is not a finite number", fields[col]),
+                )),
+            }
+        };
+        times.push((line, num(1)?));
+        let empty = fields[2..].iter().filter(|f| f.is_empty()).count();
+        if empty == COLUMNS.len() - 2 {
+            frames.push(None);
+            continue;
+        }
+        let v: Vec<f64> = (2..COLUMNS.len()).map(num).collect::<Result<_>>()?;
+        let mut q = DQuat::from_xyzw(v[1], v[2], v[3], v[0]);
+        let norm = q.length();
+        if (norm - 1.0).abs() > 1e-6 {
+            return Err(Error::format(
+                path,
+                at(line, 2),
+                format!("quaternion has length {norm}, expected 1"),
+            ));
+        }
+        // Only renormalise what needs it, so a written track reads back bit for bit.
+        if (norm - 1.0).abs() > 1e-12 {
+            q = q.normalize();
+        }
+        frames.push(Some(RigidTransform {
+            rotation: q,
+            translation: DVec3::new(v[7], v[8], v[9]),
+        }));
+    }
+    let &(last_line, last_time) = times
+        .last()
+        .ok_or_else(|| Error::format(path, "line 2", "no frames"))?;
+    let last = frames.len() - 1;
+    if last == 0 || last_time <= 0.0 {
+        return Err(Error::format(
+            path,
+            at(last_line, 1),
+            "cannot infer the frame rate (needs two frames and increasing time)",
+        ));
+    }
+    let mut rate_hz = last as f64 / last_time;
+    // Undo the rounding of printed times (60.00000000000001 -> 60).
+    let rounded = (rate_hz * 1e6).round() / 1e6;
+    if (rounded - rate_hz).abs() <= 1e-9 * rate_hz {
+        rate_hz = rounded;
+    }
+    for (f, &(line, t)) in times.iter().enumerate() {
+        if (t * rate_hz - f as f64).abs() > 1e-6 {
+            return Err(Error::format(
+                path,
+                at(line, 1),
+                format!("time {t} s does not match frame {f} at {rate_hz} Hz"),
+            ));
+        }
+    }
+    let reference_frame = frames
+        .iter()
+        .position(|t| *t == Some(RigidTransform::IDENTITY))
+        .unwrap_or(0);
+    let residual_m = vec![None; frames.len()];
+    Ok(HeadTrack {
+        rate_hz,
+        reference_frame,
+        frames,
+        residual_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud() -> Vec<DVec3> {
+        [
+            [0.1, 0.02, 0.03],
+            [-0.05, 0.11, 0.0],
+            [0.02, -0.08, 0.06],
+            [0.07, 0.05, -0.04],
+            [-0.03, -0.02, 0.09],
+            [0.0, 0.0, 0.0],
+        ]
+        .map(DVec3::from)
+        .to_vec()
+    }
+
+    fn rotation_error_deg(a: DQuat, b: DQuat) -> f64 {
+        let d = RigidTransform {
+            rotation: a * b.inverse(),
+            translation: DVec3::ZERO,
+        };
+        d.angle().to_degrees()
+    }
+
+    #[test]
+    fn kabsch_recovers_a_known_motion() {
+        let axis = DVec3::new(1.0, -2.0, 0.7).normalize();
+        let truth = RigidTransform {
+            rotation: DQuat::from_axis_angle(axis, 5f64.to_radians()),
+            translation: DVec3::new(0.013, -0.2, 0.05),
+        };
+        let from = cloud();
+        let to: Vec<DVec3> = from.iter().map(|p| truth.apply(*p)).collect();
+        let t = kabsch(&from, &to).unwrap();
+        let q = if t.rotation.dot(truth.rotation) < 0.0 {
+            -t.rotation
+        } else {
+            t.rotation
+        };
+        assert!((q - truth.rotation).length() < 1e-12, "{q:?}");
+        assert!((t.translation - truth.translation).length() < 1e-12);
+        assert!(t.rms(&from, &to) < 1e-12);
+        let back = t.inverse().compose(&t);
+        assert!(back.angle() < 1e-12 && back.translation.length() < 1e-12);
+        // Coplanar points still determine the rotation (the det fix picks the proper one).
+        let flat: Vec<DVec3> = from.iter().map(|p| DVec3::new(p.x, p.y, 0.0)).collect();
+        let to: Vec<DVec3> = flat.iter().map(|p| truth.apply(*p)).collect();
+        let t = kabsch(&flat, &to).unwrap();
+        assert!(rotation_error_deg(t.rotation, truth.rotation) < 1e-9);
+    }
+
+    #[test]
+    fn kabsch_fixes_reflections_and_rejects_degenerate_input() {
+        // A mirror image: the best orthogonal map is a reflection; the fix returns a rotation.
+        let from = cloud();
+        let to: Vec<DVec3> = from.iter().map(|p| DVec3::new(p.x, p.y, -p.z)).collect();
+        let t = kabsch(&from, &to).unwrap();
+        let m = DMat3::from_quat(t.rotation);
+        assert!((m.determinant() - 1.0).abs() < 1e-12);
+        // ... and it is the best rotation: small perturbations only make it worse.
+        let best = t.rms(&from, &to);
+        for axis in [DVec3::X, DVec3::Y, DVec3::Z, DVec3::ONE.normalize()] {
+            for angle in [-0.01, 0.01] {
+                let mut p = t;
+                p.rotation = DQuat::from_axis_angle(axis, angle) * t.rotation;
+                p.translation = to.iter().sum::<DVec3>() / 6.0
+                    - p.rotation * (from.iter().sum::<DVec3>() / 6.0);
+                assert!(p.rms(&from, &to) >= best - 1e-15);
+            }
+        }
+        let line: Vec<DVec3> = (0..5)
+            .map(|i| DVec3::new(1.0, 2.0, 3.0) * i as f64)
+            .collect();
+        assert!(kabsch(&line, &line).is_none());
+        assert!(kabsch(&from[..2], &from[..2]).is_none());
+        assert!(kabsch(&from, &from[..5]).is_none());
+        let mut nan = from.clone();
+        nan[1].x = f64::NAN;
+        assert!(kabsch(&nan, &from).is_none());
+        assert!(kabsch(&[DVec3::ONE; 4], &[DVec3::ONE; 4]).is_none());
+    }
+
+    #[test]
+    fn euler_angles_follow_eq_7_11() {
+        let (a, b, c) = (0.1, -0.25, 0.4);
+        let q = DQuat::from_rotation_z(c) * DQuat::from_rotation_y(b) * DQuat::from_rotation_x(a);
+        let e = euler_angles(q);
+        assert!((e[0] - a).abs() < 1e-12 && (e[1] - b).abs() < 1e-12 && (e[2] - c).abs() < 1e-12);
+        let (z, y, x) = q.to_euler(glam::EulerRot::ZYX);
+        assert!((x - a).abs() < 1e-12 && (y - b).abs() < 1e-12 && (z - c).abs() < 1e-12);
+    }
+}
