@@ -149,7 +149,10 @@ fn errors_name_the_markers_and_frames() {
     assert!(track.frames[3].is_none() && track.residual_m[3].is_none());
     // A frame without a transform is left as it is.
     let s = stabilise(&take, &track);
-    assert_eq!(s.frame(3), take.frame(3));
+    // (compared bitwise: NaN != NaN)
+    let bits =
+        |t: &Take| -> Vec<u64> { t.frame(3).iter().flatten().map(|v| v.to_bits()).collect() };
+    assert_eq!(bits(&s), bits(&take));
 }
 
 #[test]
