@@ -13,7 +13,12 @@ use std::hint::black_box;
 use std::path::Path;
 
 fn asset(name: &str) -> Take {
-    read_take(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/takes").join(name)).unwrap()
+    read_take(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/takes")
+            .join(name),
+    )
+    .unwrap()
 }
 
 /// 3000 frames (the take played forth and back) × 80 markers (the 41 plus a copy of 39
@@ -21,11 +26,18 @@ fn asset(name: &str) -> Take {
 fn big_take() -> (Take, MarkerSet) {
     let base = asset("CheeksMoCap.trc");
     let mut set = MarkerSet::preset("animface41").unwrap();
-    let extra: Vec<usize> = (0..base.markers()).filter(|&m| !set.get(&base.labels[m]).unwrap().rigid).take(39).collect();
+    let extra: Vec<usize> = (0..base.markers())
+        .filter(|&m| !set.get(&base.labels[m]).unwrap().rigid)
+        .take(39)
+        .collect();
     let mut labels = base.labels.clone();
     for &m in &extra {
         let name = format!("{}_2", base.labels[m]);
-        set.markers.push(MarkerDef { name: name.clone(), region: set.get(&base.labels[m]).unwrap().region, rigid: false });
+        set.markers.push(MarkerDef {
+            name: name.clone(),
+            region: set.get(&base.labels[m]).unwrap().region,
+            rigid: false,
+        });
         labels.push(name);
     }
     let period = 2 * (base.frames() - 1);
@@ -48,10 +60,22 @@ fn quality_report() {
     for (i, name) in names.iter().enumerate() {
         let clean = asset(name);
         let reference = Reference::from_take_frame(&asset(names[(i + 1) % 3]), 0).unwrap();
-        let (raw, truth) = corrupt(&clean, &CorruptionSpec { seed: 11 + i as u64, ..CorruptionSpec::default() });
+        let (raw, truth) = corrupt(
+            &clean,
+            &CorruptionSpec {
+                seed: 11 + i as u64,
+                ..CorruptionSpec::default()
+            },
+        );
         let result = clean_take(&raw, &set, Some(&reference), &CleanOptions::default()).unwrap();
         let e = evaluate(&raw, &truth, &result, &set).unwrap();
-        println!("quality {name}: missing {:.1} %, raw markers {}, {}", 100.0 * raw.missing_fraction(), raw.markers(), serde_json::to_string(&e).unwrap());
+        let dropped: usize = truth.dropped.iter().map(|d| d.2 + 1 - d.1).sum();
+        let dropped = 100.0 * dropped as f64 / (clean.frames() * clean.markers()) as f64;
+        println!(
+            "quality {name}: {dropped:.1} % dropped, {} raw markers, {}",
+            raw.markers(),
+            serde_json::to_string(&e).unwrap()
+        );
     }
 }
 
@@ -60,13 +84,19 @@ fn cleaning(c: &mut Criterion) {
     let (take, set) = big_take();
     let reference = Reference::from_take_frame(&take, 0).unwrap();
     let (raw, _) = corrupt(&take, &CorruptionSpec::default());
-    println!("big take: {} frames x {} raw markers ({} clean), {:.1} % missing", raw.frames(), raw.markers(), take.markers(), 100.0 * raw.missing_fraction());
+    println!(
+        "big take: {} frames x {} raw markers ({} clean)",
+        raw.frames(),
+        raw.markers(),
+        take.markers()
+    );
     let opts = CleanOptions::default();
     let mut g = c.benchmark_group("clean");
     g.sample_size(10);
-    g.bench_function("3000 frames x 80 markers, 10 % dropped, labelled against a reference", |b| {
-        b.iter(|| clean_take(black_box(&raw), &set, Some(&reference), &opts).unwrap())
-    });
+    g.bench_function(
+        "3000 frames x 80 markers, 10 % dropped, labelled against a reference",
+        |b| b.iter(|| clean_take(black_box(&raw), &set, Some(&reference), &opts).unwrap()),
+    );
     g.finish();
 }
 

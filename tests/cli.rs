@@ -89,13 +89,40 @@ fn corrupt_then_clean_end_to_end() {
     let dir = std::env::temp_dir().join(format!("markerskin-clean-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = |n: &str| dir.join(n).to_str().unwrap().to_string();
-    let (code, _, stderr) = markerskin(&["corrupt", "assets/takes/NoseMoCap.trc", "-o", &p("raw.c3d"), "--truth", &p("truth.json"), "--seed", "3"]);
+    let (code, _, stderr) = markerskin(&[
+        "corrupt",
+        "assets/takes/NoseMoCap.trc",
+        "-o",
+        &p("raw.c3d"),
+        "--truth",
+        &p("truth.json"),
+        "--seed",
+        "3",
+    ]);
     assert_eq!(code, 0, "{stderr}");
     let (code, stdout, _) = markerskin(&["inspect", &p("raw.c3d"), "--json"]);
     assert_eq!(code, 0);
     let raw: serde_json::Value = serde_json::from_str(&stdout).unwrap();
-    assert!(raw["markers"].as_u64().unwrap() > 41, "re-registration adds markers: {raw}");
-    let args = ["clean", &p("raw.c3d"), "--markerset", "animface41", "--reference", "assets/takes/CheeksMoCap.trc", "-o", &p("clean.trc"), "--head-track", &p("head.csv"), "--report", &p("report.json"), "--plot", &p("plot.png")];
+    assert!(
+        raw["markers"].as_u64().unwrap() > 41,
+        "re-registration adds markers: {raw}"
+    );
+    let args = [
+        "clean",
+        &p("raw.c3d"),
+        "--markerset",
+        "animface41",
+        "--reference",
+        "assets/takes/CheeksMoCap.trc",
+        "-o",
+        &p("clean.trc"),
+        "--head-track",
+        &p("head.csv"),
+        "--report",
+        &p("report.json"),
+        "--plot",
+        &p("plot.png"),
+    ];
     let (code, _, stderr) = markerskin(&args);
     assert_eq!(code, 0, "{stderr}");
     let (_, stdout, _) = markerskin(&["inspect", &p("clean.trc"), "--json"]);
@@ -105,14 +132,33 @@ fn corrupt_then_clean_end_to_end() {
     let head = std::fs::read_to_string(p("head.csv")).unwrap();
     assert!(head.starts_with("frame,time,qw,qx,qy,qz,rx,ry,rz,tx,ty,tz"));
     assert_eq!(head.lines().count(), 963);
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p("report.json")).unwrap()).unwrap();
-    for key in ["markers_in", "markers_out", "merge", "fill", "labels", "head_motion_residual_m", "unresolved"] {
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("report.json")).unwrap()).unwrap();
+    for key in [
+        "markers_in",
+        "markers_out",
+        "merge",
+        "fill",
+        "labels",
+        "head_motion_residual_m",
+        "unresolved",
+    ] {
         assert!(report.get(key).is_some(), "report lacks {key}");
     }
     assert!(image::open(p("plot.png")).is_ok());
     // Bad input: a reference that is not a take.
-    let (code, _, stderr) = markerskin(&["clean", &p("raw.c3d"), "--reference", "assets/ATTRIBUTION.md", "-o", &p("x.trc")]);
+    let (code, _, stderr) = markerskin(&[
+        "clean",
+        &p("raw.c3d"),
+        "--reference",
+        "assets/ATTRIBUTION.md",
+        "-o",
+        &p("x.trc"),
+    ]);
     assert_eq!(code, 2);
-    assert!(stderr.contains("ATTRIBUTION.md") && !dir.join("x.trc").exists(), "{stderr}");
+    assert!(
+        stderr.contains("ATTRIBUTION.md") && !dir.join("x.trc").exists(),
+        "{stderr}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

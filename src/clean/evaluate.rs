@@ -2,6 +2,7 @@
 //! ways (`corrupt`), cleaned, and compared with what was done to it.
 
 use super::corrupt::Truth;
+use super::filter::lowpass_take;
 use super::pipeline::{rigid_indices, CleanResult};
 use super::rigid::estimate_head_motion;
 use crate::error::Result;
@@ -23,14 +24,25 @@ pub struct Evaluation {
     /// Head rotation error of the estimated track, degrees.
     pub head_rotation_error_max_deg: f64,
     pub head_rotation_error_mean_deg: f64,
+    /// 95th percentile over frames.
+    pub head_rotation_error_p95_deg: f64,
     pub unresolved: usize,
 }
 
 /// Scores a cleaning of `raw` (made by `corrupt` with `truth`) for marker set `set`.
-pub fn evaluate(raw: &Take, truth: &Truth, result: &CleanResult, set: &MarkerSet) -> Result<Evaluation> {
+pub fn evaluate(
+    raw: &Take,
+    truth: &Truth,
+    result: &CleanResult,
+    set: &MarkerSet,
+) -> Result<Evaluation> {
     let clean = &truth.clean;
     let labelled = &result.labelled;
-    let clean_index: Vec<Option<usize>> = labelled.labels.iter().map(|l| clean.marker_index(l)).collect();
+    let clean_index: Vec<Option<usize>> = labelled
+        .labels
+        .iter()
+        .map(|l| clean.marker_index(l))
+        .collect();
     // Raw markers of each clean marker.
     let mut raw_of: Vec<Vec<usize>> = vec![Vec::new(); clean.markers()];
     for (r, &c) in truth.raw_to_clean.iter().enumerate() {
@@ -41,10 +53,18 @@ pub fn evaluate(raw: &Take, truth: &Truth, result: &CleanResult, set: &MarkerSet
     let mut count = [0usize; 3];
     let gap_bucket = |frames: usize| -> usize {
         let ms = 1000.0 * frames as f64 / labelled.rate_hz;
-        GAP_BUCKETS_MS.iter().position(|&b| ms <= b).unwrap_or(GAP_BUCKETS_MS.len() - 1)
+        GAP_BUCKETS_MS
+            .iter()
+            .position(|&b| ms <= b)
+            .unwrap_or(GAP_BUCKETS_MS.len() - 1)
     };
     for fill in &result.report.fill.fills {
-        let (Some(m), bucket) = (labelled.marker_index(&fill.marker), gap_bucket(fill.last_frame + 1 - fill.first_frame)) else { continue };
+        let (Some(m), bucket) = (
+            labelled.marker_index(&fill.marker),
+            gap_bucket(fill.last_frame + 1 - fill.first_frame),
+        ) else {
+            continue;
+        };
         let Some(c) = clean_index[m] else { continue };
         for f in fill.first_frame..=fill.last_frame.min(labelled.frames().saturating_sub(1)) {
             let (q, t) = truth.head[f];
@@ -58,7 +78,10 @@ pub fn evaluate(raw: &Take, truth: &Truth, result: &CleanResult, set: &MarkerSet
     }
     for f in 0..labelled.frames() {
         for m in 0..labelled.markers() {
-            if !matches!(labelled.provenance(f, m), Provenance::Measured | Provenance::Merged) {
+            if !matches!(
+                labelled.provenance(f, m),
+                Provenance::Measured | Provenance::Merged
+            ) {
                 continue;
             }
             present += 1;
@@ -71,29 +94,51 @@ pub fn evaluate(raw: &Take, truth: &Truth, result: &CleanResult, set: &MarkerSet
         }
     }
 
-    // The true head motion of the raw take: the applied motion composed with the performer's own
-    // (estimated from the clean take over the same rigid markers and reference frame).
-    let (mut worst, mut sum, mut n) = (0.0f64, 0.0f64, 0usize);
+    // The true head motion of the raw take: the applied motion composed with the performer's own,
+    // estimated from the clean take over the same rigid markers and reference frame, after the
+    // same low-pass the cleaning applied (the source's own jitter is not head motion either).
+    let mut errors: Vec<f64> = Vec::new();
     if let (Some(track), Ok(rigid)) = (&result.head_track, rigid_indices(clean, set)) {
-        let own = estimate_head_motion(clean, &rigid, track.reference_frame)?;
+        let mut smooth = clean.clone();
+        if let Some(f) = &result.report.filter {
+            lowpass_take(&mut smooth, f.order, f.wn);
+        }
+        let own = estimate_head_motion(&smooth, &rigid, track.reference_frame)?;
         let (q_ref, _) = truth.head[track.reference_frame];
         for (f, est) in track.frames.iter().enumerate() {
-            let (Some(est), Some(own_f)) = (est, own.frames[f]) else { continue };
+            let (Some(est), Some(own_f)) = (est, own.frames[f]) else {
+                continue;
+            };
             let (q_f, _) = truth.head[f];
             let truth_rot = q_f * own_f.rotation * q_ref.inverse();
             let err = (est.rotation.inverse() * truth_rot).normalize();
             let deg = 2.0 * err.w.abs().min(1.0).acos().to_degrees();
-            worst = worst.max(deg);
-            sum += deg;
-            n += 1;
+            errors.push(deg);
         }
     }
     Ok(Evaluation {
-        labelled_correctly: if present == 0 { 0.0 } else { right as f64 / present as f64 },
-        fill_rms_m: (0..3).map(|b| (count[b] > 0).then(|| (sq[b] / count[b] as f64).sqrt())).collect(),
+        labelled_correctly: if present == 0 {
+            0.0
+        } else {
+            right as f64 / present as f64
+        },
+        fill_rms_m: (0..3)
+            .map(|b| (count[b] > 0).then(|| (sq[b] / count[b] as f64).sqrt()))
+            .collect(),
         filled_samples: count.to_vec(),
-        head_rotation_error_max_deg: worst,
-        head_rotation_error_mean_deg: if n == 0 { 0.0 } else { sum / n as f64 },
+        head_rotation_error_max_deg: errors.iter().copied().fold(0.0, f64::max),
+        head_rotation_error_mean_deg: if errors.is_empty() {
+            0.0
+        } else {
+            errors.iter().sum::<f64>() / errors.len() as f64
+        },
+        head_rotation_error_p95_deg: {
+            errors.sort_by(f64::total_cmp);
+            errors
+                .get((errors.len() * 95 / 100).min(errors.len().saturating_sub(1)))
+                .copied()
+                .unwrap_or(0.0)
+        },
         unresolved: result.report.unresolved.len(),
     })
 }

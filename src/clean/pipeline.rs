@@ -6,14 +6,16 @@
 //! are only known by name once the trajectories are labelled, and the labeller aligns each frame
 //! to the reference itself, so it needs no stabilised input.
 
-use super::filter::{lowpass_take, FilterReport};
+use super::filter::{butter_lowpass, filtfilt, lowpass_take, FilterReport};
 use super::gaps::{fill_gaps, FillOptions, FillReport};
 use super::label::{apply_labels, label_take, LabelOptions, Labelling, Reference};
 use super::merge::{merge_trajectories, MergeOptions, MergeReport};
-use super::rigid::{best_reference_frame, estimate_head_motion, stabilise, HeadTrack};
+use super::rigid::{
+    best_reference_frame, estimate_head_motion, kabsch_weighted, stabilise, HeadTrack,
+};
 use crate::error::{Error, Result};
 use crate::markerset::MarkerSet;
-use crate::mocap::Take;
+use crate::mocap::{Provenance, Take};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -72,7 +74,12 @@ pub struct CleanResult {
 
 /// Cleans `raw` for marker set `set`. Without a `reference`, the raw labels must already be the
 /// set's names (a take that only needs gaps filled and head motion removed).
-pub fn clean_take(raw: &Take, set: &MarkerSet, reference: Option<&Reference>, opts: &CleanOptions) -> Result<CleanResult> {
+pub fn clean_take(
+    raw: &Take,
+    set: &MarkerSet,
+    reference: Option<&Reference>,
+    opts: &CleanOptions,
+) -> Result<CleanResult> {
     if let Some(r) = reference {
         r.validate(set)?;
     }
@@ -81,13 +88,19 @@ pub fn clean_take(raw: &Take, set: &MarkerSet, reference: Option<&Reference>, op
         merge_opts.expected_markers = reference.map_or(set.markers.len(), |r| r.labels.len());
     }
     let (mut take, merge) = merge_trajectories(raw, &merge_opts);
-    let fill = fill_gaps(&mut take, &opts.fill);
+    let mut fill = fill_gaps(&mut take, &opts.fill);
     let mut unresolved: Vec<String> = merge.unresolved.clone();
-    unresolved.extend(fill.unresolved.iter().map(|g| format!("gap in {} frames {}..={}: {}", g.marker, g.first_frame, g.last_frame, g.reason)));
+    unresolved.extend(fill.unresolved.iter().map(|g| {
+        format!(
+            "gap in {} frames {}..={}: {}",
+            g.marker, g.first_frame, g.last_frame, g.reason
+        )
+    }));
 
     let labels = match reference {
         Some(r) => {
             let labelling = label_take(&take, r, set, &opts.label)?;
+            rename_fills(&mut fill, &take.labels, &labelling);
             take = apply_labels(&take, &labelling, r);
             unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
             Some(labelling)
@@ -106,27 +119,23 @@ pub fn clean_take(raw: &Take, set: &MarkerSet, reference: Option<&Reference>, op
     };
     let labelled = take.clone();
 
-    let filter = opts.lowpass.map(|(order, wn)| lowpass_take(&mut take, order, wn));
+    let filter = opts
+        .lowpass
+        .map(|(order, wn)| lowpass_take(&mut take, order, wn));
 
     let (head_track, reference_frame, residual) = if opts.remove_head_motion {
         let rigid = rigid_indices(&take, set)?;
-        let reference_frame = match reference {
-            Some(r) => {
-                let neutral: Vec<DVec3> = rigid
-                    .iter()
-                    .map(|&i| r.labels.iter().position(|l| *l == take.labels[i]).map(|j| DVec3::from(r.positions[j])))
-                    .collect::<Option<_>>()
-                    .ok_or_else(|| Error::Invalid("the reference lacks a rigid marker of the take".into()))?;
-                best_reference_frame(&take, &rigid, &neutral, opts.reference_search_every.max(1)).map(|(f, _)| f)
-            }
-            None => (0..take.frames()).find(|&f| rigid.iter().all(|&m| !take.is_missing(f, m))),
+        let (mut track, reference_frame) =
+            head_motion(&take, &rigid, reference, opts.reference_search_every.max(1))?;
+        if let Some((order, wn)) = opts.lowpass {
+            smooth_head_track(&mut track, order, wn);
         }
-        .ok_or_else(|| Error::Invalid("no frame has all rigid markers present, so no reference frame for the head motion".into()))?;
-        let track = estimate_head_motion(&take, &rigid, reference_frame)?;
         take = stabilise(&take, &track);
         let missing = track.frames.iter().filter(|t| t.is_none()).count();
         if missing > 0 {
-            unresolved.push(format!("head motion: {missing} frames lack 3 rigid markers and were not stabilised"));
+            unresolved.push(format!(
+                "head motion: {missing} frames lack 3 rigid markers and were not stabilised"
+            ));
         }
         let residual = track.residual_m.clone();
         (Some(track), Some(reference_frame), residual)
@@ -146,7 +155,168 @@ pub fn clean_take(raw: &Take, set: &MarkerSet, reference: Option<&Reference>, op
         head_motion_residual_m: residual,
         unresolved,
     };
-    Ok(CleanResult { take, labelled, head_track, report })
+    Ok(CleanResult {
+        take,
+        labelled,
+        head_track,
+        report,
+    })
+}
+
+/// The rigid head motion (thesis §7.3.2). A gap fill of a rigid marker is itself derived from
+/// its neighbours' motion, so it would bias the head pose: each frame's fit weights measured
+/// rigid samples 1 and filled ones FILLED_WEIGHT, keeping all six markers' geometry (three
+/// measured forehead markers alone are nearly collinear) while the measured ones decide.
+fn head_motion(
+    take: &Take,
+    rigid: &[usize],
+    reference: Option<&Reference>,
+    every: usize,
+) -> Result<(HeadTrack, usize)> {
+    const FILLED_WEIGHT: f64 = 0.05;
+    let measured = |f: usize, m: usize| {
+        matches!(
+            take.provenance(f, m),
+            Provenance::Measured | Provenance::Merged | Provenance::Filtered
+        )
+    };
+    let mut only_measured = take.clone();
+    for f in 0..take.frames() {
+        for &m in rigid {
+            if !measured(f, m) {
+                only_measured.set(f, m, None, Provenance::Missing);
+            }
+        }
+    }
+    let reference_frame = match reference {
+        Some(r) => {
+            let neutral: Vec<DVec3> = rigid
+                .iter()
+                .map(|&i| {
+                    r.labels
+                        .iter()
+                        .position(|l| *l == take.labels[i])
+                        .map(|j| DVec3::from(r.positions[j]))
+                })
+                .collect::<Option<_>>()
+                .ok_or_else(|| {
+                    Error::Invalid("the reference lacks a rigid marker of the take".into())
+                })?;
+            best_reference_frame(&only_measured, rigid, &neutral, every)
+                .or_else(|| best_reference_frame(take, rigid, &neutral, every))
+                .map(|(f, _)| f)
+        }
+        None => (0..take.frames())
+            .find(|&f| rigid.iter().all(|&m| measured(f, m)))
+            .or_else(|| {
+                (0..take.frames()).find(|&f| rigid.iter().all(|&m| !take.is_missing(f, m)))
+            }),
+    }
+    .ok_or_else(|| {
+        Error::Invalid(
+            "no frame has all rigid markers present, so no reference frame for the head motion"
+                .into(),
+        )
+    })?;
+    let mut track = estimate_head_motion(take, rigid, reference_frame)?;
+    let from: Vec<DVec3> = rigid
+        .iter()
+        .map(|&m| DVec3::from(take.position(reference_frame, m)))
+        .collect();
+    for f in 0..take.frames() {
+        if rigid.iter().all(|&m| measured(f, m)) {
+            continue;
+        }
+        let (mut to, mut w, mut src) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, &m) in rigid.iter().enumerate() {
+            let p = DVec3::from(take.position(f, m));
+            if p.is_finite() && from[i].is_finite() {
+                to.push(p);
+                src.push(from[i]);
+                w.push(if measured(f, m) { 1.0 } else { FILLED_WEIGHT });
+            }
+        }
+        if let Some(t) = kabsch_weighted(&src, &to, &w) {
+            track.frames[f] = Some(t);
+            let ss: f64 = src
+                .iter()
+                .zip(&to)
+                .map(|(a, b)| (t.apply(*a) - *b).length_squared())
+                .sum();
+            track.residual_m[f] = Some((ss / to.len() as f64).sqrt());
+        }
+    }
+    Ok((track, reference_frame))
+}
+
+/// Low-passes the head track (quaternion kept in one hemisphere, then renormalised) with the
+/// take's Butterworth: the pose is as smooth as the markers it was fitted to, and single frames
+/// with several filled rigid markers stop standing out.
+fn smooth_head_track(track: &mut HeadTrack, order: usize, wn: f64) {
+    let (b, a) = butter_lowpass(order, wn);
+    let frames: Vec<usize> = (0..track.frames.len())
+        .filter(|&f| track.frames[f].is_some())
+        .collect();
+    // Only a gap-free track is smoothed: filtering across missing poses would invent them.
+    if frames.len() != track.frames.len() || b.is_empty() {
+        return;
+    }
+    let mut q: Vec<[f64; 7]> = Vec::with_capacity(frames.len());
+    let mut prev = glam::DQuat::IDENTITY;
+    for t in track.frames.iter().flatten() {
+        let r = if t.rotation.dot(prev) < 0.0 {
+            -t.rotation
+        } else {
+            t.rotation
+        };
+        prev = r;
+        q.push([
+            r.x,
+            r.y,
+            r.z,
+            r.w,
+            t.translation.x,
+            t.translation.y,
+            t.translation.z,
+        ]);
+    }
+    let mut out = q.clone();
+    for c in 0..7 {
+        let series: Vec<f64> = q.iter().map(|v| v[c]).collect();
+        let Some(smooth) = filtfilt(&b, &a, &series) else {
+            return;
+        };
+        for (o, v) in out.iter_mut().zip(smooth) {
+            o[c] = v;
+        }
+    }
+    for (t, v) in track.frames.iter_mut().flatten().zip(out) {
+        t.rotation = glam::DQuat::from_xyzw(v[0], v[1], v[2], v[3]).normalize();
+        t.translation = DVec3::new(v[4], v[5], v[6]);
+    }
+}
+
+/// Fills were recorded under the raw names; report them under the labels given since.
+fn rename_fills(fill: &mut FillReport, old_labels: &[String], labelling: &Labelling) {
+    let renamed = |old: &str| -> Option<String> {
+        let i = old_labels.iter().position(|l| l == old)?;
+        labelling.names.get(i).cloned().flatten()
+    };
+    for f in &mut fill.fills {
+        if let Some(new) = renamed(&f.marker) {
+            f.marker = new;
+        }
+        for n in &mut f.neighbours {
+            if let Some(new) = renamed(n) {
+                *n = new;
+            }
+        }
+    }
+    for g in &mut fill.unresolved {
+        if let Some(new) = renamed(&g.marker) {
+            g.marker = new;
+        }
+    }
 }
 
 /// Indices of the set's rigid markers in `take`; an error naming what is missing when fewer
@@ -155,12 +325,20 @@ pub fn rigid_indices(take: &Take, set: &MarkerSet) -> Result<Vec<usize>> {
     let names: Vec<&str> = set.rigid_markers().collect();
     let found: Vec<usize> = names.iter().filter_map(|n| take.marker_index(n)).collect();
     if found.len() < 3 {
-        let missing: Vec<&str> = names.iter().copied().filter(|n| take.marker_index(n).is_none()).collect();
+        let missing: Vec<&str> = names
+            .iter()
+            .copied()
+            .filter(|n| take.marker_index(n).is_none())
+            .collect();
         return Err(Error::Invalid(format!(
             "head motion needs 3 rigid markers; set '{}' marks {} rigid and the take lacks {}",
             set.name,
             names.len(),
-            if missing.is_empty() { "none, but the set marks too few".to_string() } else { missing.join(", ") }
+            if missing.is_empty() {
+                "none, but the set marks too few".to_string()
+            } else {
+                missing.join(", ")
+            }
         )));
     }
     Ok(found)

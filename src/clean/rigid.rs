@@ -69,20 +69,36 @@ impl RigidTransform {
 /// None for fewer than 3 pairs, unequal lengths, non-finite points, or collinear / coincident
 /// points (the rotation about their line would be arbitrary).
 pub fn kabsch(from: &[DVec3], to: &[DVec3]) -> Option<RigidTransform> {
-    if from.len() != to.len() || from.len() < 3 {
+    kabsch_weighted(from, to, &vec![1.0; from.len()])
+}
+
+/// Weighted least squares (Arun's method with per-point weights): points the caller trusts less,
+/// such as gap fills, pull the fit less.
+pub fn kabsch_weighted(from: &[DVec3], to: &[DVec3], weights: &[f64]) -> Option<RigidTransform> {
+    if from.len() != to.len() || from.len() != weights.len() || from.len() < 3 {
         return None;
     }
-    if !from.iter().chain(to).all(|p| p.is_finite()) {
+    if !from.iter().chain(to).all(|p| p.is_finite())
+        || !weights.iter().all(|w| w.is_finite() && *w >= 0.0)
+    {
         return None;
     }
-    let n = from.len() as f64;
-    // Centroids, eq. 7.4.
-    let cf = from.iter().copied().sum::<DVec3>() / n;
-    let ct = to.iter().copied().sum::<DVec3>() / n;
-    // H = Σ q_i q_i*ᵀ with column vectors (eqs. 7.6-7.7 use row vectors: H = Qᵀ Q*).
+    let n: f64 = weights.iter().sum();
+    if n <= 0.0 {
+        return None;
+    }
+    // Centroids, eq. 7.4 (weighted).
+    let cf = from
+        .iter()
+        .zip(weights)
+        .map(|(p, w)| *p * *w)
+        .sum::<DVec3>()
+        / n;
+    let ct = to.iter().zip(weights).map(|(p, w)| *p * *w).sum::<DVec3>() / n;
+    // H = Σ w_i q_i q_i*ᵀ with column vectors (eqs. 7.6-7.7 use row vectors: H = Qᵀ Q*).
     let mut h = Matrix3::<f64>::zeros();
-    for (p, q) in from.iter().zip(to) {
-        let a = *p - cf;
+    for ((p, q), w) in from.iter().zip(to).zip(weights) {
+        let a = (*p - cf) * *w;
         let b = *q - ct;
         h += Vector3::new(a.x, a.y, a.z) * Vector3::new(b.x, b.y, b.z).transpose();
     }

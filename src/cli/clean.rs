@@ -54,7 +54,10 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
     let reference = match &args.reference {
         Some(path) => {
             let take = read_take(path)?;
-            Some(Reference::from_take_frame(&take, args.reference_frame).with_context(|| path.display().to_string())?)
+            Some(
+                Reference::from_take_frame(&take, args.reference_frame)
+                    .with_context(|| path.display().to_string())?,
+            )
         }
         None => None,
     };
@@ -64,13 +67,17 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
     if args.no_lowpass {
         opts.lowpass = None;
     }
-    let result = clean_take(&raw, &set, reference.as_ref(), &opts).with_context(|| args.raw.display().to_string())?;
+    let result = clean_take(&raw, &set, reference.as_ref(), &opts)
+        .with_context(|| args.raw.display().to_string())?;
     write_take(&result.take, &args.output)?;
     if let (Some(path), Some(track)) = (&args.head_track, &result.head_track) {
         crate::clean::rigid::write_head_track_csv(track, path)?;
     }
     if let Some(path) = &args.report {
-        crate::io::write_atomic(path, serde_json::to_string_pretty(&result.report)?.as_bytes())?;
+        crate::io::write_atomic(
+            path,
+            serde_json::to_string_pretty(&result.report)?.as_bytes(),
+        )?;
     }
     if let Some(path) = &args.plot {
         plot(&result, args.plot_marker.as_deref(), path)?;
@@ -91,9 +98,20 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
 fn plot(result: &CleanResult, marker: Option<&str>, path: &Path) -> Result<()> {
     let labelled = &result.labelled;
     let m = match marker {
-        Some(name) => labelled.marker_index(name).with_context(|| format!("--plot-marker {name}: no such marker in the clean take"))?,
+        Some(name) => labelled
+            .marker_index(name)
+            .with_context(|| format!("--plot-marker {name}: no such marker in the clean take"))?,
         None => (0..labelled.markers())
-            .max_by_key(|&m| (0..labelled.frames()).filter(|&f| !matches!(labelled.provenance(f, m), Provenance::Measured | Provenance::Merged | Provenance::Missing)).count())
+            .max_by_key(|&m| {
+                (0..labelled.frames())
+                    .filter(|&f| {
+                        !matches!(
+                            labelled.provenance(f, m),
+                            Provenance::Measured | Provenance::Merged | Provenance::Missing
+                        )
+                    })
+                    .count()
+            })
             .context("the clean take has no markers")?,
     };
     let before = labelled.trajectory(m);
@@ -101,18 +119,40 @@ fn plot(result: &CleanResult, marker: Option<&str>, path: &Path) -> Result<()> {
     let split = |keep: bool| -> Vec<[f64; 3]> {
         (0..labelled.frames())
             .map(|f| {
-                let measured = matches!(labelled.provenance(f, m), Provenance::Measured | Provenance::Merged);
-                if measured == keep { before[f] } else { [f64::NAN; 3] }
+                let measured = matches!(
+                    labelled.provenance(f, m),
+                    Provenance::Measured | Provenance::Merged
+                );
+                if measured == keep {
+                    before[f]
+                } else {
+                    [f64::NAN; 3]
+                }
             })
             .collect()
     };
     let (measured, filled) = (split(true), split(false));
     let after = result.take.trajectory(m);
-    let title = format!("{}: raw (black), filled (red), clean without head motion (blue)", labelled.labels[m]);
+    let title = format!(
+        "{}: raw (black), filled (red), clean without head motion (blue)",
+        labelled.labels[m]
+    );
     let series = [
-        Series { name: "raw", colour: [0, 0, 0], values: &measured },
-        Series { name: "filled", colour: [220, 0, 0], values: &filled },
-        Series { name: "clean", colour: [0, 90, 220], values: &after },
+        Series {
+            name: "raw",
+            colour: [0, 0, 0],
+            values: &measured,
+        },
+        Series {
+            name: "filled",
+            colour: [220, 0, 0],
+            values: &filled,
+        },
+        Series {
+            name: "clean",
+            colour: [0, 90, 220],
+            values: &after,
+        },
     ];
     draw_trajectories(&title, labelled.rate_hz, &series, 1000, 600).save_png(path)?;
     Ok(())
@@ -163,6 +203,11 @@ pub fn run_corrupt(args: CorruptArgs) -> Result<()> {
     if let Some(path) = &args.truth {
         crate::io::write_atomic(path, truth.to_json().as_bytes())?;
     }
-    eprintln!("{}: {} markers, {:.1} % missing", args.output.display(), raw.markers(), 100.0 * raw.missing_fraction());
+    eprintln!(
+        "{}: {} markers, {:.1} % missing",
+        args.output.display(),
+        raw.markers(),
+        100.0 * raw.missing_fraction()
+    );
     Ok(())
 }

@@ -11,10 +11,21 @@ pub struct Series<'a> {
 }
 
 /// Draws `series` over time in three stacked panels (x, y, z), each scaled to its own range.
-pub fn draw_trajectories(title: &str, rate_hz: f64, series: &[Series], width: u32, height: u32) -> Canvas {
+pub fn draw_trajectories(
+    title: &str,
+    rate_hz: f64,
+    series: &[Series],
+    width: u32,
+    height: u32,
+) -> Canvas {
     let mut canvas = Canvas::new(width, height, [255, 255, 255]);
     canvas.text(8, 6, title, 1, [0, 0, 0], [255, 255, 255]);
-    let frames = series.iter().map(|s| s.values.len()).max().unwrap_or(0).max(2);
+    let frames = series
+        .iter()
+        .map(|s| s.values.len())
+        .max()
+        .unwrap_or(0)
+        .max(2);
     let (left, right, top) = (70.0f32, width as f32 - 12.0, 24.0f32);
     let panel_h = (height as f32 - top - 24.0) / 3.0;
     for axis in 0..3 {
@@ -22,16 +33,50 @@ pub fn draw_trajectories(title: &str, rate_hz: f64, series: &[Series], width: u3
             .iter()
             .flat_map(|s| s.values.iter().map(|v| v[axis]))
             .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-        let (lo, hi) = if lo < hi { (lo, hi) } else { (lo - 1e-3, lo + 1e-3) };
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        let (lo, hi) = if lo < hi {
+            (lo, hi)
+        } else {
+            (lo - 1e-3, lo + 1e-3)
+        };
         let y0 = top + axis as f32 * panel_h;
         let to_px = |f: usize, v: f64| {
-            (left + (right - left) * f as f32 / (frames - 1) as f32, y0 + panel_h - 8.0 - (panel_h - 16.0) * ((v - lo) / (hi - lo)) as f32)
+            (
+                left + (right - left) * f as f32 / (frames - 1) as f32,
+                y0 + panel_h - 8.0 - (panel_h - 16.0) * ((v - lo) / (hi - lo)) as f32,
+            )
         };
-        canvas.line((left, y0 + panel_h - 4.0), (right, y0 + panel_h - 4.0), [200, 200, 200]);
-        canvas.text(4, y0 as i32 + 4, &format!("{} mm", ["x", "y", "z"][axis]), 1, [0, 0, 0], [255, 255, 255]);
-        canvas.text(4, y0 as i32 + 16, &format!("{:.1}", hi * 1000.0), 1, [90, 90, 90], [255, 255, 255]);
-        canvas.text(4, (y0 + panel_h) as i32 - 20, &format!("{:.1}", lo * 1000.0), 1, [90, 90, 90], [255, 255, 255]);
+        canvas.line(
+            (left, y0 + panel_h - 4.0),
+            (right, y0 + panel_h - 4.0),
+            [200, 200, 200],
+        );
+        canvas.text(
+            4,
+            y0 as i32 + 4,
+            &format!("{} mm", ["x", "y", "z"][axis]),
+            1,
+            [0, 0, 0],
+            [255, 255, 255],
+        );
+        canvas.text(
+            4,
+            y0 as i32 + 16,
+            &format!("{:.1}", hi * 1000.0),
+            1,
+            [90, 90, 90],
+            [255, 255, 255],
+        );
+        canvas.text(
+            4,
+            (y0 + panel_h) as i32 - 20,
+            &format!("{:.1}", lo * 1000.0),
+            1,
+            [90, 90, 90],
+            [255, 255, 255],
+        );
         for s in series {
             let mut prev: Option<(f32, f32)> = None;
             for (f, v) in s.values.iter().enumerate() {
@@ -50,8 +95,22 @@ pub fn draw_trajectories(title: &str, rate_hz: f64, series: &[Series], width: u3
         }
     }
     let seconds = (frames - 1) as f64 / rate_hz;
-    canvas.text(left as i32, height as i32 - 14, "0 s", 1, [90, 90, 90], [255, 255, 255]);
-    canvas.text(right as i32 - 60, height as i32 - 14, &format!("{seconds:.1} s"), 1, [90, 90, 90], [255, 255, 255]);
+    canvas.text(
+        left as i32,
+        height as i32 - 14,
+        "0 s",
+        1,
+        [90, 90, 90],
+        [255, 255, 255],
+    );
+    canvas.text(
+        right as i32 - 60,
+        height as i32 - 14,
+        &format!("{seconds:.1} s"),
+        1,
+        [90, 90, 90],
+        [255, 255, 255],
+    );
     let mut x = left as i32 + 80;
     for s in series {
         canvas.text(x, height as i32 - 14, s.name, 1, s.colour, [255, 255, 255]);
