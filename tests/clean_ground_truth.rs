@@ -57,16 +57,16 @@ fn cleaning_meets_the_targets_on_all_three_takes() {
                 rms * 1000.0
             );
         }
-        // The target is < 0.2° at every frame; it is not met yet: measured mean ≈ 0.3°,
-        // worst frames (several rigid markers filled at once) up to ≈ 6°. These bounds guard
+        // The target is < 0.2° at every frame; it is not met yet: measured mean 0.12-0.24°,
+        // worst frames (forehead markers filled at once) up to ≈ 2°. These bounds guard
         // what is reached so far.
         assert!(
-            e.head_rotation_error_mean_deg < 0.5,
+            e.head_rotation_error_mean_deg < 0.3,
             "{name}: mean head rotation error {:.3} deg",
             e.head_rotation_error_mean_deg
         );
         assert!(
-            e.head_rotation_error_p95_deg < 2.5,
+            e.head_rotation_error_p95_deg < 1.5,
             "{name}: 95th percentile head rotation error {:.3} deg",
             e.head_rotation_error_p95_deg
         );

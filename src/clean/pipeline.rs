@@ -11,7 +11,8 @@ use super::gaps::{fill_gaps, FillOptions, FillReport};
 use super::label::{apply_labels, label_take, LabelOptions, Labelling, Reference};
 use super::merge::{merge_trajectories, MergeOptions, MergeReport};
 use super::rigid::{
-    best_reference_frame, estimate_head_motion, kabsch_weighted, stabilise, HeadTrack,
+    best_reference_frame, estimate_head_motion, kabsch, kabsch_weighted, stabilise, HeadTrack,
+    RigidTransform,
 };
 use crate::error::{Error, Result};
 use crate::markerset::MarkerSet;
@@ -163,10 +164,9 @@ pub fn clean_take(
     })
 }
 
-/// The rigid head motion (thesis §7.3.2). A gap fill of a rigid marker is itself derived from
-/// its neighbours' motion, so it would bias the head pose: each frame's fit weights measured
-/// rigid samples 1 and filled ones FILLED_WEIGHT, keeping all six markers' geometry (three
-/// measured forehead markers alone are nearly collinear) while the measured ones decide.
+/// The rigid head motion (thesis §7.3.2). A gap fill of a rigid marker is derived from its
+/// neighbours' motion, expression included, so it would bias the head pose: frames with every
+/// rigid marker measured are fitted directly; the others are carried from those anchor frames.
 fn head_motion(
     take: &Take,
     rigid: &[usize],
@@ -219,31 +219,91 @@ fn head_motion(
         )
     })?;
     let mut track = estimate_head_motion(take, rigid, reference_frame)?;
+    // Anchors: frames whose rigid markers are all measured; their full fits are trusted.
+    let anchor: Vec<bool> = (0..take.frames())
+        .map(|f| rigid.iter().all(|&m| measured(f, m)))
+        .collect();
     let from: Vec<DVec3> = rigid
         .iter()
         .map(|&m| DVec3::from(take.position(reference_frame, m)))
         .collect();
+    let mut previous: Option<usize> = None;
+    let next_anchor: Vec<Option<usize>> = {
+        let mut next = vec![None; take.frames()];
+        let mut n = None;
+        for f in (0..take.frames()).rev() {
+            if anchor[f] {
+                n = Some(f);
+            }
+            next[f] = n;
+        }
+        next
+    };
     for f in 0..take.frames() {
-        if rigid.iter().all(|&m| measured(f, m)) {
+        if anchor[f] {
+            previous = Some(f);
             continue;
         }
-        let (mut to, mut w, mut src) = (Vec::new(), Vec::new(), Vec::new());
-        for (i, &m) in rigid.iter().enumerate() {
-            let p = DVec3::from(take.position(f, m));
-            if p.is_finite() && from[i].is_finite() {
-                to.push(p);
-                src.push(from[i]);
-                w.push(if measured(f, m) { 1.0 } else { FILLED_WEIGHT });
-            }
-        }
-        if let Some(t) = kabsch_weighted(&src, &to, &w) {
-            track.frames[f] = Some(t);
-            let ss: f64 = src
+        // Between anchors the pose is carried from the nearest anchors by the motion of the
+        // rigid markers measured on both frames: over a short span their non-rigid (expression)
+        // change is far smaller than against a distant reference frame. Both ends are blended
+        // by time, as the gap fill does.
+        let carried = |a: usize| -> Option<RigidTransform> {
+            let shared: Vec<usize> = rigid
                 .iter()
-                .zip(&to)
+                .copied()
+                .filter(|&m| measured(f, m) && measured(a, m))
+                .collect();
+            let src: Vec<DVec3> = shared
+                .iter()
+                .map(|&m| DVec3::from(take.position(a, m)))
+                .collect();
+            let dst: Vec<DVec3> = shared
+                .iter()
+                .map(|&m| DVec3::from(take.position(f, m)))
+                .collect();
+            Some(kabsch(&src, &dst)?.compose(&track.frames[a]?))
+        };
+        let blended = match (
+            previous.and_then(|a| carried(a).map(|t| (a, t))),
+            next_anchor[f].and_then(|b| carried(b).map(|t| (b, t))),
+        ) {
+            (Some((a, ta)), Some((b, tb))) => {
+                let w = (f - a) as f64 / (b - a) as f64;
+                Some(RigidTransform {
+                    rotation: ta.rotation.slerp(tb.rotation, w).normalize(),
+                    translation: ta.translation.lerp(tb.translation, w),
+                })
+            }
+            (Some((_, t)), None) | (None, Some((_, t))) => Some(t),
+            (None, None) => None,
+        };
+        let fit = blended.or_else(|| {
+            // Fewer than three rigid markers measured: all of them, fills weighted down.
+            let (mut src, mut dst, mut w) = (Vec::new(), Vec::new(), Vec::new());
+            for (i, &m) in rigid.iter().enumerate() {
+                let p = DVec3::from(take.position(f, m));
+                if p.is_finite() && from[i].is_finite() {
+                    src.push(from[i]);
+                    dst.push(p);
+                    w.push(if measured(f, m) { 1.0 } else { FILLED_WEIGHT });
+                }
+            }
+            kabsch_weighted(&src, &dst, &w)
+        });
+        if let Some(t) = fit {
+            track.frames[f] = Some(t);
+            let pts: Vec<(DVec3, DVec3)> = rigid
+                .iter()
+                .enumerate()
+                .map(|(i, &m)| (from[i], DVec3::from(take.position(f, m))))
+                .filter(|(a, b)| a.is_finite() && b.is_finite())
+                .collect();
+            let ss: f64 = pts
+                .iter()
                 .map(|(a, b)| (t.apply(*a) - *b).length_squared())
                 .sum();
-            track.residual_m[f] = Some((ss / to.len() as f64).sqrt());
+            track.residual_m[f] = Some((ss / pts.len().max(1) as f64).sqrt());
         }
     }
     Ok((track, reference_frame))
