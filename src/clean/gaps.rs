@@ -318,43 +318,11 @@ fn carry(take: &Take, m: usize, from: usize, f: usize, method: Method, s: &mut S
     p0 + shift / k
 }
 
-/// Least-squares rotation and translation taking `src` onto `dst` (Kabsch/Arun [AHB87]):
-/// SVD of the cross-covariance, with the sign fix that keeps a rotation, not a reflection.
-/// Private: the public rigid fit lives in `clean::rigid`.
+/// The rigid fit of `clean::rigid` (Kabsch/Arun, reflection fixed) as a matrix and translation;
+/// None for fewer than three or collinear points.
 fn kabsch(src: &[DVec3], dst: &[DVec3]) -> Option<(DMat3, DVec3)> {
-    let n = src.len().min(dst.len());
-    if n < 3 {
-        return None;
-    }
-    let cs = src[..n].iter().sum::<DVec3>() / n as f64;
-    let cd = dst[..n].iter().sum::<DVec3>() / n as f64;
-    let mut h = nalgebra::Matrix3::<f64>::zeros();
-    for (a, b) in src[..n].iter().zip(&dst[..n]) {
-        let (a, b) = (*a - cs, *b - cd);
-        h += nalgebra::Vector3::new(a.x, a.y, a.z) * nalgebra::RowVector3::new(b.x, b.y, b.z);
-    }
-    if !h.iter().all(|v| v.is_finite()) {
-        return None;
-    }
-    let svd = h.try_svd(true, true, f64::EPSILON, 200)?;
-    let (u, v_t) = (svd.u?, svd.v_t?);
-    let v = v_t.transpose();
-    let d = (v * u.transpose()).determinant().signum();
-    // Singular values are sorted descending: flip the smallest axis on a reflection.
-    let fix = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, d));
-    let r = v * fix * u.transpose();
-    let r = DMat3::from_cols_array(&[
-        r[(0, 0)],
-        r[(1, 0)],
-        r[(2, 0)],
-        r[(0, 1)],
-        r[(1, 1)],
-        r[(2, 1)],
-        r[(0, 2)],
-        r[(1, 2)],
-        r[(2, 2)],
-    ]);
-    Some((r, cd - r * cs))
+    let t = super::rigid::kabsch(src, dst)?;
+    Some((DMat3::from_quat(t.rotation), t.translation))
 }
 
 #[cfg(test)]

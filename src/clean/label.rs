@@ -475,34 +475,18 @@ fn assign_square_or_wide(
     out
 }
 
-/// Least-squares rotation and translation taking `src` onto `dst` (Kabsch via SVD, with the
-/// reflection fix); fewer than three pairs give a translation only.
+/// The rigid fit of `clean::rigid` (Kabsch/Arun, reflection fixed) as a matrix and translation;
+/// fewer than three (or collinear) pairs give a translation only.
 fn kabsch(src: &[DVec3], dst: &[DVec3]) -> (DMat3, DVec3) {
-    let k = src.len().min(dst.len()).max(1) as f64;
-    let cs = src.iter().copied().sum::<DVec3>() / k;
-    let cd = dst.iter().copied().sum::<DVec3>() / k;
-    if src.len() < 3 {
-        return (DMat3::IDENTITY, cd - cs);
+    match super::rigid::kabsch(src, dst) {
+        Some(t) => (DMat3::from_quat(t.rotation), t.translation),
+        None => {
+            let k = src.len().min(dst.len()).max(1) as f64;
+            let cs = src.iter().copied().sum::<DVec3>() / k;
+            let cd = dst.iter().copied().sum::<DVec3>() / k;
+            (DMat3::IDENTITY, cd - cs)
+        }
     }
-    let mut h = nalgebra::Matrix3::<f64>::zeros();
-    for (a, b) in src.iter().zip(dst) {
-        let (a, b) = (*a - cs, *b - cd);
-        h += nalgebra::Vector3::new(a.x, a.y, a.z) * nalgebra::RowVector3::new(b.x, b.y, b.z);
-    }
-    let svd = h.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return (DMat3::IDENTITY, cd - cs);
-    };
-    let mut d = nalgebra::Matrix3::<f64>::identity();
-    if (vt.transpose() * u.transpose()).determinant() < 0.0 {
-        d[(2, 2)] = -1.0;
-    }
-    let rn = vt.transpose() * d * u.transpose();
-    let r = DMat3::from_cols_array(&std::array::from_fn(|k| rn[(k % 3, k / 3)]));
-    if !r.is_finite() {
-        return (DMat3::IDENTITY, cd - cs);
-    }
-    (r, cd - r * cs)
 }
 
 /// Centroid and principal axes (columns, largest variance first, right-handed).
