@@ -73,6 +73,10 @@ fn gpu_displacement_matches_cpu_on_lee_perry_smith() {
         .zip(want.iter().flatten())
         .map(|(a, b)| (a - b).abs())
         .fold(0f32, f32::max);
+    eprintln!(
+        "worst relative difference GPU vs CPU: {:.3e}",
+        worst / scale
+    );
     assert!(
         worst / scale <= 1e-5,
         "worst relative difference {}",
