@@ -47,6 +47,14 @@ pub fn read(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
+/// Reads a whole text file; a byte that is not UTF-8 is an error naming its offset.
+pub fn read_text(path: &Path) -> Result<String> {
+    String::from_utf8(read(path)?).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        Error::format(path, format!("byte {at}"), "not UTF-8 text")
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

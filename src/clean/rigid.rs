@@ -351,9 +351,7 @@ pub fn write_head_track_csv(track: &HeadTrack, path: &Path) -> Result<()> {
 /// frame is the first frame with an exact identity transform (0 if none); residuals are unknown
 /// (None). Needs at least two frames to know the rate.
 pub fn read_head_track_csv(path: &Path) -> Result<HeadTrack> {
-    let bytes = crate::io::read(path)?;
-    let text = std::str::from_utf8(&bytes)
-        .map_err(|e| Error::format(path, format!("byte {}", e.valid_up_to()), "not UTF-8 text"))?;
+    let text = crate::io::read_text(path)?;
     let mut lines = text.lines().map(|l| l.trim_end_matches('\r'));
     if lines.next() != Some(HEAD_TRACK_HEADER) {
         return Err(Error::format(

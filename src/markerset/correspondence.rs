@@ -23,11 +23,7 @@ pub struct Correspondence {
 
 impl Correspondence {
     pub fn load(path: &Path) -> Result<Correspondence> {
-        let bytes = crate::io::read(path)?;
-        let text = std::str::from_utf8(&bytes).map_err(|e| {
-            Error::format(path, format!("byte {}", e.valid_up_to()), "not UTF-8 text")
-        })?;
-        Correspondence::from_toml(text, path)
+        Correspondence::from_toml(&crate::io::read_text(path)?, path)
     }
 
     pub fn from_toml(text: &str, path: &Path) -> Result<Correspondence> {

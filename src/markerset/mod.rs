@@ -124,11 +124,7 @@ impl MarkerSet {
     }
 
     pub fn load(path: &Path) -> Result<MarkerSet> {
-        let bytes = crate::io::read(path)?;
-        let text = std::str::from_utf8(&bytes).map_err(|e| {
-            Error::format(path, format!("byte {}", e.valid_up_to()), "not UTF-8 text")
-        })?;
-        MarkerSet::from_toml(text, path)
+        MarkerSet::from_toml(&crate::io::read_text(path)?, path)
     }
 
     pub fn from_toml(text: &str, path: &Path) -> Result<MarkerSet> {

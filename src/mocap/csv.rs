@@ -8,15 +8,7 @@ use crate::error::{Error, Result};
 use std::path::Path;
 
 pub fn read_csv(path: &Path) -> Result<Take> {
-    let bytes = crate::io::read(path)?;
-    let text = std::str::from_utf8(&bytes).map_err(|e| {
-        Error::format(
-            path,
-            format!("byte {}", e.valid_up_to()),
-            "CSV file is not UTF-8 text",
-        )
-    })?;
-    parse_csv(text, path)
+    parse_csv(&crate::io::read_text(path)?, path)
 }
 
 /// Splits `Name_x` / `Name.x` / `Name:X` / `Name X` into ("Name", axis 0..3).

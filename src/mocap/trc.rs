@@ -12,15 +12,7 @@ use std::path::Path;
 
 /// Reads a TRC file into a take in metres.
 pub fn read_trc(path: &Path) -> Result<Take> {
-    let bytes = crate::io::read(path)?;
-    let text = std::str::from_utf8(&bytes).map_err(|e| {
-        Error::format(
-            path,
-            format!("byte {}", e.valid_up_to()),
-            "TRC file is not UTF-8 text",
-        )
-    })?;
-    parse_trc(text, path)
+    parse_trc(&crate::io::read_text(path)?, path)
 }
 
 /// Parses TRC text; `path` names the file in errors.
