@@ -21,15 +21,12 @@ fn asset(name: &str) -> Take {
     .unwrap()
 }
 
-/// 3000 frames (the take played forth and back) × 80 markers (the 41 plus a copy of 39
-/// non-rigid ones shifted 25 cm sideways), with the marker set that names them.
+/// 3000 frames (the take played forth and back) × 80 markers (the 41 plus a copy of 39 of them
+/// shifted 25 cm sideways, the copies not rigid), with the marker set that names them.
 fn big_take() -> (Take, MarkerSet) {
     let base = asset("CheeksMoCap.trc");
     let mut set = MarkerSet::preset("animface41").unwrap();
-    let extra: Vec<usize> = (0..base.markers())
-        .filter(|&m| !set.get(&base.labels[m]).unwrap().rigid)
-        .take(39)
-        .collect();
+    let extra: Vec<usize> = (0..39).collect();
     let mut labels = base.labels.clone();
     for &m in &extra {
         let name = format!("{}_2", base.labels[m]);
