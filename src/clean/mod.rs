@@ -8,6 +8,7 @@ pub mod gaps;
 pub mod label;
 pub mod merge;
 mod pipeline;
+mod register;
 pub mod rigid;
 
 pub use pipeline::{clean_take, rigid_indices, CleanOptions, CleanReport, CleanResult};
