@@ -3,6 +3,7 @@
 //! labelled against frame 0 of each of the other two takes.
 
 use glam::{DMat3, DVec3};
+use markerskin::clean::corrupt::Rng;
 use markerskin::clean::label::{apply_labels, label_take, LabelOptions, Labelling, Reference};
 use markerskin::markerset::MarkerSet;
 use markerskin::mocap::{read_take, Take};
@@ -27,34 +28,14 @@ fn set() -> MarkerSet {
     MarkerSet::preset("animface41").unwrap()
 }
 
-struct Rng(u64);
-
-impl Rng {
-    /// splitmix64
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn gauss(&mut self) -> f64 {
-        let (a, b) = (self.unit().max(1e-300), self.unit());
-        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-    }
-}
-
 /// Head motion, jitter, shuffle and generic names; returns the take and the true name of each
 /// of its markers.
 fn disguise(take: &Take, seed: u64) -> (Take, Vec<String>) {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::from_state(seed);
     let n = take.markers();
     let mut order: Vec<usize> = (0..n).collect();
     for i in (1..n).rev() {
-        order.swap(i, (rng.next() % (i as u64 + 1)) as usize);
+        order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
     }
     let pivot = take.frame(0).iter().map(|p| DVec3::from(*p)).sum::<DVec3>() / n as f64;
     let deg = std::f64::consts::PI / 180.0;
@@ -72,7 +53,7 @@ fn disguise(take: &Take, seed: u64) -> (Take, Vec<String>) {
         );
         for &i in &order {
             let p = DVec3::from(take.position(f, i));
-            let j = DVec3::new(rng.gauss(), rng.gauss(), rng.gauss()) * 0.0002;
+            let j = DVec3::new(rng.gaussian(), rng.gaussian(), rng.gaussian()) * 0.0002;
             positions.push((r * (p - pivot) + pivot + t + j).to_array());
         }
     }

@@ -2,6 +2,7 @@
 //! the way a Vicon-like system records them: gaps of 3-60 frames (~10 % of samples), every
 //! post-gap segment under a new name, 0.2 mm jitter, a small rigid head motion, shuffled order.
 
+use markerskin::clean::corrupt::Rng;
 use markerskin::clean::merge::{merge_trajectories, MergeOptions};
 use markerskin::mocap::{read_take, Provenance, Take};
 use std::collections::HashMap;
@@ -17,36 +18,14 @@ fn asset(name: &str) -> Take {
     .unwrap()
 }
 
-/// splitmix64: small, deterministic.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: usize, hi: usize) -> usize {
-        lo + (self.next() % (hi - lo + 1) as u64) as usize
-    }
-    fn gauss(&mut self) -> f64 {
-        let (u, v) = (self.unit().max(1e-12), self.unit());
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-}
-
 /// The corrupted take and, per raw marker, the index of the true marker it holds.
 fn corrupt(clean: &Take, seed: u64) -> (Take, Vec<usize>) {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::from_state(seed);
     let (frames, markers) = (clean.frames(), clean.markers());
     // Segments (true marker, first, last) separated by gaps of 3-60 frames.
     let mut segments = Vec::new();
     for m in 0..markers {
-        let mut f = if rng.unit() < 0.15 {
+        let mut f = if rng.uniform() < 0.15 {
             rng.range(3, 60)
         } else {
             0
@@ -87,9 +66,9 @@ fn corrupt(clean: &Take, seed: u64) -> (Take, Vec<usize>) {
                 centre[2] - s * x + c * z,
             ];
             positions[f * n + r] = [
-                q[0] + 0.0002 * rng.gauss(),
-                q[1] + 0.0002 * rng.gauss(),
-                q[2] + 0.0002 * rng.gauss(),
+                q[0] + 0.0002 * rng.gaussian(),
+                q[1] + 0.0002 * rng.gaussian(),
+                q[2] + 0.0002 * rng.gaussian(),
             ];
         }
     }

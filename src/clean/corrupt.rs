@@ -107,14 +107,19 @@ impl Truth {
     }
 }
 
-/// splitmix64: small, fast and good enough for test data; no dependency.
-struct Rng(u64);
+/// splitmix64: small, fast and good enough for test data; no dependency. Public so tests that
+/// build their own corruptions draw from the same generator.
+pub struct Rng(u64);
 
 impl Rng {
-    fn new(seed: u64) -> Rng {
+    pub fn new(seed: u64) -> Rng {
         Rng(seed ^ 0x5DEE_CE66_D1CE_4E5B)
     }
-    fn next_u64(&mut self) -> u64 {
+    /// Starts from a raw state (no seed mixing).
+    pub fn from_state(state: u64) -> Rng {
+        Rng(state)
+    }
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -122,18 +127,18 @@ impl Rng {
         z ^ (z >> 31)
     }
     /// Uniform in [0, 1).
-    fn uniform(&mut self) -> f64 {
+    pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
     /// Uniform in lo..=hi.
-    fn range(&mut self, lo: usize, hi: usize) -> usize {
+    pub fn range(&mut self, lo: usize, hi: usize) -> usize {
         if hi <= lo {
             return lo;
         }
         lo + (self.next_u64() % (hi - lo + 1) as u64) as usize
     }
     /// Standard normal (Box–Muller).
-    fn gaussian(&mut self) -> f64 {
+    pub fn gaussian(&mut self) -> f64 {
         let u1 = 1.0 - self.uniform(); // (0, 1]
         let u2 = self.uniform();
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
