@@ -4,6 +4,7 @@
 //! new name with no link to the old one, jitter, rigid head motion mixed into every marker, and
 //! labels that carry no meaning.
 
+use super::rigid::estimate_head_motion;
 use crate::mocap::Take;
 use glam::{DQuat, DVec3};
 
@@ -247,6 +248,37 @@ pub fn corrupt(clean: &Take, spec: &CorruptionSpec) -> (Take, Truth) {
     (raw, truth)
 }
 
+/// `take` with its rigid markers moved onto their own best rigid motion (fitted against their
+/// first complete frame), so that the head of the truth is exactly rigid. On real takes the
+/// "rigid" markers move with expression (the AnimFace forehead markers follow the brows by up to
+/// 4 mm): which rigid motion such a head has is then undefined whenever some of them are hidden,
+/// and a head-rotation score measures that ambiguity rather than the estimator. Frames whose
+/// rigid markers cannot be fitted are left as they are.
+pub fn rigid_head(take: &Take, rigid: &[usize]) -> Take {
+    let mut out = take.clone();
+    let complete = (0..take.frames()).find(|&f| {
+        rigid
+            .iter()
+            .all(|&m| m < take.markers() && present(take, f * take.markers() + m, take.markers()))
+    });
+    let Some(reference) = complete else {
+        return out;
+    };
+    let Ok(track) = estimate_head_motion(take, rigid, reference) else {
+        return out;
+    };
+    for (f, t) in track.frames.iter().enumerate() {
+        let Some(t) = t else { continue };
+        for &m in rigid {
+            if present(take, f * take.markers() + m, take.markers()) {
+                let p = t.apply(DVec3::from_array(take.position(reference, m)));
+                out.set(f, m, Some(p.to_array()), take.provenance(f, m));
+            }
+        }
+    }
+    out
+}
+
 fn present(t: &Take, i: usize, nm: usize) -> bool {
     !t.is_missing(i / nm, i % nm) && t.position(i / nm, i % nm).iter().all(|v| v.is_finite())
 }
@@ -415,6 +447,34 @@ mod tests {
         assert!(same);
         let (_, tc) = corrupt(&clean, &CorruptionSpec { seed: 2, ..spec });
         assert_ne!(ta.dropped, tc.dropped);
+    }
+
+    #[test]
+    fn rigid_head_leaves_a_rigid_motion_and_the_other_markers() {
+        let clean = nose();
+        let rigid: Vec<usize> = ["ForeHead_M", "ForeHead_L", "NoseTop", "Leye_Inside"]
+            .iter()
+            .map(|l| clean.marker_index(l).unwrap())
+            .collect();
+        let before = estimate_head_motion(&clean, &rigid, 0).unwrap();
+        let worst = |t: &Take| {
+            let track = estimate_head_motion(t, &rigid, 0).unwrap();
+            track
+                .residual_m
+                .iter()
+                .flatten()
+                .copied()
+                .fold(0.0, f64::max)
+        };
+        assert!(worst(&clean) > 1e-3, "the recorded markers are not rigid");
+        let out = rigid_head(&clean, &rigid);
+        assert!(worst(&out) < 1e-9, "residual {}", worst(&out));
+        let after = estimate_head_motion(&out, &rigid, 0).unwrap();
+        let a = after.frames[500].unwrap().rotation;
+        let b = before.frames[500].unwrap().rotation;
+        assert!(a.dot(b).abs() > 1.0 - 1e-12, "the fitted motion is kept");
+        let lip = clean.marker_index("Mouth_Up").unwrap();
+        assert_eq!(out.position(300, lip), clean.position(300, lip));
     }
 
     #[test]

@@ -126,8 +126,29 @@ pub fn clean_take(
 
     let (head_track, reference_frame, residual) = if opts.remove_head_motion {
         let rigid = rigid_indices(&take, set)?;
-        let (mut track, reference_frame) =
-            head_motion(&take, &rigid, reference, opts.reference_search_every.max(1))?;
+        // The pose is fitted to measured samples only, each run low-passed on its own: filtered
+        // across a gap, a fill (moved with its neighbours' expression) would leak into the
+        // measured samples beside it.
+        let mut measured_rigid = labelled.clone();
+        for f in 0..measured_rigid.frames() {
+            for &m in &rigid {
+                if !matches!(
+                    measured_rigid.provenance(f, m),
+                    Provenance::Measured | Provenance::Merged
+                ) {
+                    measured_rigid.set(f, m, None, Provenance::Missing);
+                }
+            }
+        }
+        if let Some((order, wn)) = opts.lowpass {
+            lowpass_take(&mut measured_rigid, order, wn);
+        }
+        let (mut track, reference_frame) = head_motion(
+            &measured_rigid,
+            &rigid,
+            reference,
+            opts.reference_search_every.max(1),
+        )?;
         if let Some((order, wn)) = opts.lowpass {
             smooth_head_track(&mut track, order, wn);
         }
