@@ -2,7 +2,8 @@
 //! (K. Legde, *Projecting Motion Capture*, 2020). See ARCHITECTURE.md for the module graph.
 //!
 //! Stages, in the order data flows: [`mocap`] (takes in and out), [`markerset`] (layouts and
-//! correspondences), [`mesh`] (meshes in, topology), [`deform`] (per-frame work, CPU and GPU).
+//! correspondences), [`clean`] (raw takes to clean ones), [`mesh`] (meshes in, topology),
+//! [`retarget`] (markers onto the mesh), [`deform`] (per-frame work, CPU and GPU).
 //! [`gpu`] owns the wgpu device; [`cli`] is the command-line edge.
 
 pub mod clean;
@@ -16,6 +17,7 @@ pub mod markerset;
 pub mod mesh;
 pub mod mocap;
 pub mod picture;
+pub mod retarget;
 pub mod shaders;
 
 pub use error::{Error, Result};

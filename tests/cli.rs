@@ -162,3 +162,99 @@ fn corrupt_then_clean_end_to_end() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn retarget_writes_the_artifact_and_the_holdout_table() {
+    let dir = std::env::temp_dir().join(format!("markerskin-retarget-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("RETARGET.json");
+    let pic = dir.join("retarget.png");
+    let (code, stdout, stderr) = markerskin(&[
+        "retarget",
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "--kernel",
+        "polynomial",
+        "--mode",
+        "thesis",
+        "--evaluate-holdout",
+        "0.2",
+        "-o",
+        out.to_str().unwrap(),
+        "--picture",
+        pic.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    for k in ["gaussian", "multiquadric", "polynomial", "mean (mm)"] {
+        assert!(stdout.contains(k), "{stdout}");
+    }
+    // 41 × 0.2 → 8 markers hidden: a header, 8 rows, the means.
+    assert!(stdout.contains("(8 markers)"), "{stdout}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(v["options"]["kernel"], "polynomial");
+    assert_eq!(v["options"]["mode"], "thesis");
+    assert_eq!(v["options"]["length_unit_m"], 0.1);
+    assert_eq!(v["options"]["rest_frame"], 0);
+    assert_eq!(v["markers"].as_array().unwrap().len(), 41);
+    assert!(v["markers"][0]["position"].as_array().unwrap().len() == 3);
+    assert!(v["global_box"]["factors"].as_array().unwrap().len() == 3);
+    assert_eq!(v["region_boxes"].as_array().unwrap().len(), 3);
+    assert!(image::open(&pic).unwrap().width() > 0);
+
+    // A correspondence naming a marker the take lacks: exit 2, one line naming it.
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "markerset = 'animface41'\n[vertices]\nChin = 7338\nEar_L = 12\n",
+    )
+    .unwrap();
+    let (code, _, stderr) = markerskin(&[
+        "retarget",
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        bad.to_str().unwrap(),
+        "-o",
+        dir.join("never.json").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("Ear_L"),
+        "{stderr}"
+    );
+    assert!(!dir.join("never.json").exists());
+
+    // Landmarks to a whole correspondence.
+    let landmarks = dir.join("landmarks.toml");
+    std::fs::write(
+        &landmarks,
+        "mesh = 'LeePerrySmith.glb'\nmarkerset = 'animface41'\n[vertices]\nLeye_Outside = 484\n\
+         Reye_Outside = 5189\nNoseHead = 2838\nMouth_Lend = 2582\nMouth_Rend = 7245\nChin = 7338\n",
+    )
+    .unwrap();
+    let proposed = dir.join("proposed.toml");
+    let (code, _, stderr) = markerskin(&[
+        "propose-correspondence",
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--landmarks",
+        landmarks.to_str().unwrap(),
+        "-o",
+        proposed.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
+    assert_eq!(c.vertices.len(), 41);
+    assert_eq!(c.vertices["Chin"], 7338);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -3,6 +3,7 @@
 
 mod clean;
 mod inspect;
+mod retarget;
 
 use clap::{Parser, Subcommand};
 
@@ -25,6 +26,10 @@ enum Command {
     Clean(clean::CleanArgs),
     /// Turn a clean take into a realistic raw one with a known truth (for testing a cleaning).
     Corrupt(clean::CorruptArgs),
+    /// Place a take's markers on a mesh (RBF network) and scale their motion to it.
+    Retarget(retarget::RetargetArgs),
+    /// Propose a whole correspondence file from a few landmark pairs.
+    ProposeCorrespondence(retarget::ProposeArgs),
 }
 
 /// Library warnings (a truncated C3D read to its last whole frame, ...) go to stderr.
@@ -58,6 +63,8 @@ pub fn main() -> i32 {
         Command::Inspect(args) => inspect::run(args),
         Command::Clean(args) => clean::run_clean(args),
         Command::Corrupt(args) => clean::run_corrupt(args),
+        Command::Retarget(args) => retarget::run_retarget(args),
+        Command::ProposeCorrespondence(args) => retarget::run_propose(args),
     };
     match result {
         Ok(()) => 0,

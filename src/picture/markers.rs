@@ -131,23 +131,54 @@ pub fn draw_correspondence(
     view: View,
     size: u32,
 ) -> Canvas {
+    let points: Vec<SurfacePoint> = correspondence
+        .vertices
+        .iter()
+        .filter_map(|(name, &v)| {
+            Some(SurfacePoint {
+                name,
+                position: Vec3::from(*mesh.positions.get(v as usize)?),
+                region: set.and_then(|s| s.get(name)).map(|m| m.region),
+                ringed: false,
+            })
+        })
+        .collect();
+    draw_points_on_mesh(mesh, &points, view, size)
+}
+
+/// A named point on (or near) a mesh.
+pub struct SurfacePoint<'a> {
+    pub name: &'a str,
+    pub position: Vec3,
+    pub region: Option<Region>,
+    /// Drawn with a dark ring (e.g. placed by the network rather than given).
+    pub ringed: bool,
+}
+
+/// The mesh shaded from `view` with each point marked in its region's colour and labelled;
+/// points on the far side of the surface are drawn grey so a wrong placement is visible.
+pub fn draw_points_on_mesh(mesh: &Mesh, points: &[SurfacePoint], view: View, size: u32) -> Canvas {
     let picture = MeshPicture::render(mesh, view, size, size);
     let (lo, hi) = mesh.bounds();
     let tolerance = 0.01 * (Vec3::from(hi) - Vec3::from(lo)).length();
     let mut canvas = picture.canvas.clone();
     let mut marks = Vec::new();
-    for (name, &v) in &correspondence.vertices {
-        let Some(p) = mesh.positions.get(v as usize) else {
-            continue;
-        };
-        let p = Vec3::from(*p);
-        let (x, y, _) = picture.project(p);
-        let colour = if picture.visible(p, tolerance) {
-            region_colour(set.and_then(|s| s.get(name)).map(|m| m.region))
+    for p in points {
+        let (x, y, _) = picture.project(p.position);
+        let colour = if picture.visible(p.position, tolerance) {
+            region_colour(p.region)
         } else {
             [160, 160, 160]
         };
-        marks.push(Mark { x, y, name, colour });
+        if p.ringed {
+            canvas.dot(x, y, 6.0, [20, 20, 20]);
+        }
+        marks.push(Mark {
+            x,
+            y,
+            name: p.name,
+            colour,
+        });
     }
     draw_marks(&mut canvas, &marks);
     canvas

@@ -8,6 +8,8 @@ mod raster;
 mod trajectory;
 
 pub use canvas::Canvas;
-pub use markers::{draw_correspondence, draw_take_frame, region_colour};
+pub use markers::{
+    draw_correspondence, draw_points_on_mesh, draw_take_frame, region_colour, SurfacePoint,
+};
 pub use raster::{crop, MeshPicture, View};
 pub use trajectory::{draw_trajectories, Series};

@@ -1,0 +1,281 @@
+//! `markerskin retarget` and `markerskin propose-correspondence`.
+
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::{load_mesh, Mesh};
+use crate::mocap::read_take;
+use crate::picture::{draw_points_on_mesh, SurfacePoint, View};
+use crate::retarget::holdout::{evaluate_holdout, HoldoutOptions};
+use crate::retarget::motion::MotionScaling;
+use crate::retarget::rbf::Kernel;
+use crate::retarget::{retarget, Mode, Placement, Retarget, RetargetOptions};
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct NetworkArgs {
+    /// Radial function (thesis eq. 8.11, 8.12, 8.17).
+    #[arg(long, value_enum, default_value_t = Kernel::Multiquadric)]
+    kernel: Kernel,
+    /// thesis: the kernel sum as written; improved: similarity pre-alignment + affine term.
+    #[arg(long, value_enum, default_value_t = Mode::Improved)]
+    mode: Mode,
+    /// Length unit L in metres of the take.
+    #[arg(long, default_value_t = 0.1)]
+    length_unit: f64,
+    /// Take frame used as the rest pose.
+    #[arg(long, default_value_t = 0)]
+    rest_frame: usize,
+    /// Marker set (preset name or TOML); default: the one the correspondence names.
+    #[arg(long)]
+    markerset: Option<String>,
+}
+
+#[derive(clap::Args)]
+pub struct RetargetArgs {
+    /// The (clean) take whose markers are retargeted.
+    #[arg(long)]
+    take: PathBuf,
+    #[arg(long)]
+    mesh: PathBuf,
+    /// Marker name → vertex file for this mesh.
+    #[arg(long)]
+    correspondence: PathBuf,
+    #[command(flatten)]
+    network: NetworkArgs,
+    /// Motion scaling: the global face box (eq. 8.18) or oriented boxes per area (eq. 8.19-8.24).
+    #[arg(long, value_enum, default_value_t = MotionScaling::Regions)]
+    scaling: MotionScaling,
+    /// Keep network-placed markers where the network puts them, off the surface.
+    #[arg(long)]
+    no_snap: bool,
+    /// Hide this fraction of the correspondence pairs, retarget them from the rest and print a
+    /// per-marker error table for every kernel (thesis Table 8.1).
+    #[arg(long)]
+    evaluate_holdout: Option<f64>,
+    #[arg(long, default_value_t = 1)]
+    holdout_seed: u64,
+    /// Random splits averaged by the holdout evaluation.
+    #[arg(long, default_value_t = 1)]
+    holdout_rounds: usize,
+    /// The holdout table as JSON.
+    #[arg(long)]
+    holdout_report: Option<PathBuf>,
+    /// A front view of the mesh with the retargeted markers (ringed: placed by the network).
+    #[arg(long)]
+    picture: Option<PathBuf>,
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+struct Inputs {
+    take: crate::mocap::Take,
+    mesh: Mesh,
+    corr: Correspondence,
+    set: MarkerSet,
+}
+
+fn load_inputs(take: &Path, mesh: &Path, corr: &Path, set: Option<&str>) -> Result<Inputs> {
+    let corr_file = Correspondence::load(corr)?;
+    let take = read_take(take)?;
+    let mesh = load_mesh(mesh, corr_file.mesh_node.as_deref())?;
+    let set_name = match set {
+        Some(s) => s.to_string(),
+        None if !corr_file.markerset.is_empty() => corr_file.markerset.clone(),
+        None => "animface41".to_string(),
+    };
+    let set = MarkerSet::resolve(&set_name)?;
+    Ok(Inputs {
+        take,
+        mesh,
+        corr: corr_file,
+        set,
+    })
+}
+
+pub fn run_retarget(args: RetargetArgs) -> Result<()> {
+    let n = &args.network;
+    let inputs = load_inputs(
+        &args.take,
+        &args.mesh,
+        &args.correspondence,
+        n.markerset.as_deref(),
+    )?;
+    let opts = RetargetOptions {
+        kernel: n.kernel,
+        mode: n.mode,
+        length_unit_m: n.length_unit,
+        rest_frame: n.rest_frame,
+        scaling: args.scaling,
+        snap: !args.no_snap,
+    };
+    let context = || format!("{} onto {}", args.take.display(), args.mesh.display());
+    let mut result = retarget(
+        &inputs.take,
+        &inputs.mesh,
+        &inputs.corr,
+        &args.correspondence,
+        &inputs.set,
+        &opts,
+    )
+    .with_context(context)?;
+    result.mesh = args.mesh.display().to_string();
+    result.take = args.take.display().to_string();
+    if let Some(fraction) = args.evaluate_holdout {
+        let report = evaluate_holdout(
+            &inputs.take,
+            &inputs.mesh,
+            &inputs.corr,
+            &args.correspondence,
+            &HoldoutOptions {
+                fraction,
+                seed: args.holdout_seed,
+                rounds: args.holdout_rounds,
+                kernels: Kernel::ALL.to_vec(),
+                mode: opts.mode,
+                length_unit_m: opts.length_unit_m,
+                rest_frame: opts.rest_frame,
+                snap: opts.snap,
+            },
+        )
+        .with_context(context)?;
+        print!("{}", report.table());
+        if let Some(path) = &args.holdout_report {
+            crate::io::write_atomic(path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+        }
+    }
+    result.save(&args.output)?;
+    if let Some(path) = &args.picture {
+        draw_retarget(&inputs.mesh, &result, &inputs.set, 900).save_png(path)?;
+    }
+    let placed = result
+        .markers
+        .iter()
+        .filter(|m| m.placement == Placement::Network)
+        .count();
+    eprintln!(
+        "{} markers: {} from the correspondence, {placed} placed by the {} network ({:?} mode)",
+        result.markers.len(),
+        result.markers.len() - placed,
+        opts.kernel.name(),
+        opts.mode
+    );
+    Ok(())
+}
+
+/// The mesh seen along its face frame with every retargeted marker.
+pub fn draw_retarget(
+    mesh: &Mesh,
+    r: &Retarget,
+    set: &MarkerSet,
+    size: u32,
+) -> crate::picture::Canvas {
+    let view = View {
+        forward: r.mesh_frame.forward.as_vec3(),
+        up: r.mesh_frame.up.as_vec3(),
+    };
+    let points: Vec<SurfacePoint> = r
+        .markers
+        .iter()
+        .map(|m| SurfacePoint {
+            name: &m.name,
+            position: glam::DVec3::from(m.position).as_vec3(),
+            region: set.get(&m.name).map(|d| d.region),
+            ringed: m.placement == Placement::Network,
+        })
+        .collect();
+    draw_points_on_mesh(&around(mesh, &points), &points, view, size)
+}
+
+/// The mesh cropped to the markers' box grown by half its size, so the face fills the picture.
+fn around(mesh: &Mesh, points: &[SurfacePoint]) -> Mesh {
+    let (mut lo, mut hi) = (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN));
+    for p in points {
+        lo = lo.min(p.position);
+        hi = hi.max(p.position);
+    }
+    let grow = (hi - lo) * 0.5;
+    let cropped = crate::picture::crop(mesh, lo - grow, hi + grow);
+    if cropped.triangles.is_empty() {
+        mesh.clone()
+    } else {
+        cropped
+    }
+}
+
+#[derive(clap::Args)]
+pub struct ProposeArgs {
+    /// A take with the marker set's names (its rest frame gives the marker layout).
+    #[arg(long)]
+    take: PathBuf,
+    #[arg(long)]
+    mesh: PathBuf,
+    /// A correspondence file with at least 6 hand-picked landmark pairs.
+    #[arg(long)]
+    landmarks: PathBuf,
+    #[command(flatten)]
+    network: NetworkArgs,
+    /// A picture of the proposal on the mesh (ringed: proposed, plain: landmarks).
+    #[arg(long)]
+    picture: Option<PathBuf>,
+    /// The proposed correspondence TOML.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+pub fn run_propose(args: ProposeArgs) -> Result<()> {
+    let n = &args.network;
+    let inputs = load_inputs(
+        &args.take,
+        &args.mesh,
+        &args.landmarks,
+        n.markerset.as_deref(),
+    )?;
+    let proposal = crate::retarget::propose::propose_correspondence(
+        &inputs.take,
+        n.rest_frame,
+        &inputs.mesh,
+        &inputs.corr,
+        &args.landmarks,
+        &inputs.set,
+        n.kernel,
+        n.mode,
+        n.length_unit,
+    )
+    .with_context(|| format!("{} onto {}", args.take.display(), args.mesh.display()))?;
+    crate::io::write_atomic(&args.output, proposal.to_toml().as_bytes())?;
+    if let Some(path) = &args.picture {
+        let names: Vec<String> = proposal.vertices.keys().cloned().collect();
+        let points: Vec<[f64; 3]> = proposal
+            .vertices
+            .values()
+            .map(|&v| {
+                glam::Vec3::from(inputs.mesh.positions[v as usize])
+                    .as_dvec3()
+                    .to_array()
+            })
+            .collect();
+        let frame = crate::face_frame::FaceFrame::from_markers(&names, &points, &inputs.set)?;
+        let marks: Vec<SurfacePoint> = names
+            .iter()
+            .zip(&points)
+            .map(|(name, p)| SurfacePoint {
+                name,
+                position: glam::DVec3::from(*p).as_vec3(),
+                region: inputs.set.get(name).map(|d| d.region),
+                ringed: !inputs.corr.vertices.contains_key(name),
+            })
+            .collect();
+        let view = View {
+            forward: frame.forward.as_vec3(),
+            up: frame.up.as_vec3(),
+        };
+        draw_points_on_mesh(&around(&inputs.mesh, &marks), &marks, view, 900).save_png(path)?;
+    }
+    eprintln!(
+        "{} markers: {} landmarks, {} proposed",
+        proposal.vertices.len(),
+        inputs.corr.vertices.len(),
+        proposal.vertices.len() - inputs.corr.vertices.len()
+    );
+    Ok(())
+}

@@ -1,0 +1,359 @@
+//! Retargeting (thesis §8.3): an RBF network places every marker of a take on the mesh from the
+//! correspondence pairs (§8.3.1), and each marker gets a map that scales its motion into the
+//! mesh's range (§8.3.2). The result is the `Retarget` artifact (RETARGET.json).
+
+pub mod align;
+pub mod holdout;
+pub mod motion;
+pub mod propose;
+pub mod rbf;
+
+use crate::error::{Error, Result};
+use crate::face_frame::FaceFrame;
+use crate::markerset::{Correspondence, MarkerSet, Region};
+use crate::mesh::Mesh;
+use crate::mocap::Take;
+use align::{snap_to_surface, Similarity};
+use glam::{DMat3, DVec3};
+use motion::{GlobalBox, MotionScaling, RegionBox, RestPairs};
+use rbf::{Kernel, RbfNetwork};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// How the network is set up.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Exactly as the thesis writes it: the kernel sum alone on the raw marker positions.
+    Thesis,
+    /// A similarity pre-alignment of the markers onto the mesh, then the kernel sum plus an
+    /// affine term; optionally snapped onto the surface.
+    Improved,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RetargetOptions {
+    pub kernel: Kernel,
+    pub mode: Mode,
+    /// L in metres of the take (DESIGN.md: 0.1 m, the decimetre scale of the thesis' scenes).
+    pub length_unit_m: f64,
+    /// The take frame whose marker positions are the rest pose.
+    pub rest_frame: usize,
+    pub scaling: MotionScaling,
+    /// Move network-placed markers onto the nearest point of the mesh surface.
+    pub snap: bool,
+}
+
+impl Default for RetargetOptions {
+    fn default() -> Self {
+        RetargetOptions {
+            kernel: Kernel::Multiquadric,
+            mode: Mode::Improved,
+            length_unit_m: 0.1,
+            rest_frame: 0,
+            scaling: MotionScaling::Regions,
+            snap: true,
+        }
+    }
+}
+
+/// Where a marker's place on the mesh came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Placement {
+    /// Its vertex in the correspondence file.
+    Correspondence,
+    /// The RBF network.
+    Network,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RetargetedMarker {
+    pub name: String,
+    pub region: Option<Region>,
+    /// Rest position on the mesh, mesh units (world space).
+    pub position: [f64; 3],
+    /// The correspondence vertex, or the vertex nearest the snapped position.
+    pub vertex: Option<u32>,
+    pub placement: Placement,
+    /// Rest position in the take, metres.
+    pub rest_in_take: [f64; 3],
+    /// Take displacement (metres) → mesh displacement (mesh units), rows of a 3 × 3 matrix.
+    pub motion: [[f64; 3]; 3],
+    /// The oriented box that scaled it ("mouth", "eyes", "forehead"), or none for the global box.
+    pub motion_area: Option<String>,
+}
+
+/// The artifact of the retarget stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Retarget {
+    pub mesh: String,
+    pub mesh_node: Option<String>,
+    pub take: String,
+    pub markerset: String,
+    pub options: RetargetOptions,
+    /// The improved mode's pre-alignment, take metres → mesh units.
+    pub similarity: Option<Similarity>,
+    /// Condition number of the trained system (largest / smallest kept singular value).
+    pub condition: f64,
+    pub take_frame: FaceFrame,
+    pub mesh_frame: FaceFrame,
+    pub global_box: Option<GlobalBox>,
+    pub region_boxes: Vec<RegionBox>,
+    pub markers: Vec<RetargetedMarker>,
+}
+
+/// A network ready to map take positions (metres) onto the mesh.
+pub struct Mapping {
+    pub similarity: Option<Similarity>,
+    pub network: RbfNetwork,
+}
+
+impl Mapping {
+    /// Trains the mode's network on named pairs (take metres → mesh units).
+    pub fn train(
+        kernel: Kernel,
+        mode: Mode,
+        length_unit_m: f64,
+        names: &[String],
+        source: &[DVec3],
+        target: &[DVec3],
+    ) -> Result<Mapping> {
+        match mode {
+            Mode::Thesis => Ok(Mapping {
+                similarity: None,
+                network: RbfNetwork::train(kernel, length_unit_m, names, source, target, false)?,
+            }),
+            Mode::Improved => {
+                let sim = Similarity::fit(source, target).ok_or_else(|| {
+                    Error::Invalid(
+                        "retarget: the correspondence markers are collinear; no alignment".into(),
+                    )
+                })?;
+                let aligned: Vec<DVec3> = source.iter().map(|p| sim.apply(*p)).collect();
+                // L scales with the alignment so the kernels see the same geometry as in metres.
+                let network = RbfNetwork::train(
+                    kernel,
+                    length_unit_m * sim.scale,
+                    names,
+                    &aligned,
+                    target,
+                    true,
+                )?;
+                Ok(Mapping {
+                    similarity: Some(sim),
+                    network,
+                })
+            }
+        }
+    }
+
+    pub fn map(&self, p: DVec3) -> DVec3 {
+        let p = self.similarity.map_or(p, |s| s.apply(p));
+        self.network.eval(p)
+    }
+}
+
+/// Rest positions of `names` in `take` at `frame`; a missing one is an error naming it.
+pub fn rest_positions(take: &Take, names: &[String], frame: usize) -> Result<Vec<DVec3>> {
+    if frame >= take.frames() {
+        return Err(Error::Invalid(format!(
+            "rest frame {frame} is out of range: the take has {} frames",
+            take.frames()
+        )));
+    }
+    names
+        .iter()
+        .map(|n| {
+            let m = take
+                .marker_index(n)
+                .ok_or_else(|| Error::Invalid(format!("marker '{n}' is not in the take")))?;
+            let p = DVec3::from(take.position(frame, m));
+            if p.is_finite() {
+                Ok(p)
+            } else {
+                Err(Error::Invalid(format!(
+                    "marker '{n}' is missing at rest frame {frame}"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// Correspondence pairs usable with `take`: names and mesh positions. Names the take lacks and
+/// vertices out of range are errors naming them.
+pub fn correspondence_pairs(
+    corr: &Correspondence,
+    corr_path: &Path,
+    take: &Take,
+    mesh: &Mesh,
+) -> Result<(Vec<String>, Vec<DVec3>)> {
+    corr.validate(corr_path, mesh.vertex_count(), None)?;
+    let absent: Vec<&str> = corr
+        .vertices
+        .keys()
+        .filter(|n| take.marker_index(n).is_none())
+        .map(|n| n.as_str())
+        .collect();
+    if !absent.is_empty() {
+        return Err(Error::format(
+            corr_path,
+            "vertices",
+            format!("markers not in the take: {}", absent.join(", ")),
+        ));
+    }
+    let names: Vec<String> = corr.vertices.keys().cloned().collect();
+    let targets = corr
+        .vertices
+        .values()
+        .map(|&v| DVec3::from(glam::Vec3::from(mesh.positions[v as usize])))
+        .collect();
+    Ok((names, targets))
+}
+
+/// Retargets every marker of `take` onto `mesh` (thesis §8.3).
+pub fn retarget(
+    take: &Take,
+    mesh: &Mesh,
+    corr: &Correspondence,
+    corr_path: &Path,
+    set: &MarkerSet,
+    opts: &RetargetOptions,
+) -> Result<Retarget> {
+    let (train_names, targets) = correspondence_pairs(corr, corr_path, take, mesh)?;
+    let sources = rest_positions(take, &train_names, opts.rest_frame)?;
+    let mapping = Mapping::train(
+        opts.kernel,
+        opts.mode,
+        opts.length_unit_m,
+        &train_names,
+        &sources,
+        &targets,
+    )?;
+    let names = take.labels.clone();
+    let rest = rest_positions(take, &names, opts.rest_frame)?;
+    let mut markers = Vec::with_capacity(names.len());
+    for (name, p) in names.iter().zip(&rest) {
+        let (position, vertex, placement) = match corr.vertices.get(name) {
+            Some(&v) => (
+                DVec3::from(glam::Vec3::from(mesh.positions[v as usize])),
+                Some(v),
+                Placement::Correspondence,
+            ),
+            None => {
+                let q = mapping.map(*p);
+                match opts.snap.then(|| snap_to_surface(mesh, q)).flatten() {
+                    Some((s, v)) => (s, Some(v), Placement::Network),
+                    None => (q, None, Placement::Network),
+                }
+            }
+        };
+        markers.push(RetargetedMarker {
+            name: name.clone(),
+            region: set.get(name).map(|m| m.region),
+            position: position.to_array(),
+            vertex,
+            placement,
+            rest_in_take: p.to_array(),
+            motion: [[0.0; 3]; 3],
+            motion_area: None,
+        });
+    }
+    let on_mesh: Vec<DVec3> = markers.iter().map(|m| DVec3::from(m.position)).collect();
+    let rest_arr: Vec<[f64; 3]> = rest.iter().map(|p| p.to_array()).collect();
+    let mesh_arr: Vec<[f64; 3]> = on_mesh.iter().map(|p| p.to_array()).collect();
+    let take_frame = FaceFrame::from_markers(&names, &rest_arr, set)?;
+    let mesh_frame = FaceFrame::from_markers(&names, &mesh_arr, set)?;
+    let pairs = RestPairs {
+        names: &names,
+        take: &rest,
+        mesh: &on_mesh,
+    };
+    let global_box = motion::global_box(&pairs, set, &take_frame, &mesh_frame);
+    // Without the regions eq. 8.18 needs, the pre-alignment's (or 1) uniform scale stands in.
+    let global_factors = global_box
+        .as_ref()
+        .map(|b| b.factors)
+        .unwrap_or_else(|| [mapping.similarity.map_or(1.0, |s| s.scale); 3]);
+    let region_boxes = match opts.scaling {
+        MotionScaling::Regions => {
+            motion::region_boxes(&pairs, set, &take_frame, &mesh_frame, &global_factors)
+        }
+        MotionScaling::Global => Vec::new(),
+    };
+    let global = motion::global_map(&global_factors, &take_frame, &mesh_frame);
+    for m in &mut markers {
+        let area =
+            motion::area_of(set, &m.name).and_then(|a| region_boxes.iter().find(|b| b.area == a));
+        let map = area.map_or(global, |b| motion::region_map(b, &take_frame, &mesh_frame));
+        m.motion = rows(&map);
+        m.motion_area = area.map(|b| b.area.clone());
+    }
+    Ok(Retarget {
+        mesh: String::new(),
+        mesh_node: corr.mesh_node.clone(),
+        take: String::new(),
+        markerset: set.name.clone(),
+        options: opts.clone(),
+        similarity: mapping.similarity,
+        condition: mapping.network.condition,
+        take_frame,
+        mesh_frame,
+        global_box,
+        region_boxes,
+        markers,
+    })
+}
+
+fn rows(m: &DMat3) -> [[f64; 3]; 3] {
+    let t = m.transpose();
+    [
+        t.x_axis.to_array(),
+        t.y_axis.to_array(),
+        t.z_axis.to_array(),
+    ]
+}
+
+impl RetargetedMarker {
+    pub fn motion_matrix(&self) -> DMat3 {
+        DMat3::from_cols_array_2d(&self.motion).transpose()
+    }
+}
+
+impl Retarget {
+    /// Marker positions on the mesh at `frame` of `take`: rest + M·(p_f − p_rest) (§8.3.2).
+    /// Markers the take lacks, or misses at that frame, stay at rest.
+    pub fn marker_positions(&self, take: &Take, frame: usize) -> Vec<DVec3> {
+        self.markers
+            .iter()
+            .map(|m| {
+                let rest = DVec3::from(m.position);
+                let Some(i) = take.marker_index(&m.name) else {
+                    return rest;
+                };
+                let p = DVec3::from(take.position(frame.min(take.frames().saturating_sub(1)), i));
+                if !p.is_finite() {
+                    return rest;
+                }
+                rest + m.motion_matrix() * (p - DVec3::from(m.rest_in_take))
+            })
+            .collect()
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| Error::Invalid(format!("retarget: cannot serialise: {e}")))?;
+        crate::io::write_atomic(path, text.as_bytes())
+    }
+
+    pub fn load(path: &Path) -> Result<Retarget> {
+        let text = crate::io::read_text(path)?;
+        serde_json::from_str(&text).map_err(|e| {
+            Error::format(
+                path,
+                format!("line {} column {}", e.line(), e.column()),
+                e.to_string(),
+            )
+        })
+    }
+}
