@@ -6,10 +6,12 @@
 //! [`retarget`] (markers onto the mesh), [`deform`] (per-frame work, CPU and GPU).
 //! [`gpu`] owns the wgpu device; [`cli`] is the command-line edge.
 
+pub mod bind;
 pub mod clean;
 pub mod cli;
 pub mod deform;
 pub mod error;
+pub mod export;
 pub mod face_frame;
 pub mod gpu;
 pub mod io;

@@ -258,3 +258,72 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     assert_eq!(c.vertices["Chin"], 7338);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bind_writes_a_binding_weight_maps_and_a_coloured_glb() {
+    let dir = std::env::temp_dir().join(format!("markerskin-bind-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let r = dir.join("RETARGET.json");
+    let (code, _, stderr) = markerskin(&[
+        "retarget",
+        "--take",
+        "assets/takes/CheeksMoCap.trc",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "-o",
+        r.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let bin = dir.join("BINDING.bin");
+    let maps = dir.join("maps");
+    let (code, _, stderr) = markerskin(&[
+        "bind",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--retarget",
+        r.to_str().unwrap(),
+        "--method",
+        "gauss-voronoi",
+        "-o",
+        bin.to_str().unwrap(),
+        "--weight-maps",
+        maps.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("no hole in the mesh"), "{stderr}");
+    let b = markerskin::bind::Binding::load(&bin).unwrap();
+    assert_eq!(b.vertex_count(), 9279);
+    assert_eq!(b.options.method, markerskin::bind::Method::GaussVoronoi);
+    let pngs = std::fs::read_dir(&maps)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
+        .count();
+    assert_eq!(pngs, 41);
+    let glb = markerskin::mesh::load_mesh(&maps.join("binding.glb"), None).unwrap();
+    assert_eq!(glb.vertex_count(), 9279);
+    // A damaged retarget file: exit 2, one line naming it.
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, "{\"markers\": 3}").unwrap();
+    let (code, _, stderr) = markerskin(&[
+        "bind",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--retarget",
+        bad.to_str().unwrap(),
+        "-o",
+        dir.join("never.bin").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("bad.json"), "{stderr}");
+    assert!(!dir.join("never.bin").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,6 +1,7 @@
 //! The command-line edge: argument parsing, exit codes (0 ok, 2 bad input, one line naming the
 //! file and what is wrong) and human or JSON output. The work itself lives in the stage modules.
 
+mod bind;
 mod clean;
 mod inspect;
 mod retarget;
@@ -30,6 +31,8 @@ enum Command {
     Retarget(retarget::RetargetArgs),
     /// Propose a whole correspondence file from a few landmark pairs.
     ProposeCorrespondence(retarget::ProposeArgs),
+    /// Bind a mesh to retargeted markers: Voronoi clusters, weights, surface restriction.
+    Bind(bind::BindArgs),
 }
 
 /// Library warnings (a truncated C3D read to its last whole frame, ...) go to stderr.
@@ -65,6 +68,7 @@ pub fn main() -> i32 {
         Command::Corrupt(args) => clean::run_corrupt(args),
         Command::Retarget(args) => retarget::run_retarget(args),
         Command::ProposeCorrespondence(args) => retarget::run_propose(args),
+        Command::Bind(args) => bind::run_bind(args),
     };
     match result {
         Ok(()) => 0,

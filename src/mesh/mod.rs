@@ -1,5 +1,6 @@
 //! Meshes in: glTF/GLB and OBJ loaders, topology (adjacency, boundary loops) and subdivision.
 
+pub mod geodesic;
 pub mod gltf;
 mod gltf_accessor;
 mod model;

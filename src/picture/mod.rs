@@ -6,6 +6,7 @@ mod canvas;
 mod markers;
 mod raster;
 mod trajectory;
+mod weights;
 
 pub use canvas::Canvas;
 pub use markers::{
@@ -13,3 +14,4 @@ pub use markers::{
 };
 pub use raster::{crop, MeshPicture, View};
 pub use trajectory::{draw_trajectories, Series};
+pub use weights::{contact_sheet, draw_uv_weight_map, draw_weight_map, weight_colour};

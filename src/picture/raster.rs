@@ -58,6 +58,17 @@ pub struct MeshPicture {
 impl MeshPicture {
     /// Renders `mesh` seen from `view`, fitted into `width × height` with a margin.
     pub fn render(mesh: &Mesh, view: View, width: u32, height: u32) -> MeshPicture {
+        MeshPicture::render_coloured(mesh, view, width, height, None)
+    }
+
+    /// As `render`, with a colour per vertex interpolated across each triangle and shaded.
+    pub fn render_coloured(
+        mesh: &Mesh,
+        view: View,
+        width: u32,
+        height: u32,
+        colours: Option<&[[u8; 3]]>,
+    ) -> MeshPicture {
         let right = view.right();
         let up = right.cross(-view.forward).normalize();
         let view = View {
@@ -94,7 +105,13 @@ impl MeshPicture {
             let n = (b - a).cross(c - a).normalize_or_zero();
             // Two-sided Lambert with a little ambient: enough to read the shape.
             let shade = 0.25 + 0.75 * n.dot(view.forward).abs();
-            pic.fill_triangle(t as u32, [a, b, c], shade);
+            let vc = colours.map(|cs| {
+                tri.map(|i| {
+                    let c = cs.get(i as usize).copied().unwrap_or([255; 3]);
+                    Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32)
+                })
+            });
+            pic.fill_triangle(t as u32, [a, b, c], shade, vc);
         }
         pic
     }
@@ -130,59 +147,68 @@ impl MeshPicture {
         Some(self.triangle_ids[(y * self.canvas.width() + x) as usize]).filter(|&t| t != u32::MAX)
     }
 
-    fn fill_triangle(&mut self, id: u32, tri: [Vec3; 3], shade: f32) {
+    fn fill_triangle(&mut self, id: u32, tri: [Vec3; 3], shade: f32, colours: Option<[Vec3; 3]>) {
         let s = tri.map(|p| self.project(p));
-        let (w, h) = (self.canvas.width() as i32, self.canvas.height() as i32);
-        let min_x = s
-            .iter()
-            .map(|p| p.0)
-            .fold(f32::INFINITY, f32::min)
-            .floor()
-            .max(0.0) as i32;
-        let max_x = (s
-            .iter()
-            .map(|p| p.0)
-            .fold(f32::NEG_INFINITY, f32::max)
-            .ceil() as i32)
-            .min(w - 1);
-        let min_y = s
-            .iter()
-            .map(|p| p.1)
-            .fold(f32::INFINITY, f32::min)
-            .floor()
-            .max(0.0) as i32;
-        let max_y = (s
-            .iter()
-            .map(|p| p.1)
-            .fold(f32::NEG_INFINITY, f32::max)
-            .ceil() as i32)
-            .min(h - 1);
-        let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[2].0 - s[0].0) * (s[1].1 - s[0].1);
-        if area.abs() < 1e-12 {
-            return;
-        }
-        let g = (shade.clamp(0.0, 1.0) * 235.0) as u8;
-        for y in min_y..=max_y {
-            for x in min_x..=max_x {
-                let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
-                let e = |i: usize, j: usize| {
-                    ((s[j].0 - s[i].0) * (py - s[i].1) - (px - s[i].0) * (s[j].1 - s[i].1)) / area
-                };
-                let (l0, l1, l2) = (e(1, 2), e(2, 0), e(0, 1));
-                if l0 < 0.0 || l1 < 0.0 || l2 < 0.0 {
-                    continue;
-                }
-                let z = l0 * s[0].2 + l1 * s[1].2 + l2 * s[2].2;
+        let (w, h) = (self.canvas.width(), self.canvas.height());
+        let g = shade.clamp(0.0, 1.0);
+        for_each_pixel(
+            [(s[0].0, s[0].1), (s[1].0, s[1].1), (s[2].0, s[2].1)],
+            w,
+            h,
+            |x, y, l| {
+                let z = l[0] * s[0].2 + l[1] * s[1].2 + l[2] * s[2].2;
                 let i = (y * w + x) as usize;
                 if z > self.depth[i] {
                     self.depth[i] = z;
                     self.triangle_ids[i] = id;
+                    let c = match colours {
+                        Some(c) => (c[0] * l[0] + c[1] * l[1] + c[2] * l[2]) * (0.35 + 0.65 * g),
+                        None => Vec3::new(235.0, 235.0, 211.5 + 20.0 / g.max(1e-3)) * g,
+                    };
+                    let c = c.clamp(Vec3::ZERO, Vec3::splat(255.0));
                     self.canvas.image.put_pixel(
-                        x as u32,
-                        y as u32,
-                        image::Rgb([g, g, (g as u16 * 9 / 10 + 20) as u8]),
+                        x,
+                        y,
+                        image::Rgb([c.x as u8, c.y as u8, c.z as u8]),
                     );
                 }
+            },
+        );
+    }
+}
+
+/// Calls `f(x, y, barycentric)` for every pixel centre inside the screen-space triangle `s`
+/// (clipped to `width × height`).
+pub fn for_each_pixel(
+    s: [(f32, f32); 3],
+    width: u32,
+    height: u32,
+    mut f: impl FnMut(u32, u32, [f32; 3]),
+) {
+    let (w, h) = (width as i32, height as i32);
+    let lo = |k: fn(&(f32, f32)) -> f32| s.iter().map(k).fold(f32::INFINITY, f32::min);
+    let hi = |k: fn(&(f32, f32)) -> f32| s.iter().map(k).fold(f32::NEG_INFINITY, f32::max);
+    let (min_x, max_x) = (
+        lo(|p| p.0).floor().max(0.0) as i32,
+        (hi(|p| p.0).ceil() as i32).min(w - 1),
+    );
+    let (min_y, max_y) = (
+        lo(|p| p.1).floor().max(0.0) as i32,
+        (hi(|p| p.1).ceil() as i32).min(h - 1),
+    );
+    let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[2].0 - s[0].0) * (s[1].1 - s[0].1);
+    if area.abs() < 1e-12 {
+        return;
+    }
+    for y in min_y..=max_y {
+        for x in min_x..=max_x {
+            let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+            let e = |i: usize, j: usize| {
+                ((s[j].0 - s[i].0) * (py - s[i].1) - (px - s[i].0) * (s[j].1 - s[i].1)) / area
+            };
+            let l = [e(1, 2), e(2, 0), e(0, 1)];
+            if l.iter().all(|v| *v >= 0.0) {
+                f(x as u32, y as u32, l);
             }
         }
     }

@@ -45,6 +45,9 @@ pub struct RetargetOptions {
 }
 
 impl Default for RetargetOptions {
+    /// Chosen by leave-out error (10 % hidden, 100 rounds; README): improved + multiquadric is
+    /// lowest on both real heads (LeePerrySmith 9.8 mm, facecap 9.9 mm), thesis + polynomial
+    /// 10.6 / 10.4 mm; snapping saves about 1 mm everywhere.
     fn default() -> Self {
         RetargetOptions {
             kernel: Kernel::Multiquadric,

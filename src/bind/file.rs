@@ -1,0 +1,130 @@
+//! BINDING.bin: a versioned binary file. Layout (little-endian):
+//! `MSKBIND\0`, u32 version, u32 header length, the header as JSON (options, marker names,
+//! mesh, vertex count, report), then vertex_count × k u32 marker slots and as many f32 weights.
+//! The arrays are binary because a million-vertex binding is 64 MB as slots alone.
+
+use super::{BindOptions, BindReport, Binding};
+use crate::deform::Influences;
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"MSKBIND\0";
+pub const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct Header {
+    options: BindOptions,
+    marker_names: Vec<String>,
+    mesh: String,
+    vertex_count: usize,
+    report: BindReport,
+}
+
+impl Binding {
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let header = serde_json::to_vec(&Header {
+            options: self.options.clone(),
+            marker_names: self.marker_names.clone(),
+            mesh: self.mesh.clone(),
+            vertex_count: self.vertex_count(),
+            report: self.report.clone(),
+        })
+        .map_err(|e| Error::Invalid(format!("binding: cannot serialise: {e}")))?;
+        crate::io::write_atomic_with(path, |w| {
+            w.write_all(MAGIC)?;
+            w.write_all(&VERSION.to_le_bytes())?;
+            w.write_all(&(header.len() as u32).to_le_bytes())?;
+            w.write_all(&header)?;
+            w.write_all(bytemuck::cast_slice(&self.influences.markers))?;
+            w.write_all(bytemuck::cast_slice(&self.influences.weights))?;
+            Ok(())
+        })
+    }
+
+    pub fn load(path: &Path) -> Result<Binding> {
+        let bytes = crate::io::read(path)?;
+        let bad = |at: usize, msg: String| Error::format(path, format!("byte {at}"), msg);
+        if bytes.len() < 16 || &bytes[..8] != MAGIC {
+            return Err(bad(0, "not a markerskin binding (no MSKBIND magic)".into()));
+        }
+        let word = |at: usize| {
+            u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]])
+        };
+        let version = word(8);
+        if version != VERSION {
+            return Err(bad(
+                8,
+                format!("binding version {version}; this markerskin reads version {VERSION}"),
+            ));
+        }
+        let len = word(12) as usize;
+        let body = 16usize
+            .checked_add(len)
+            .filter(|&e| e <= bytes.len())
+            .ok_or_else(|| {
+                bad(
+                    12,
+                    format!("header of {len} bytes runs past the file's end"),
+                )
+            })?;
+        let header: Header = serde_json::from_slice(&bytes[16..body])
+            .map_err(|e| bad(16, format!("header: {e}")))?;
+        let k = header.options.k;
+        let slots = header
+            .vertex_count
+            .checked_mul(k)
+            .ok_or_else(|| bad(16, "vertex count × k overflows".into()))?;
+        let want = slots.checked_mul(8).and_then(|a| a.checked_add(body));
+        if want != Some(bytes.len()) || k == 0 {
+            return Err(bad(
+                body,
+                format!(
+                    "{} bytes of slots for {} vertices × {k}; expected {}",
+                    bytes.len() - body,
+                    header.vertex_count,
+                    slots * 8
+                ),
+            ));
+        }
+        let data = &bytes[body..];
+        let markers: Vec<u32> = data[..slots * 4]
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let weights: Vec<f32> = data[slots * 4..]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let influences = Influences {
+            k,
+            markers,
+            weights,
+        };
+        influences
+            .validate(header.marker_names.len())
+            .map_err(|e| bad(body, e.to_string()))?;
+        if let Some(i) = influences
+            .weights
+            .iter()
+            .position(|w| !(w.is_finite() && (0.0..=1.0 + 1e-6).contains(w)))
+        {
+            return Err(bad(
+                body + slots * 4 + 4 * i,
+                format!(
+                    "weight {} of vertex {} is not in [0, 1]",
+                    influences.weights[i],
+                    i / k
+                ),
+            ));
+        }
+        Ok(Binding {
+            options: header.options,
+            marker_names: header.marker_names,
+            mesh: header.mesh,
+            influences,
+            report: header.report,
+        })
+    }
+}

@@ -1,0 +1,241 @@
+//! Binding (thesis §8.4): the mesh's vertices and the retargeted markers are projected
+//! spherically in the mesh's face frame, clustered by the markers' Voronoi diagram, weighted by
+//! one of three methods, restricted at the mouth and eyes, and normalised. The result is the
+//! `Binding` artifact (BINDING.bin), which `animate` reuses.
+
+mod file;
+pub mod restrict;
+pub mod voronoi;
+pub mod weights;
+
+use crate::deform::Influences;
+use crate::error::{Error, Result};
+use crate::markerset::MarkerSet;
+use crate::mesh::topology::Topology;
+use crate::mesh::Mesh;
+use crate::retarget::Retarget;
+use glam::DVec3;
+use rayon::prelude::*;
+use restrict::Restriction;
+use serde::{Deserialize, Serialize};
+use voronoi::MarkerDiagram;
+pub use weights::Method;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BindOptions {
+    pub method: Method,
+    /// Influences kept per vertex (DESIGN.md: 8).
+    pub k: usize,
+    /// σ of the plain Gaussian, radians (eq. 8.26: 0.05).
+    pub sigma_rad: f64,
+    /// Surface restriction and eyelid re-weighting (§8.4.3).
+    pub restrict: bool,
+}
+
+impl Default for BindOptions {
+    fn default() -> Self {
+        BindOptions {
+            method: Method::NaturalNeighbour,
+            k: 8,
+            sigma_rad: 0.05,
+            restrict: true,
+        }
+    }
+}
+
+/// What the binding did, for the user and the tests.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BindReport {
+    /// Vertices with some marker weight.
+    pub bound_vertices: usize,
+    /// Vertices outside the bounding ring: moved by the head motion alone.
+    pub outside_ring: usize,
+    /// Vertices that lost a cross-hole influence, and that the eyelid ellipse re-weighted.
+    pub restricted_vertices: usize,
+    pub reweighted_vertices: usize,
+    /// Vertices whose weights summed past 1 and were scaled down (§8.4.4).
+    pub normalised_vertices: usize,
+    /// Mean over bound vertices of 1 − Σw: the share left to the rigid head motion, which is
+    /// why normalised skinning damps the expression and amplification exists (§8.7).
+    pub mean_rigid_share: f64,
+    /// σ per marker of the cell Gaussian (gauss-voronoi), radians.
+    pub cell_sigma_rad: Vec<f64>,
+    pub notes: Vec<String>,
+}
+
+/// The artifact of the bind stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Binding {
+    pub options: BindOptions,
+    pub marker_names: Vec<String>,
+    pub mesh: String,
+    pub influences: Influences,
+    pub report: BindReport,
+}
+
+impl Binding {
+    pub fn vertex_count(&self) -> usize {
+        self.influences.vertex_count()
+    }
+
+    /// Σw of vertex `v`; `1 − Σw` is its rigid share.
+    pub fn weight_sum(&self, v: usize) -> f32 {
+        let k = self.influences.k;
+        self.influences.weights[v * k..(v + 1) * k].iter().sum()
+    }
+
+    /// Weight of marker `m` at every vertex (a weight map).
+    pub fn weight_map(&self, m: u32) -> Vec<f32> {
+        let k = self.influences.k;
+        (0..self.vertex_count())
+            .map(|v| {
+                (0..k)
+                    .filter(|&s| self.influences.markers[v * k + s] == m)
+                    .map(|s| self.influences.weights[v * k + s])
+                    .sum()
+            })
+            .collect()
+    }
+}
+
+/// 2D spherical coordinates (azimuth, polar) in radians: the plane of the thesis' projection.
+fn project(frame: &crate::face_frame::FaceFrame, p: DVec3) -> [f64; 2] {
+    let (polar, azimuth) = frame.spherical(p);
+    [azimuth, polar]
+}
+
+/// Binds `mesh` to the markers of `retarget` (thesis §8.4).
+pub fn bind(
+    mesh: &Mesh,
+    topo: &Topology,
+    retarget: &Retarget,
+    set: &MarkerSet,
+    opts: &BindOptions,
+) -> Result<Binding> {
+    if opts.k == 0 {
+        return Err(Error::Invalid("bind: k must be at least 1".into()));
+    }
+    if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
+        return Err(Error::Invalid(format!(
+            "bind: sigma {} must be a positive angle in radians",
+            opts.sigma_rad
+        )));
+    }
+    let frame = &retarget.mesh_frame;
+    let names: Vec<String> = retarget.markers.iter().map(|m| m.name.clone()).collect();
+    let marker_2d: Vec<[f64; 2]> = retarget
+        .markers
+        .iter()
+        .map(|m| project(frame, DVec3::from(m.position)))
+        .collect();
+    let marker_vertex: Vec<u32> = retarget
+        .markers
+        .iter()
+        .map(|m| match m.vertex {
+            Some(v) if (v as usize) < mesh.vertex_count() => Ok(v),
+            _ => nearest_vertex(mesh, DVec3::from(m.position))
+                .ok_or_else(|| Error::Invalid(format!("bind: no vertex for marker '{}'", m.name))),
+        })
+        .collect::<Result<_>>()?;
+    let diagram = MarkerDiagram::new(&names, &marker_2d)?;
+    let cell_sigma = weights::cell_sigmas(&diagram);
+    let weighting = weights::Weighting {
+        method: opts.method,
+        markers: &marker_2d,
+        diagram: &diagram,
+        sigma: opts.sigma_rad,
+        cell_sigma: &cell_sigma,
+    };
+    let restriction = opts
+        .restrict
+        .then(|| Restriction::new(mesh, topo, set, &names, &marker_vertex, &marker_2d));
+
+    let n = mesh.vertex_count();
+    let k = opts.k;
+    let mut markers = vec![0u32; n * k];
+    let mut weights = vec![0f32; n * k];
+    const CHUNK: usize = 4096;
+    let stats: Vec<[f64; 6]> = markers
+        .par_chunks_mut(CHUNK * k)
+        .zip(weights.par_chunks_mut(CHUNK * k))
+        .enumerate()
+        .map(|(c, (ms, ws))| {
+            let (mut cands, mut scratch) = (Vec::new(), Vec::new());
+            let mut s = [0.0f64; 6];
+            for i in 0..ms.len() / k {
+                let v = c * CHUNK + i;
+                let p = project(frame, glam::Vec3::from(mesh.positions[v]).as_dvec3());
+                if !diagram.inside_ring(p) {
+                    s[1] += 1.0;
+                    ms[i * k..(i + 1) * k].fill(0);
+                    ws[i * k..(i + 1) * k].fill(0.0);
+                    continue;
+                }
+                weighting.candidates(p, &mut cands, &mut scratch);
+                if let Some(r) = &restriction {
+                    let e = r.apply(v, p, &mut cands);
+                    s[2] += f64::from(u8::from(e.restricted));
+                    s[3] += f64::from(u8::from(e.reweighted));
+                }
+                let raw: f64 = cands.iter().map(|c| c.1).sum();
+                let sum = weights::top_k(
+                    &mut cands,
+                    k,
+                    &mut ms[i * k..(i + 1) * k],
+                    &mut ws[i * k..(i + 1) * k],
+                );
+                if sum > 0.0 {
+                    s[0] += 1.0;
+                    s[5] += 1.0 - sum;
+                }
+                s[4] += f64::from(u8::from(raw > 1.0 + 1e-9));
+            }
+            s
+        })
+        .collect();
+    let total = stats
+        .iter()
+        .fold([0.0; 6], |a, s| std::array::from_fn(|i| a[i] + s[i]));
+    let mut notes = restriction.map(|r| r.notes).unwrap_or_else(|| {
+        vec!["surface restriction off: lips and eyelids may pull across the mouth and eyes".into()]
+    });
+    if opts.method == Method::NaturalNeighbour {
+        notes.push(
+            "natural-neighbour: outside the markers' hull, the share of the bounding ring's \
+             sites is left to the rigid head motion"
+                .into(),
+        );
+    }
+    Ok(Binding {
+        options: opts.clone(),
+        marker_names: names,
+        mesh: retarget.mesh.clone(),
+        influences: Influences {
+            k,
+            markers,
+            weights,
+        },
+        report: BindReport {
+            bound_vertices: total[0] as usize,
+            outside_ring: total[1] as usize,
+            restricted_vertices: total[2] as usize,
+            reweighted_vertices: total[3] as usize,
+            normalised_vertices: total[4] as usize,
+            mean_rigid_share: if total[0] > 0.0 {
+                total[5] / total[0]
+            } else {
+                0.0
+            },
+            cell_sigma_rad: cell_sigma,
+            notes,
+        },
+    })
+}
+
+fn nearest_vertex(mesh: &Mesh, p: DVec3) -> Option<u32> {
+    (0..mesh.vertex_count() as u32).min_by(|&a, &b| {
+        let d =
+            |v: u32| (glam::Vec3::from(mesh.positions[v as usize]).as_dvec3() - p).length_squared();
+        d(a).total_cmp(&d(b))
+    })
+}

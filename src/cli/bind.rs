@@ -1,0 +1,138 @@
+//! `markerskin bind`.
+
+use crate::bind::{bind, BindOptions, Binding, Method};
+use crate::markerset::MarkerSet;
+use crate::mesh::{load_mesh, topology::Topology, Mesh};
+use crate::picture::{draw_uv_weight_map, draw_weight_map, View};
+use crate::retarget::Retarget;
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct BindArgs {
+    #[arg(long)]
+    mesh: PathBuf,
+    /// RETARGET.json from `markerskin retarget` for this mesh.
+    #[arg(long)]
+    retarget: PathBuf,
+    #[arg(long, value_enum, default_value_t = Method::NaturalNeighbour)]
+    method: Method,
+    /// Influences kept per vertex.
+    #[arg(short, long, default_value_t = 8)]
+    k: usize,
+    /// σ of the plain Gaussian (eq. 8.26), radians.
+    #[arg(long, default_value_t = 0.05)]
+    sigma: f64,
+    /// Skip the surface restriction at the mouth and eyes (§8.4.3).
+    #[arg(long)]
+    no_restrict: bool,
+    /// Marker set (preset or TOML); default: the one the retarget names.
+    #[arg(long)]
+    markerset: Option<String>,
+    /// One PNG per marker (texture space when the mesh has UVs, a front view otherwise) and a
+    /// vertex-coloured binding.glb.
+    #[arg(long)]
+    weight_maps: Option<PathBuf>,
+    /// What the binding did, as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// BINDING.bin.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+pub fn run_bind(args: BindArgs) -> Result<()> {
+    let retarget = Retarget::load(&args.retarget)?;
+    let mesh = load_mesh(&args.mesh, retarget.mesh_node.as_deref())?;
+    let set = MarkerSet::resolve(args.markerset.as_deref().unwrap_or(&retarget.markerset))?;
+    let opts = BindOptions {
+        method: args.method,
+        k: args.k,
+        sigma_rad: args.sigma,
+        restrict: !args.no_restrict,
+    };
+    let topo = Topology::new(&mesh);
+    let mut binding = bind(&mesh, &topo, &retarget, &set, &opts)
+        .with_context(|| format!("{} with {}", args.mesh.display(), args.retarget.display()))?;
+    binding.mesh = args.mesh.display().to_string();
+    binding.save(&args.output)?;
+    if let Some(path) = &args.report {
+        crate::io::write_atomic(
+            path,
+            serde_json::to_string_pretty(&binding.report)?.as_bytes(),
+        )?;
+    }
+    if let Some(dir) = &args.weight_maps {
+        write_weight_maps(&mesh, &binding, &retarget, dir)?;
+    }
+    let r = &binding.report;
+    eprintln!(
+        "{} vertices bound ({} by the head alone), {} restricted, {} eyelid-re-weighted; mean rigid share {:.3}",
+        r.bound_vertices, r.outside_ring, r.restricted_vertices, r.reweighted_vertices, r.mean_rigid_share
+    );
+    for note in &r.notes {
+        eprintln!("note: {note}");
+    }
+    Ok(())
+}
+
+/// A distinct colour per marker (hues a golden angle apart).
+fn marker_colour(m: usize) -> [f32; 3] {
+    let h = (m as f32 * 0.618_034).fract() * 6.0;
+    let x = 1.0 - (h % 2.0 - 1.0).abs();
+    let (r, g, b) = match h as u32 {
+        0 => (1.0, x, 0.0),
+        1 => (x, 1.0, 0.0),
+        2 => (0.0, 1.0, x),
+        3 => (0.0, x, 1.0),
+        4 => (x, 0.0, 1.0),
+        _ => (1.0, 0.0, x),
+    };
+    [r * 230.0, g * 230.0, b * 230.0]
+}
+
+fn write_weight_maps(
+    mesh: &Mesh,
+    binding: &Binding,
+    retarget: &Retarget,
+    dir: &Path,
+) -> Result<()> {
+    let view = View {
+        forward: retarget.mesh_frame.forward.as_vec3(),
+        up: retarget.mesh_frame.up.as_vec3(),
+    };
+    for (m, name) in binding.marker_names.iter().enumerate() {
+        let w = binding.weight_map(m as u32);
+        let title = format!("{name} ({})", binding.options.method.name());
+        let canvas = match draw_uv_weight_map(mesh, &w, 1024) {
+            Some(mut c) => {
+                c.text(6, 6, &title, 2, [0, 0, 0], [255, 255, 255]);
+                c
+            }
+            None => draw_weight_map(mesh, &w, view, 800, &title),
+        };
+        canvas.save_png(&dir.join(format!("{name}.png")))?;
+    }
+    // Each vertex: its markers' colours mixed by weight, the rigid share white.
+    let k = binding.influences.k;
+    let colours: Vec<[u8; 3]> = (0..binding.vertex_count())
+        .map(|v| {
+            let mut c = [0.0f32; 3];
+            let mut sum = 0.0;
+            for s in 0..k {
+                let (m, w) = (
+                    binding.influences.markers[v * k + s],
+                    binding.influences.weights[v * k + s],
+                );
+                let mc = marker_colour(m as usize);
+                for i in 0..3 {
+                    c[i] += w * mc[i];
+                }
+                sum += w;
+            }
+            c.map(|x| (x + (1.0 - sum).max(0.0) * 255.0).clamp(0.0, 255.0) as u8)
+        })
+        .collect();
+    crate::export::glb::write_glb(&dir.join("binding.glb"), mesh, Some(&colours))?;
+    Ok(())
+}

@@ -1,0 +1,152 @@
+//! A GLB writer for one triangle mesh: positions, normals, UVs and vertex colours when present,
+//! 32-bit indices. Written by hand from the glTF 2.0 spec (a JSON chunk and a BIN chunk): the
+//! gltf crate reads and validates but does not write, and this is all the layout there is.
+
+use crate::error::Result;
+use crate::mesh::Mesh;
+use serde_json::{json, Value};
+use std::io::Write;
+use std::path::Path;
+
+/// Buffer views and accessors appended to one binary buffer.
+struct Bin {
+    data: Vec<u8>,
+    views: Vec<Value>,
+    accessors: Vec<Value>,
+}
+
+impl Bin {
+    /// Adds `bytes` as a view and an accessor; returns the accessor index.
+    fn add(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: u32,
+        kind: &str,
+        extra: Value,
+    ) -> usize {
+        while self.data.len() % 4 != 0 {
+            self.data.push(0);
+        }
+        let target = if kind == "SCALAR" { 34963 } else { 34962 };
+        self.views.push(json!({
+            "buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len(), "target": target
+        }));
+        self.data.extend_from_slice(bytes);
+        let mut accessor = json!({
+            "bufferView": self.views.len() - 1, "componentType": component, "count": count, "type": kind
+        });
+        if let (Value::Object(a), Value::Object(e)) = (&mut accessor, extra) {
+            a.extend(e);
+        }
+        self.accessors.push(accessor);
+        self.accessors.len() - 1
+    }
+}
+
+const FLOAT: u32 = 5126;
+const UNSIGNED_BYTE: u32 = 5121;
+const UNSIGNED_INT: u32 = 5125;
+
+/// Writes `mesh` as GLB (atomically), with `colours` as COLOR_0 when given.
+pub fn write_glb(path: &Path, mesh: &Mesh, colours: Option<&[[u8; 3]]>) -> Result<()> {
+    let mut bin = Bin {
+        data: Vec::new(),
+        views: Vec::new(),
+        accessors: Vec::new(),
+    };
+    let (lo, hi) = mesh.bounds();
+    let n = mesh.vertex_count();
+    let mut attributes = serde_json::Map::new();
+    let pos = bin.add(
+        bytemuck::cast_slice(&mesh.positions),
+        n,
+        FLOAT,
+        "VEC3",
+        json!({ "min": lo, "max": hi }),
+    );
+    attributes.insert("POSITION".into(), pos.into());
+    if let Some(normals) = mesh.normals.as_ref().filter(|v| v.len() == n) {
+        let a = bin.add(bytemuck::cast_slice(normals), n, FLOAT, "VEC3", json!({}));
+        attributes.insert("NORMAL".into(), a.into());
+    }
+    if let Some(uvs) = mesh.uvs.as_ref().filter(|v| v.len() == n) {
+        let a = bin.add(bytemuck::cast_slice(uvs), n, FLOAT, "VEC2", json!({}));
+        attributes.insert("TEXCOORD_0".into(), a.into());
+    }
+    if let Some(c) = colours.filter(|c| c.len() == n) {
+        // RGBA so every element is 4-byte aligned, as the spec requires of vertex attributes.
+        let rgba: Vec<u8> = c.iter().flat_map(|c| [c[0], c[1], c[2], 255]).collect();
+        let a = bin.add(
+            &rgba,
+            n,
+            UNSIGNED_BYTE,
+            "VEC4",
+            json!({ "normalized": true }),
+        );
+        attributes.insert("COLOR_0".into(), a.into());
+    }
+    let indices = bin.add(
+        bytemuck::cast_slice(&mesh.triangles),
+        mesh.triangles.len() * 3,
+        UNSIGNED_INT,
+        "SCALAR",
+        json!({}),
+    );
+    while bin.data.len() % 4 != 0 {
+        bin.data.push(0);
+    }
+    let doc = json!({
+        "asset": { "version": "2.0", "generator": concat!("markerskin ", env!("CARGO_PKG_VERSION")) },
+        "scene": 0,
+        "scenes": [{ "nodes": [0] }],
+        "nodes": [{ "mesh": 0, "name": mesh.name }],
+        "meshes": [{ "name": mesh.name, "primitives": [{ "attributes": attributes, "indices": indices }] }],
+        "buffers": [{ "byteLength": bin.data.len() }],
+        "bufferViews": bin.views,
+        "accessors": bin.accessors,
+    });
+    let mut text = serde_json::to_vec(&doc).unwrap_or_default();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    let total = 12 + 8 + text.len() + 8 + bin.data.len();
+    crate::io::write_atomic_with(path, |w| {
+        w.write_all(b"glTF")?;
+        w.write_all(&2u32.to_le_bytes())?;
+        w.write_all(&(total as u32).to_le_bytes())?;
+        w.write_all(&(text.len() as u32).to_le_bytes())?;
+        w.write_all(b"JSON")?;
+        w.write_all(&text)?;
+        w.write_all(&(bin.data.len() as u32).to_le_bytes())?;
+        w.write_all(b"BIN\0")?;
+        w.write_all(&bin.data)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_written_glb_loads_back() {
+        let mesh = Mesh {
+            name: "tri".into(),
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            normals: Some(vec![[0.0, 0.0, 1.0]; 3]),
+            uvs: Some(vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+            triangles: vec![[0, 1, 2]],
+            morph_targets: Vec::new(),
+        };
+        let path = std::env::temp_dir().join(format!("markerskin-glb-{}.glb", std::process::id()));
+        write_glb(&path, &mesh, Some(&[[255, 0, 0], [0, 255, 0], [0, 0, 255]])).unwrap();
+        let back = crate::mesh::load_mesh(&path, None).unwrap();
+        let (doc, _, _) = gltf::import(&path).unwrap();
+        let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+        assert!(prim.get(&gltf::Semantic::Colors(0)).is_some());
+        std::fs::remove_file(&path).ok();
+        assert_eq!(back.positions, mesh.positions);
+        assert_eq!(back.triangles, mesh.triangles);
+        assert_eq!(back.uvs, mesh.uvs);
+    }
+}
