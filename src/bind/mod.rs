@@ -84,6 +84,11 @@ impl Binding {
         self.influences.weights[v * k..(v + 1) * k].iter().sum()
     }
 
+    /// The share of vertex `v`'s motion left to the rigid head motion alone: 1 − Σw (§8.4.4).
+    pub fn rigid_share(&self, v: usize) -> f32 {
+        (1.0 - self.weight_sum(v)).max(0.0)
+    }
+
     /// Weight of marker `m` at every vertex (a weight map).
     pub fn weight_map(&self, m: u32) -> Vec<f32> {
         let k = self.influences.k;
