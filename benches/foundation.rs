@@ -1,8 +1,7 @@
 //! Foundation benchmarks: reading real takes and meshes, topology, subdivision of the real head
-//! to benchmark sizes, and the CPU reference displacement.
+//! to benchmark sizes. The deformation itself is benched in benches/deform.rs.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use markerskin::deform::{cpu, Influences};
 use markerskin::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology};
 use markerskin::mocap::read_take;
 use std::hint::black_box;
@@ -39,22 +38,5 @@ fn topology_and_subdivision(c: &mut Criterion) {
     g.finish();
 }
 
-fn displacement(c: &mut Criterion) {
-    let head = load_mesh(&asset("assets/LeePerrySmith.glb"), None).unwrap();
-    let mesh = subdivide_to(&head, 100_000);
-    let (k, m) = (8usize, 41u32);
-    let v = mesh.vertex_count();
-    let infl = Influences {
-        k,
-        markers: (0..v * k).map(|i| (i as u32 * 7) % m).collect(),
-        weights: vec![1.0 / k as f32; v * k],
-    };
-    let deltas: Vec<[f32; 3]> = (0..m).map(|i| [i as f32 * 1e-3, 0.0, -1e-3]).collect();
-    let mut out = vec![[0.0f32; 3]; v];
-    c.bench_function(&format!("cpu displace one frame V={v} K={k}"), |b| {
-        b.iter(|| cpu::displace(black_box(&mesh.positions), &infl, &deltas, 1.0, &mut out))
-    });
-}
-
-criterion_group!(benches, readers, topology_and_subdivision, displacement);
+criterion_group!(benches, readers, topology_and_subdivision);
 criterion_main!(benches);

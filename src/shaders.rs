@@ -1,9 +1,9 @@
 //! The WGSL sources, embedded so the binary needs no files beside it.
 
-pub const DISPLACE: &str = include_str!("../shaders/displace.wgsl");
+pub const DEFORM: &str = include_str!("../shaders/deform.wgsl");
 
 /// Every shader with its file name, for validation.
-pub const ALL: &[(&str, &str)] = &[("displace.wgsl", DISPLACE)];
+pub const ALL: &[(&str, &str)] = &[("deform.wgsl", DEFORM)];
 
 #[cfg(test)]
 mod tests {

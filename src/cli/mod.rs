@@ -1,6 +1,7 @@
 //! The command-line edge: argument parsing, exit codes (0 ok, 2 bad input, one line naming the
 //! file and what is wrong) and human or JSON output. The work itself lives in the stage modules.
 
+mod bench;
 mod bind;
 mod clean;
 mod inspect;
@@ -33,6 +34,8 @@ enum Command {
     ProposeCorrespondence(retarget::ProposeArgs),
     /// Bind a mesh to retargeted markers: Voronoi clusters, weights, surface restriction.
     Bind(bind::BindArgs),
+    /// Deformation throughput, CPU and GPU, on the embedded head subdivided to benchmark sizes.
+    Bench(bench::BenchArgs),
 }
 
 /// Library warnings (a truncated C3D read to its last whole frame, ...) go to stderr.
@@ -69,6 +72,7 @@ pub fn main() -> i32 {
         Command::Retarget(args) => retarget::run_retarget(args),
         Command::ProposeCorrespondence(args) => retarget::run_propose(args),
         Command::Bind(args) => bind::run_bind(args),
+        Command::Bench(args) => bench::run_bench(args),
     };
     match result {
         Ok(()) => 0,

@@ -1,7 +1,12 @@
-//! Per-frame deformation: the CPU reference path and the WGSL compute path, which must agree.
+//! Per-frame deformation (thesis §8.4–8.7): the CPU reference path and the WGSL compute engine,
+//! which must agree. `frames` prepares what both consume.
 
 pub mod cpu;
-pub mod gpu;
+pub mod engine;
+pub mod frames;
+
+/// s of eq. 8.33 (DESIGN.md: 6).
+pub const COMPRESSION_SCALE: f32 = 6.0;
 
 use crate::error::{Error, Result};
 
@@ -49,4 +54,26 @@ impl Influences {
         }
         Ok(())
     }
+}
+
+/// Deterministic influences for benchmarks and engine tests: `k` distinct markers of `markers`
+/// per vertex with weights summing to at most 1 (splitmix, seeded).
+pub fn synthetic_influences(vertices: usize, k: usize, markers: usize, seed: u64) -> Influences {
+    let mut rng = crate::clean::corrupt::Rng::new(seed);
+    let k = k.min(markers).max(1);
+    let mut out = Influences {
+        k,
+        markers: Vec::with_capacity(vertices * k),
+        weights: Vec::with_capacity(vertices * k),
+    };
+    for _ in 0..vertices {
+        let first = rng.range(0, markers - 1);
+        let raw: Vec<f64> = (0..k).map(|_| 0.05 + rng.uniform()).collect();
+        let total: f64 = raw.iter().sum::<f64>() / (0.7 + 0.3 * rng.uniform());
+        for (s, w) in raw.iter().enumerate() {
+            out.markers.push(((first + s * 7) % markers) as u32);
+            out.weights.push((w / total) as f32);
+        }
+    }
+    out
 }

@@ -1,0 +1,239 @@
+//! `markerskin bench`: deformation throughput on the embedded head subdivided to benchmark
+//! sizes, with its real retarget and binding and a real take's frames and head motion.
+
+use crate::bind::{bind, BindOptions, Method};
+use crate::clean::rigid::estimate_head_motion;
+use crate::clean::rigid_indices;
+use crate::deform::cpu;
+use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::frames::{frame_batch, head_rig, FrameBatch};
+use crate::gpu::GpuContext;
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology};
+use crate::mocap::read_take;
+use crate::retarget::{retarget, RetargetOptions};
+use anyhow::{bail, Result};
+use std::path::Path;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Vertex counts to run: the head itself (9 279) for sizes up to twice that, else subdivided
+    /// to the first size at or above.
+    #[arg(long, value_delimiter = ',', default_values_t = [10_000usize, 100_000, 1_000_000])]
+    vertices: Vec<usize>,
+    /// Frames deformed per run.
+    #[arg(long, default_value_t = 256)]
+    frames: usize,
+    /// Influences per vertex.
+    #[arg(long, default_value_t = 8)]
+    influences: usize,
+    #[arg(long)]
+    cpu: bool,
+    #[arg(long)]
+    gpu: bool,
+    /// One JSON object per line instead of key=value lines.
+    #[arg(long)]
+    json: bool,
+}
+
+struct Run {
+    engine: &'static str,
+    v: usize,
+    m: usize,
+    k: usize,
+    f: usize,
+    head: bool,
+    normals: bool,
+    seconds: f64,
+}
+
+impl Run {
+    fn print(&self, json: bool) {
+        let vps = (self.v * self.f) as f64 / self.seconds;
+        if json {
+            println!(
+                "{}",
+                serde_json::json!({
+                    "engine": self.engine, "V": self.v, "M": self.m, "K": self.k, "F": self.f,
+                    "seconds": self.seconds, "vertices_per_second": vps,
+                    "head": self.head, "normals": self.normals,
+                })
+            );
+        } else {
+            println!(
+                "engine={} V={} M={} K={} F={} seconds={:.6} vertices_per_second={:.4e} head={} normals={}",
+                self.engine, self.v, self.m, self.k, self.f, self.seconds, vps, self.head, self.normals
+            );
+        }
+    }
+}
+
+pub fn run_bench(args: BenchArgs) -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let asset = |p: &str| -> std::path::PathBuf {
+        let local = Path::new(p);
+        if local.exists() {
+            local.to_path_buf()
+        } else {
+            root.join(p)
+        }
+    };
+    let head = load_mesh(&asset("assets/LeePerrySmith.glb"), None)?;
+    let corr_path = asset("assets/correspondences/LeePerrySmith.toml");
+    let corr = Correspondence::load(&corr_path)?;
+    let take = read_take(&asset("assets/takes/CheeksMoCap.trc"))?;
+    let set = MarkerSet::preset("animface41").expect("embedded preset");
+    let track = estimate_head_motion(&take, &rigid_indices(&take, &set)?, 0)?;
+    let (do_cpu, do_gpu) = match (args.cpu, args.gpu) {
+        (false, false) => (true, true),
+        both => both,
+    };
+    let ctx = if do_gpu {
+        match GpuContext::new() {
+            Ok(c) => Some(c),
+            Err(e) if args.gpu || crate::gpu::gpu_required() => bail!("{e}"),
+            Err(e) => {
+                eprintln!("warning: no GPU run: {e}");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    if let Some(c) = &ctx {
+        eprintln!("adapter: {} ({})", c.report.name, c.report.backend);
+    }
+    for &target in &args.vertices {
+        let mesh = if target <= 2 * head.vertex_count() {
+            head.clone()
+        } else {
+            subdivide_to(&head, target)
+        };
+        let topo = Topology::new(&mesh);
+        let r = retarget(
+            &take,
+            &mesh,
+            &corr,
+            &corr_path,
+            &set,
+            &RetargetOptions::default(),
+        )?;
+        let opts = BindOptions {
+            method: Method::NaturalNeighbour,
+            k: args.influences,
+            ..BindOptions::default()
+        };
+        let binding = bind(&mesh, &topo, &r, &set, &opts)?;
+        let rig = head_rig(&mesh, &r, &set);
+        let frames: Vec<usize> = (0..args.frames.max(1)).map(|i| i % take.frames()).collect();
+        let mut batch = frame_batch(&take, &r, &binding.marker_names, Some(&track), 0..0)?;
+        for &f in &frames {
+            let one = frame_batch(&take, &r, &binding.marker_names, Some(&track), f..f + 1)?;
+            batch.deltas.extend(one.deltas);
+            batch.head.extend(one.head);
+        }
+        let (v, m, k, f) = (
+            mesh.vertex_count(),
+            batch.markers,
+            binding.influences.k,
+            batch.frames(),
+        );
+        let run = |engine, head, normals, seconds| Run {
+            engine,
+            v,
+            m,
+            k,
+            f,
+            head,
+            normals,
+            seconds,
+        };
+        if do_cpu {
+            let mut out = vec![[0.0f32; 3]; v * f];
+            for head_motion in [false, true] {
+                // One warm-up, then the best of three.
+                let mut best = f64::INFINITY;
+                for i in 0..4 {
+                    let t = Instant::now();
+                    cpu::positions(
+                        &mesh.positions,
+                        &binding.influences,
+                        &rig,
+                        &batch,
+                        1.0,
+                        head_motion,
+                        &mut out,
+                    );
+                    if i > 0 {
+                        best = best.min(t.elapsed().as_secs_f64());
+                    }
+                }
+                run("cpu", head_motion, false, best).print(args.json);
+            }
+            let (mut n, mut tg) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
+            let t = Instant::now();
+            cpu::positions(
+                &mesh.positions,
+                &binding.influences,
+                &rig,
+                &batch,
+                1.0,
+                true,
+                &mut out,
+            );
+            for fr in 0..f {
+                cpu::normals(&mesh, &topo, &out[fr * v..(fr + 1) * v], &mut n, &mut tg);
+            }
+            run("cpu", true, true, t.elapsed().as_secs_f64()).print(args.json);
+        }
+        if let Some(ctx) = &ctx {
+            let setup = MeshSetup {
+                mesh: &mesh,
+                topology: &topo,
+                influences: &binding.influences,
+                rig: &rig,
+                marker_count: m,
+                marker_rest: &[],
+                pairs: &[],
+            };
+            let mut engine = DeformEngine::new(ctx, &setup)?;
+            for (head_motion, normals) in [(false, false), (true, false), (true, true)] {
+                let opts = RunOptions {
+                    amplify: 1.0,
+                    head_motion,
+                    normals,
+                };
+                let seconds = time_gpu(ctx, &mut engine, &batch, opts)?;
+                run("gpu", head_motion, normals, seconds).print(args.json);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Wall time to deform every frame of `batch` in engine-sized batches, waiting for the device
+/// (no readback: a viewer draws the buffers in place). One warm-up pass first.
+fn time_gpu(
+    ctx: &GpuContext,
+    engine: &mut DeformEngine,
+    batch: &FrameBatch,
+    opts: RunOptions,
+) -> Result<f64> {
+    let pass = |engine: &mut DeformEngine| -> Result<()> {
+        let mut first = 0;
+        while first < batch.frames() {
+            let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+            engine.run(ctx, &part, opts)?;
+            first += part.frames();
+        }
+        ctx.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
+        Ok(())
+    };
+    pass(engine)?;
+    let t = Instant::now();
+    pass(engine)?;
+    Ok(t.elapsed().as_secs_f64())
+}

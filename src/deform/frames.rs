@@ -1,0 +1,180 @@
+//! What the per-frame passes consume, prepared on the CPU: marker displacements in mesh units
+//! per frame, the rigid head pose per frame, and each vertex's head weight.
+
+use crate::clean::rigid::HeadTrack;
+use crate::error::{Error, Result};
+use crate::face_frame::FaceFrame;
+use crate::markerset::{MarkerSet, Region};
+use crate::mesh::Mesh;
+use crate::mocap::Take;
+use crate::retarget::Retarget;
+use glam::{DMat3, DQuat, DVec3};
+
+/// A frame's rigid head pose on the mesh: p' = R (p − pivot) + pivot + t.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct HeadPose {
+    /// Unit quaternion (x, y, z, w).
+    pub rotation: [f32; 4],
+    /// xyz; w is padding.
+    pub translation: [f32; 4],
+}
+
+impl HeadPose {
+    pub const IDENTITY: HeadPose = HeadPose {
+        rotation: [0.0, 0.0, 0.0, 1.0],
+        translation: [0.0; 4],
+    };
+}
+
+/// Frames of marker input: `deltas[f * markers + m]` in mesh units, one head pose per frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameBatch {
+    pub markers: usize,
+    pub deltas: Vec<[f32; 3]>,
+    pub head: Vec<HeadPose>,
+}
+
+impl FrameBatch {
+    pub fn frames(&self) -> usize {
+        self.head.len()
+    }
+
+    /// Frames `range` of this batch.
+    pub fn slice(&self, range: std::ops::Range<usize>) -> FrameBatch {
+        FrameBatch {
+            markers: self.markers,
+            deltas: self.deltas[range.start * self.markers..range.end * self.markers].to_vec(),
+            head: self.head[range].to_vec(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.deltas.len() != self.markers * self.head.len() {
+            return Err(Error::Invalid(format!(
+                "frame batch: {} deltas for {} frames of {} markers",
+                self.deltas.len(),
+                self.head.len(),
+                self.markers
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Per-mesh constants of the head motion: the pivot and each vertex's head weight.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeadRig {
+    pub pivot: [f32; 3],
+    pub weights: Vec<f32>,
+}
+
+/// The head rig of a mesh from its face frame: the pivot at the frame's origin (the head's
+/// centre); weight 1 down to the chin, falling linearly to 0 over half the face's height below
+/// it, so a neck bends and shoulders stay (a head-only mesh is all 1).
+pub fn head_rig(mesh: &Mesh, retarget: &Retarget, set: &MarkerSet) -> HeadRig {
+    let frame = &retarget.mesh_frame;
+    let local = |p: DVec3| frame.to_local(p).y;
+    let heights = |r: Region| {
+        retarget
+            .markers
+            .iter()
+            .filter(|m| set.get(&m.name).is_some_and(|d| d.region == r))
+            .map(|m| local(DVec3::from(m.position)))
+            .collect::<Vec<_>>()
+    };
+    let all: Vec<f64> = retarget
+        .markers
+        .iter()
+        .map(|m| local(DVec3::from(m.position)))
+        .collect();
+    let top = all.iter().copied().fold(f64::MIN, f64::max);
+    let chin = heights(Region::Chin)
+        .into_iter()
+        .chain(heights(Region::Mouth))
+        .fold(f64::MAX, f64::min)
+        .min(top);
+    let fall = (0.5 * (top - chin)).max(1e-9);
+    let weights = mesh
+        .positions
+        .iter()
+        .map(|p| {
+            let y = local(glam::Vec3::from(*p).as_dvec3());
+            (1.0 - (chin - y) / fall).clamp(0.0, 1.0) as f32
+        })
+        .collect();
+    HeadRig {
+        pivot: frame.origin.as_vec3().to_array(),
+        weights,
+    }
+}
+
+/// Marker displacements on the mesh for `frames` of `take` (retargeted motion, §8.3.2), in the
+/// binding's marker order, with the head poses of `track` carried onto the mesh (or identity).
+pub fn frame_batch(
+    take: &Take,
+    retarget: &Retarget,
+    marker_names: &[String],
+    track: Option<&HeadTrack>,
+    frames: std::ops::Range<usize>,
+) -> Result<FrameBatch> {
+    let order: Vec<usize> = marker_names
+        .iter()
+        .map(|n| {
+            retarget
+                .markers
+                .iter()
+                .position(|m| &m.name == n)
+                .ok_or_else(|| {
+                    Error::Invalid(format!("binding marker '{n}' is not in the retarget"))
+                })
+        })
+        .collect::<Result<_>>()?;
+    let rest: Vec<DVec3> = retarget
+        .markers
+        .iter()
+        .map(|m| DVec3::from(m.position))
+        .collect();
+    let mut deltas = Vec::with_capacity(frames.len() * order.len());
+    let mut head = Vec::with_capacity(frames.len());
+    for f in frames {
+        let on_mesh = retarget.marker_positions(take, f);
+        for &i in &order {
+            deltas.push((on_mesh[i] - rest[i]).as_vec3().to_array());
+        }
+        head.push(
+            match track.and_then(|t| t.frames.get(f).copied().flatten()) {
+                Some(t) => mesh_pose(retarget, t.rotation, t.translation),
+                None => HeadPose::IDENTITY,
+            },
+        );
+    }
+    Ok(FrameBatch {
+        markers: order.len(),
+        deltas,
+        head,
+    })
+}
+
+/// A take-space head pose (p_f = R p_ref + t, metres) as a pose about the mesh's pivot: the
+/// rotation carried through the two face frames, the motion of the take's head centre scaled
+/// by the global box (eq. 8.18) into mesh units.
+pub fn mesh_pose(retarget: &Retarget, rotation: DQuat, translation: DVec3) -> HeadPose {
+    let basis = |f: &FaceFrame| DMat3::from_cols(f.left(), f.up, f.forward);
+    let (bt, bm) = (basis(&retarget.take_frame), basis(&retarget.mesh_frame));
+    let change = bm * bt.transpose();
+    let r =
+        DQuat::from_mat3(&(change * DMat3::from_quat(rotation) * change.transpose())).normalize();
+    let centre = retarget.take_frame.origin;
+    let moved = rotation * centre + translation - centre;
+    let factors = retarget
+        .global_box
+        .as_ref()
+        .map(|b| b.factors)
+        .unwrap_or([retarget.similarity.map_or(1.0, |s| s.scale); 3]);
+    let t = bm * (DVec3::from_array(factors) * (bt.transpose() * moved));
+    HeadPose {
+        rotation: r.as_quat().to_array(),
+        translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
+    }
+}

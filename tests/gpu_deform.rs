@@ -1,0 +1,229 @@
+//! The deformation engine on a real adapter (lavapipe in CI) against the CPU reference:
+//! positions, normals, tangents and compression rates, on the embedded LeePerrySmith head with
+//! its real binding and a real take with head motion, and on the head subdivided to about a
+//! million vertices. GPU must equal CPU within 1e-5 relative.
+
+use glam::DQuat;
+use markerskin::bind::{bind, BindOptions};
+use markerskin::clean::rigid::estimate_head_motion;
+use markerskin::clean::rigid_indices;
+use markerskin::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use markerskin::deform::frames::{frame_batch, head_rig, FrameBatch, HeadPose, HeadRig};
+use markerskin::deform::{cpu, synthetic_influences, Influences};
+use markerskin::gpu::{gpu_required, GpuContext};
+use markerskin::markerset::{Correspondence, MarkerSet};
+use markerskin::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology, Mesh};
+use markerskin::mocap::read_take;
+use markerskin::retarget::{retarget, RetargetOptions};
+use std::path::Path;
+
+/// The GPU context, or None (the test passes vacuously) only when the GPU is not required.
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(ctx) => Some(ctx),
+        Err(e) if gpu_required() => panic!("MARKERSKIN_REQUIRE_GPU=1 but {e}"),
+        Err(e) => {
+            eprintln!("skipping GPU comparison: {e}");
+            None
+        }
+    }
+}
+
+/// |a − b| / max(|b|, floor) over paired vectors.
+fn relative<const N: usize>(a: &[[f32; N]], b: &[[f32; N]], floor: f32) -> Vec<f32> {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| {
+            let d = (0..N).map(|i| (x[i] - y[i]).powi(2)).sum::<f32>().sqrt();
+            let n = (0..N).map(|i| y[i].powi(2)).sum::<f32>().sqrt();
+            d / n.max(floor)
+        })
+        .collect()
+}
+
+fn worst_relative<const N: usize>(a: &[[f32; N]], b: &[[f32; N]], floor: f32) -> f32 {
+    relative(a, b, floor).into_iter().fold(0.0, f32::max)
+}
+
+/// Runs the engine on `batch` and compares every output with the CPU path.
+#[allow(clippy::too_many_arguments)]
+fn compare(
+    ctx: &GpuContext,
+    mesh: &Mesh,
+    topo: &Topology,
+    infl: &Influences,
+    rig: &HeadRig,
+    batch: &FrameBatch,
+    rest: &[[f32; 3]],
+    pairs: &[[u32; 2]],
+) -> [f32; 4] {
+    let setup = MeshSetup {
+        mesh,
+        topology: topo,
+        influences: infl,
+        rig,
+        marker_count: batch.markers,
+        marker_rest: rest,
+        pairs,
+    };
+    let mut engine = DeformEngine::new(ctx, &setup).unwrap();
+    let opts = RunOptions {
+        amplify: 1.5,
+        head_motion: true,
+        normals: true,
+    };
+    let v = mesh.vertex_count();
+    let mut worst = [0.0f32; 4];
+    let mut first = 0;
+    while first < batch.frames() {
+        let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+        engine.run(ctx, &part, opts).unwrap();
+        let gpu = engine.read(ctx, true).unwrap();
+        let mut positions = vec![[0.0f32; 3]; v * part.frames()];
+        cpu::positions(
+            &mesh.positions,
+            infl,
+            rig,
+            &part,
+            opts.amplify,
+            true,
+            &mut positions,
+        );
+        worst[0] = worst[0].max(worst_relative(&gpu.positions, &positions, 1e-3));
+        for f in 0..part.frames() {
+            // The normal passes against the CPU's on the same (GPU) positions: a triangle a
+            // thousandth of the head wide turns a 5e-7 position difference into ~1e-3 of its
+            // normal, which measures the input's conditioning, not the kernels.
+            let frame = &gpu.positions[f * v..(f + 1) * v];
+            let (mut n, mut t) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
+            cpu::normals(mesh, topo, frame, &mut n, &mut t);
+            worst[1] = worst[1].max(worst_relative(&gpu.normals[f * v..(f + 1) * v], &n, 1.0));
+            worst[2] = worst[2].max(worst_relative(&gpu.tangents[f * v..(f + 1) * v], &t, 1.0));
+            // End to end (each side's own positions), reported as percentiles.
+            let own = &positions[f * v..(f + 1) * v];
+            let (mut n2, mut t2) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
+            cpu::normals(mesh, topo, own, &mut n2, &mut t2);
+            let mut e = relative(&gpu.normals[f * v..(f + 1) * v], &n2, 1.0);
+            e.sort_by(f32::total_cmp);
+            let at = |q: f64| e[((e.len() - 1) as f64 * q) as usize];
+            eprintln!(
+                "  frame {}: end-to-end normals median {:.1e}, 99.9 % {:.1e}, worst {:.1e}",
+                first + f,
+                at(0.5),
+                at(0.999),
+                at(1.0)
+            );
+        }
+        let rates = cpu::compression(
+            rest,
+            &part,
+            pairs,
+            opts.amplify,
+            markerskin::deform::COMPRESSION_SCALE,
+        );
+        let wrap = |x: &[f32]| x.iter().map(|r| [*r]).collect::<Vec<_>>();
+        worst[3] = worst[3].max(worst_relative(&wrap(&gpu.compression), &wrap(&rates), 1.0));
+        first += part.frames();
+    }
+    worst
+}
+
+#[test]
+fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
+    let Some(ctx) = context() else { return };
+    eprintln!("adapter: {} ({})", ctx.report.name, ctx.report.backend);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
+    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
+    let corr = Correspondence::load(&corr_path).unwrap();
+    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc")).unwrap();
+    let set = MarkerSet::preset("animface41").unwrap();
+    let r = retarget(
+        &take,
+        &mesh,
+        &corr,
+        &corr_path,
+        &set,
+        &RetargetOptions::default(),
+    )
+    .unwrap();
+    let topo = Topology::new(&mesh);
+    let b = bind(&mesh, &topo, &r, &set, &BindOptions::default()).unwrap();
+    let track = estimate_head_motion(&take, &rigid_indices(&take, &set).unwrap(), 0).unwrap();
+    let batch = frame_batch(&take, &r, &b.marker_names, Some(&track), 300..380).unwrap();
+    let rig = head_rig(&mesh, &r, &set);
+    assert!(rig.weights.contains(&0.0), "the shoulders stay");
+    let rest: Vec<[f32; 3]> = b
+        .marker_names
+        .iter()
+        .map(|n| {
+            let m = r.markers.iter().find(|m| &m.name == n).unwrap();
+            glam::DVec3::from(m.position).as_vec3().to_array()
+        })
+        .collect();
+    let index = |n: &str| b.marker_names.iter().position(|m| m == n).unwrap() as u32;
+    let pairs: Vec<[u32; 2]> = set
+        .wrinkle_pairs
+        .iter()
+        .map(|p| [index(&p.markers[0]), index(&p.markers[1])])
+        .collect();
+    let worst = compare(
+        &ctx,
+        &mesh,
+        &topo,
+        &b.influences,
+        &rig,
+        &batch,
+        &rest,
+        &pairs,
+    );
+    eprintln!("LeePerrySmith, 80 frames: worst relative GPU/CPU difference {worst:?} (positions, normals, tangents, compression)");
+    assert!(worst.iter().all(|w| *w < 1e-5), "{worst:?}");
+}
+
+#[test]
+fn gpu_equals_cpu_on_a_million_vertices() {
+    let Some(ctx) = context() else { return };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let head = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mesh = subdivide_to(&head, 1_000_000);
+    let topo = Topology::new(&mesh);
+    let (m, v) = (41usize, mesh.vertex_count());
+    let infl = synthetic_influences(v, 8, m, 3);
+    let rig = HeadRig {
+        pivot: [0.0, 1.0, 0.5],
+        weights: (0..v).map(|i| (i % 97) as f32 / 96.0).collect(),
+    };
+    let mut rng = markerskin::clean::corrupt::Rng::new(9);
+    let frames = 3;
+    let batch = FrameBatch {
+        markers: m,
+        deltas: (0..frames * m)
+            .map(|_| [0; 3].map(|_| (rng.uniform() as f32 - 0.5) * 0.2))
+            .collect(),
+        head: (0..frames)
+            .map(|f| {
+                let q =
+                    DQuat::from_euler(glam::EulerRot::XYZ, 0.05 * f as f64, -0.03, 0.02).as_quat();
+                HeadPose {
+                    rotation: q.to_array(),
+                    translation: [0.01 * f as f32, -0.02, 0.03, 0.0],
+                }
+            })
+            .collect(),
+    };
+    let rest: Vec<[f32; 3]> = (0..m).map(|i| [i as f32 * 0.05, 1.0, 2.0]).collect();
+    let worst = compare(
+        &ctx,
+        &mesh,
+        &topo,
+        &infl,
+        &rig,
+        &batch,
+        &rest,
+        &[[0, 5], [7, 40]],
+    );
+    eprintln!("{v} vertices, {frames} frames: worst relative GPU/CPU difference {worst:?}");
+    assert!(worst.iter().all(|w| *w < 1e-5), "{worst:?}");
+}
