@@ -327,3 +327,96 @@ fn bind_writes_a_binding_weight_maps_and_a_coloured_glb() {
     assert!(!dir.join("never.bin").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn animate_writes_npy_and_an_animated_glb_and_cpu_matches_gpu() {
+    let dir = std::env::temp_dir().join(format!("markerskin-animate-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut arrays = Vec::new();
+    for engine in ["--cpu", "--gpu"] {
+        let npy = dir.join(format!("p{engine}.npy"));
+        let glb = dir.join(format!("a{engine}.glb"));
+        let (code, _, stderr) = markerskin(&[
+            "animate",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            "assets/takes/NoseMoCap.trc",
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--every",
+            "40",
+            "--amplify",
+            "1.5",
+            engine,
+            "--positions",
+            npy.to_str().unwrap(),
+            "-o",
+            glb.to_str().unwrap(),
+        ]);
+        if engine == "--gpu" && code != 0 && !markerskin::gpu::gpu_required() {
+            eprintln!("no GPU here: {stderr}");
+            continue;
+        }
+        assert_eq!(code, 0, "{engine}: {stderr}");
+        let bytes = std::fs::read(&npy).unwrap();
+        let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+        // 962 frames, every 40th: 25 keyframes.
+        assert!(header.contains("'shape': (25, 9279, 3)"), "{header}");
+        let data: Vec<f32> = bytemuck::pod_collect_to_vec(&bytes[10 + len..]);
+        arrays.push(data);
+        let mesh = markerskin::mesh::load_mesh(&glb, None).unwrap();
+        assert_eq!(mesh.morph_targets.len(), 25);
+        let moved = mesh.morph_targets[12]
+            .position_deltas
+            .iter()
+            .map(|d| glam::Vec3::from(*d).length())
+            .fold(0.0, f32::max);
+        assert!(moved > 0.01, "the face moves: {moved}");
+    }
+    if arrays.len() == 2 {
+        let worst = arrays[0]
+            .iter()
+            .zip(&arrays[1])
+            .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+            .fold(0.0, f32::max);
+        assert!(worst < 1e-5, "CPU and GPU positions differ by {worst}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bench_prints_one_line_per_run() {
+    let (code, stdout, stderr) =
+        markerskin(&["bench", "--vertices", "9000", "--frames", "8", "--cpu"]);
+    assert_eq!(code, 0, "{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    for l in &lines {
+        for key in [
+            "engine=cpu",
+            "V=9279",
+            "M=41",
+            "K=8",
+            "F=8",
+            "seconds=",
+            "vertices_per_second=",
+        ] {
+            assert!(l.contains(key), "{l}");
+        }
+    }
+    let (code, stdout, _) = markerskin(&[
+        "bench",
+        "--vertices",
+        "9000",
+        "--frames",
+        "4",
+        "--cpu",
+        "--json",
+    ]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().next().unwrap()).unwrap();
+    assert_eq!(v["engine"], "cpu");
+    assert!(v["vertices_per_second"].as_f64().unwrap() > 0.0);
+}

@@ -1,6 +1,7 @@
 //! The command-line edge: argument parsing, exit codes (0 ok, 2 bad input, one line naming the
 //! file and what is wrong) and human or JSON output. The work itself lives in the stage modules.
 
+mod animate;
 mod bench;
 mod bind;
 mod clean;
@@ -34,6 +35,8 @@ enum Command {
     ProposeCorrespondence(retarget::ProposeArgs),
     /// Bind a mesh to retargeted markers: Voronoi clusters, weights, surface restriction.
     Bind(bind::BindArgs),
+    /// Animate a mesh with a take: retarget, bind, deform every frame; glTF and .npy out.
+    Animate(animate::AnimateArgs),
     /// Deformation throughput, CPU and GPU, on the embedded head subdivided to benchmark sizes.
     Bench(bench::BenchArgs),
 }
@@ -73,6 +76,7 @@ pub fn main() -> i32 {
         Command::ProposeCorrespondence(args) => retarget::run_propose(args),
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
+        Command::Animate(args) => animate::run_animate(args),
     };
     match result {
         Ok(()) => 0,

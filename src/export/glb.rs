@@ -25,13 +25,30 @@ impl Bin {
         kind: &str,
         extra: Value,
     ) -> usize {
+        let target = if kind == "SCALAR" { 34963 } else { 34962 };
+        self.add_view(bytes, count, component, kind, extra, Some(target))
+    }
+
+    /// As `add`, with the view's target given (`None` for animation data).
+    fn add_view(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: u32,
+        kind: &str,
+        extra: Value,
+        target: Option<u32>,
+    ) -> usize {
         while self.data.len() % 4 != 0 {
             self.data.push(0);
         }
-        let target = if kind == "SCALAR" { 34963 } else { 34962 };
-        self.views.push(json!({
-            "buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len(), "target": target
-        }));
+        let mut view = json!({
+            "buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len()
+        });
+        if let (Some(t), Value::Object(v)) = (target, &mut view) {
+            v.insert("target".into(), t.into());
+        }
+        self.views.push(view);
         self.data.extend_from_slice(bytes);
         let mut accessor = json!({
             "bufferView": self.views.len() - 1, "componentType": component, "count": count, "type": kind
@@ -48,8 +65,26 @@ const FLOAT: u32 = 5126;
 const UNSIGNED_BYTE: u32 = 5121;
 const UNSIGNED_INT: u32 = 5125;
 
+/// Keyframes played as morph targets: target f holds frame f's position offsets from the
+/// mesh, and the animation blends from each to the next (LINEAR weights).
+pub struct MorphAnimation<'a> {
+    pub times_s: &'a [f32],
+    /// One offset per vertex per keyframe, keyframe-major.
+    pub offsets: &'a [[f32; 3]],
+}
+
 /// Writes `mesh` as GLB (atomically), with `colours` as COLOR_0 when given.
 pub fn write_glb(path: &Path, mesh: &Mesh, colours: Option<&[[u8; 3]]>) -> Result<()> {
+    write_glb_with(path, mesh, colours, None)
+}
+
+/// Writes `mesh` as GLB with optional vertex colours and a morph-target animation.
+pub fn write_glb_with(
+    path: &Path,
+    mesh: &Mesh,
+    colours: Option<&[[u8; 3]]>,
+    animation: Option<&MorphAnimation>,
+) -> Result<()> {
     let mut bin = Bin {
         data: Vec::new(),
         views: Vec::new(),
@@ -93,19 +128,77 @@ pub fn write_glb(path: &Path, mesh: &Mesh, colours: Option<&[[u8; 3]]>) -> Resul
         "SCALAR",
         json!({}),
     );
+    let mut primitive = json!({ "attributes": attributes, "indices": indices });
+    let mut mesh_json = json!({ "name": mesh.name });
+    let mut animations = Vec::new();
+    if let Some(a) = animation.filter(|a| n > 0 && a.offsets.len() == a.times_s.len() * n) {
+        let frames = a.times_s.len();
+        let mut targets = Vec::with_capacity(frames);
+        for f in 0..frames {
+            let d = &a.offsets[f * n..(f + 1) * n];
+            let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+            for p in d {
+                for i in 0..3 {
+                    lo[i] = lo[i].min(p[i]);
+                    hi[i] = hi[i].max(p[i]);
+                }
+            }
+            let acc = bin.add(
+                bytemuck::cast_slice(d),
+                n,
+                FLOAT,
+                "VEC3",
+                json!({ "min": lo, "max": hi }),
+            );
+            targets.push(json!({ "POSITION": acc }));
+        }
+        primitive["targets"] = targets.into();
+        mesh_json["weights"] = vec![0.0; frames].into();
+        let (t0, t1) = (a.times_s[0], a.times_s[frames - 1]);
+        let input = bin.add_view(
+            bytemuck::cast_slice(a.times_s),
+            frames,
+            FLOAT,
+            "SCALAR",
+            json!({ "min": [t0], "max": [t1] }),
+            None,
+        );
+        // Key f: target f at weight 1, the others 0.
+        let mut weights = vec![0f32; frames * frames];
+        for f in 0..frames {
+            weights[f * frames + f] = 1.0;
+        }
+        let output = bin.add_view(
+            bytemuck::cast_slice(&weights),
+            frames * frames,
+            FLOAT,
+            "SCALAR",
+            json!({}),
+            None,
+        );
+        animations.push(json!({
+            "name": "take",
+            "samplers": [{ "input": input, "output": output, "interpolation": "LINEAR" }],
+            "channels": [{ "sampler": 0, "target": { "node": 0, "path": "weights" } }],
+        }));
+    }
+    mesh_json["primitives"] = json!([primitive]);
     while bin.data.len() % 4 != 0 {
         bin.data.push(0);
     }
-    let doc = json!({
+    let mut doc = json!({
         "asset": { "version": "2.0", "generator": concat!("markerskin ", env!("CARGO_PKG_VERSION")) },
         "scene": 0,
         "scenes": [{ "nodes": [0] }],
         "nodes": [{ "mesh": 0, "name": mesh.name }],
-        "meshes": [{ "name": mesh.name, "primitives": [{ "attributes": attributes, "indices": indices }] }],
+        "meshes": [mesh_json],
         "buffers": [{ "byteLength": bin.data.len() }],
         "bufferViews": bin.views,
         "accessors": bin.accessors,
     });
+    if !animations.is_empty() {
+        doc["animations"] = animations.into();
+    }
     let mut text = serde_json::to_vec(&doc).unwrap_or_default();
     while text.len() % 4 != 0 {
         text.push(b' ');
@@ -148,5 +241,30 @@ mod tests {
         assert_eq!(back.positions, mesh.positions);
         assert_eq!(back.triangles, mesh.triangles);
         assert_eq!(back.uvs, mesh.uvs);
+        // Two keyframes: the mesh lifted by 1 then 2 along z.
+        let offsets: Vec<[f32; 3]> = (1..=2)
+            .flat_map(|f| vec![[0.0, 0.0, f as f32]; 3])
+            .collect();
+        let anim = MorphAnimation {
+            times_s: &[0.0, 0.5],
+            offsets: &offsets,
+        };
+        write_glb_with(&path, &mesh, None, Some(&anim)).unwrap();
+        let (doc, buffers, _) = gltf::import(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let a = doc.animations().next().unwrap();
+        let ch = a.channels().next().unwrap();
+        let reader = ch.reader(|b| Some(&buffers[b.index()]));
+        let times: Vec<f32> = reader.read_inputs().unwrap().collect();
+        assert_eq!(times, vec![0.0, 0.5]);
+        let back = crate::mesh::load_mesh(&path_again(&path, &mesh, &anim), None).unwrap();
+        assert_eq!(back.morph_targets.len(), 2);
+        assert_eq!(back.morph_targets[1].position_deltas[2], [0.0, 0.0, 2.0]);
+    }
+
+    fn path_again(path: &Path, mesh: &Mesh, anim: &MorphAnimation) -> std::path::PathBuf {
+        let p = path.with_extension("again.glb");
+        write_glb_with(&p, mesh, None, Some(anim)).unwrap();
+        p
     }
 }

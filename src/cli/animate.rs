@@ -1,0 +1,183 @@
+//! `markerskin animate`: take → head motion split off → retarget → bind → deform → outputs.
+
+use crate::bind::{bind, BindOptions, Method};
+use crate::clean::rigid::{estimate_head_motion, stabilise};
+use crate::clean::rigid_indices;
+use crate::deform::cpu;
+use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::frames::{frame_batch, head_rig};
+use crate::export::glb::{write_glb_with, MorphAnimation};
+use crate::export::npy::write_npy_f32;
+use crate::gpu::{Engine, EnginePreference};
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::{load_mesh, topology::Topology};
+use crate::mocap::read_take;
+use crate::retarget::{retarget, RetargetOptions};
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct AnimateArgs {
+    #[arg(long)]
+    mesh: PathBuf,
+    /// A labelled take (clean, or at least named with the marker set's names).
+    #[arg(long)]
+    take: PathBuf,
+    #[arg(long)]
+    correspondence: PathBuf,
+    #[arg(long, value_enum, default_value_t = Method::NaturalNeighbour)]
+    method: Method,
+    /// Scales the expression (thesis §8.7: normalised skinning damps it; 1.0-2.0 is typical).
+    #[arg(long, default_value_t = 1.0)]
+    amplify: f32,
+    /// Keep the head still (the expression only).
+    #[arg(long)]
+    no_head_motion: bool,
+    /// Accepted for the contract; wrinkle maps come with the wrinkle stage.
+    #[arg(long)]
+    no_wrinkles: bool,
+    #[arg(long, conflicts_with = "gpu")]
+    cpu: bool,
+    #[arg(long)]
+    gpu: bool,
+    /// Every Nth frame of the take becomes a keyframe of the glTF.
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// Marker set (preset or TOML); default: the one the correspondence names.
+    #[arg(long)]
+    markerset: Option<String>,
+    /// float32 positions of shape [frames, vertices, 3], mesh units, world space.
+    #[arg(long)]
+    positions: Option<PathBuf>,
+    /// The animated glTF (morph targets played by an animation).
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+pub fn run_animate(args: AnimateArgs) -> Result<()> {
+    if !(args.amplify.is_finite() && args.amplify >= 0.0) {
+        bail!("--amplify {} must be a non-negative number", args.amplify);
+    }
+    let corr = Correspondence::load(&args.correspondence)?;
+    let mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;
+    let raw = read_take(&args.take)?;
+    let set_name = args.markerset.clone().unwrap_or_else(|| {
+        if corr.markerset.is_empty() {
+            "animface41".into()
+        } else {
+            corr.markerset.clone()
+        }
+    });
+    let set = MarkerSet::resolve(&set_name)?;
+    let context = || format!("{} on {}", args.take.display(), args.mesh.display());
+    // The rigid head motion is split off first so that it does not leak into the expression
+    // (thesis §7.3.2), and put back onto the mesh as a whole-head pose (§8.5).
+    let rigid = rigid_indices(&raw, &set).with_context(context)?;
+    let track = estimate_head_motion(&raw, &rigid, 0).with_context(context)?;
+    let take = stabilise(&raw, &track);
+    let r = retarget(
+        &take,
+        &mesh,
+        &corr,
+        &args.correspondence,
+        &set,
+        &RetargetOptions::default(),
+    )
+    .with_context(context)?;
+    let topo = Topology::new(&mesh);
+    let opts = BindOptions {
+        method: args.method,
+        ..BindOptions::default()
+    };
+    let binding = bind(&mesh, &topo, &r, &set, &opts).with_context(context)?;
+    let rig = head_rig(&mesh, &r, &set);
+    let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
+    let mut batch = frame_batch(&take, &r, &binding.marker_names, Some(&track), 0..0)?;
+    for &f in &keys {
+        let one = frame_batch(&take, &r, &binding.marker_names, Some(&track), f..f + 1)?;
+        batch.deltas.extend(one.deltas);
+        batch.head.extend(one.head);
+    }
+    let v = mesh.vertex_count();
+    let head_motion = !args.no_head_motion;
+    let preference = match (args.cpu, args.gpu) {
+        (true, _) => EnginePreference::Cpu,
+        (_, true) => EnginePreference::Gpu,
+        _ => EnginePreference::Auto,
+    };
+    let mut positions = vec![[0.0f32; 3]; v * batch.frames()];
+    let engine_name = match Engine::select(preference)? {
+        Engine::Cpu => {
+            cpu::positions(
+                &mesh.positions,
+                &binding.influences,
+                &rig,
+                &batch,
+                args.amplify,
+                head_motion,
+                &mut positions,
+            );
+            "cpu".to_string()
+        }
+        Engine::Gpu(ctx) => {
+            let setup = MeshSetup {
+                mesh: &mesh,
+                topology: &topo,
+                influences: &binding.influences,
+                rig: &rig,
+                marker_count: batch.markers,
+                marker_rest: &[],
+                pairs: &[],
+            };
+            let mut engine = DeformEngine::new(&ctx, &setup)?;
+            let run = RunOptions {
+                amplify: args.amplify,
+                head_motion,
+                normals: false,
+            };
+            let mut first = 0;
+            while first < batch.frames() {
+                let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+                engine.run(&ctx, &part, run)?;
+                let out = engine.read(&ctx, false)?;
+                positions[first * v..(first + part.frames()) * v].copy_from_slice(&out.positions);
+                first += part.frames();
+            }
+            format!("gpu ({})", ctx.report.name)
+        }
+    };
+    if let Some(path) = &args.positions {
+        write_npy_f32(
+            path,
+            &[batch.frames(), v, 3],
+            bytemuck::cast_slice(&positions),
+        )?;
+    }
+    let offsets: Vec<[f32; 3]> = positions
+        .chunks(v)
+        .flat_map(|frame| {
+            frame
+                .iter()
+                .zip(&mesh.positions)
+                .map(|(p, b)| [p[0] - b[0], p[1] - b[1], p[2] - b[2]])
+        })
+        .collect();
+    let times: Vec<f32> = keys
+        .iter()
+        .map(|&f| f as f32 / take.rate_hz as f32)
+        .collect();
+    let anim = MorphAnimation {
+        times_s: &times,
+        offsets: &offsets,
+    };
+    write_glb_with(&args.output, &mesh, None, Some(&anim))?;
+    eprintln!(
+        "{} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {})",
+        batch.frames(),
+        args.output.display(),
+        args.method.name(),
+        args.amplify,
+        if head_motion { "on" } else { "off" }
+    );
+    Ok(())
+}
