@@ -49,6 +49,9 @@ pub struct AnimateArgs {
     /// float32 positions of shape [frames, vertices, 3], mesh units, world space.
     #[arg(long)]
     positions: Option<PathBuf>,
+    /// A contact sheet of eight evenly spaced frames, seen from the front of the face.
+    #[arg(long)]
+    contact_sheet: Option<PathBuf>,
     /// The animated glTF (morph targets played by an animation).
     #[arg(short, long)]
     output: PathBuf,
@@ -171,6 +174,33 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         offsets: &offsets,
     };
     write_glb_with(&args.output, &mesh, None, Some(&anim))?;
+    if let Some(path) = &args.contact_sheet {
+        let view = crate::picture::View {
+            forward: r.mesh_frame.forward.as_vec3(),
+            up: r.mesh_frame.up.as_vec3(),
+        };
+        let (mut lo, mut hi) = (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN));
+        for m in &r.markers {
+            let p = glam::DVec3::from(m.position).as_vec3();
+            lo = lo.min(p);
+            hi = hi.max(p);
+        }
+        let grow = (hi - lo) * 0.6;
+        let tiles: Vec<crate::picture::Canvas> = (0..8)
+            .map(|i| {
+                let k = i * (batch.frames() - 1) / 7;
+                let mut frame = mesh.clone();
+                frame.positions = positions[k * v..(k + 1) * v].to_vec();
+                // Crop by the rest pose so every tile frames the same region.
+                let keep = crate::picture::crop(&mesh, lo - grow, hi + grow).triangles;
+                frame.triangles = keep;
+                let mut c = crate::picture::MeshPicture::render(&frame, view, 360, 360).canvas;
+                c.text(6, 6, &format!("frame {} ({:.2} s)", keys[k], times[k]), 1, [0, 0, 0], [255, 255, 255]);
+                c
+            })
+            .collect();
+        crate::picture::contact_sheet(&tiles, 4).save_png(path)?;
+    }
     eprintln!(
         "{} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {})",
         batch.frames(),

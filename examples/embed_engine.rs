@@ -1,0 +1,97 @@
+//! Embedding the deformation engine in an application that owns its wgpu device: upload a
+//! binding once, push marker frames, and use the output buffers (VERTEX | STORAGE) directly,
+//! e.g. as the vertex buffer of a render pass; read back only when exporting.
+//!
+//! cargo run --release --example embed_engine
+
+use markerskin::bind::{bind, BindOptions};
+use markerskin::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use markerskin::deform::frames::{frame_batch, head_rig};
+use markerskin::gpu::GpuContext;
+use markerskin::markerset::{Correspondence, MarkerSet};
+use markerskin::mesh::{load_mesh, topology::Topology};
+use markerskin::mocap::read_take;
+use markerskin::retarget::{retarget, RetargetOptions};
+use std::path::Path;
+
+fn main() -> anyhow::Result<()> {
+    // The application's own device (here: any adapter, with its full limits).
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapter = pollster::block_on(instance.request_adapter(&Default::default()))?;
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))?;
+    let ctx = GpuContext::from_device(&adapter, device, queue);
+
+    // CPU preparation, once per mesh: retarget, bind, head rig.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None)?;
+    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
+    let corr = Correspondence::load(&corr_path)?;
+    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc"))?;
+    let set = MarkerSet::preset("animface41").expect("preset");
+    let r = retarget(
+        &take,
+        &mesh,
+        &corr,
+        &corr_path,
+        &set,
+        &RetargetOptions::default(),
+    )?;
+    let topo = Topology::new(&mesh);
+    let binding = bind(&mesh, &topo, &r, &set, &BindOptions::default())?;
+    let rig = head_rig(&mesh, &r, &set);
+    let mut engine = DeformEngine::new(
+        &ctx,
+        &MeshSetup {
+            mesh: &mesh,
+            topology: &topo,
+            influences: &binding.influences,
+            rig: &rig,
+            marker_count: binding.marker_names.len(),
+            marker_rest: &[],
+            pairs: &[],
+        },
+    )?;
+
+    // Per frame (or per batch of frames): push marker displacements, deform, draw.
+    let batch = frame_batch(
+        &take,
+        &r,
+        &binding.marker_names,
+        None,
+        600..600 + engine.capacity.min(8),
+    )?;
+    let opts = RunOptions {
+        amplify: 1.0,
+        head_motion: false,
+        normals: true,
+    };
+    engine.run(&ctx, &batch, opts)?;
+    let positions: &wgpu::Buffer = &engine.batch.positions;
+    println!(
+        "{} frames deformed on {}: positions buffer {} bytes (usage {:?}), frame f starts at byte f × {}",
+        batch.frames(),
+        ctx.report.name,
+        positions.size(),
+        positions.usage(),
+        mesh.vertex_count() * 12
+    );
+    // An export reads back asynchronously while the application keeps polling.
+    let mut pending = engine.read_async(&ctx, true);
+    let frames = loop {
+        ctx.device.poll(wgpu::PollType::Poll)?;
+        if let Some(f) = pending.try_take()? {
+            break f;
+        }
+    };
+    let moved = frames.positions[..mesh.vertex_count()]
+        .iter()
+        .zip(&mesh.positions)
+        .map(|(p, b)| glam::Vec3::from(*p).distance(glam::Vec3::from(*b)))
+        .fold(0.0, f32::max);
+    println!("first frame read back: largest vertex motion {moved:.4} mesh units");
+    Ok(())
+}
