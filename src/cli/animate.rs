@@ -195,7 +195,14 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
                 let keep = crate::picture::crop(&mesh, lo - grow, hi + grow).triangles;
                 frame.triangles = keep;
                 let mut c = crate::picture::MeshPicture::render(&frame, view, 360, 360).canvas;
-                c.text(6, 6, &format!("frame {} ({:.2} s)", keys[k], times[k]), 1, [0, 0, 0], [255, 255, 255]);
+                c.text(
+                    6,
+                    6,
+                    &format!("frame {} ({:.2} s)", keys[k], times[k]),
+                    1,
+                    [0, 0, 0],
+                    [255, 255, 255],
+                );
                 c
             })
             .collect();
