@@ -3,32 +3,15 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use markerskin::bind::{bind, BindOptions, Method};
-use markerskin::markerset::{Correspondence, MarkerSet};
-use markerskin::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology, Mesh};
-use markerskin::mocap::read_take;
-use markerskin::retarget::{retarget, Retarget, RetargetOptions};
+use markerskin::defaults::default_scene;
+use markerskin::markerset::MarkerSet;
+use markerskin::mesh::{topology::Topology, Mesh};
+use markerskin::retarget::Retarget;
 use std::hint::black_box;
-use std::path::Path;
 
 fn prepared(target: usize) -> (Mesh, Retarget, MarkerSet) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let head = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
-    // Subdivision keeps the original vertices first, so the correspondence stays valid.
-    let mesh = subdivide_to(&head, target);
-    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path).unwrap();
-    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc")).unwrap();
-    let set = MarkerSet::preset("animface41").unwrap();
-    let r = retarget(
-        &take,
-        &mesh,
-        &corr,
-        &corr_path,
-        &set,
-        &RetargetOptions::default(),
-    )
-    .unwrap();
-    (mesh, r, set)
+    let scene = default_scene("CheeksMoCap.trc", Some(target)).unwrap();
+    (scene.mesh, scene.retarget, scene.set)
 }
 
 fn binding(c: &mut Criterion) {

@@ -5,35 +5,18 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use markerskin::bind::{bind, BindOptions};
 use markerskin::clean::{rigid::estimate_head_motion, rigid_indices};
+use markerskin::defaults::default_scene;
 use markerskin::deform::cpu;
 use markerskin::deform::frames::{frame_batch, head_rig};
-use markerskin::markerset::{Correspondence, MarkerSet};
-use markerskin::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology};
-use markerskin::mocap::read_take;
-use markerskin::retarget::{retarget, RetargetOptions};
+use markerskin::mesh::topology::Topology;
 use std::hint::black_box;
-use std::path::Path;
 
 fn deform(c: &mut Criterion) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let head = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
-    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path).unwrap();
-    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc")).unwrap();
-    let set = MarkerSet::preset("animface41").unwrap();
-    let track = estimate_head_motion(&take, &rigid_indices(&take, &set).unwrap(), 0).unwrap();
     for target in [100_000usize, 1_000_000] {
-        let mesh = subdivide_to(&head, target);
+        let scene = default_scene("CheeksMoCap.trc", Some(target)).unwrap();
+        let (mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
+        let track = estimate_head_motion(&take, &rigid_indices(&take, &set).unwrap(), 0).unwrap();
         let topo = Topology::new(&mesh);
-        let r = retarget(
-            &take,
-            &mesh,
-            &corr,
-            &corr_path,
-            &set,
-            &RetargetOptions::default(),
-        )
-        .unwrap();
         let b = bind(&mesh, &topo, &r, &set, &BindOptions::default()).unwrap();
         let rig = head_rig(&mesh, &r, &set);
         let batch = frame_batch(&take, &r, &b.marker_names, Some(&track), 200..264).unwrap();

@@ -8,11 +8,7 @@ use markerskin::bind::{bind, BindOptions};
 use markerskin::deform::engine::{DeformEngine, MeshSetup, RunOptions};
 use markerskin::deform::frames::{frame_batch, head_rig};
 use markerskin::gpu::GpuContext;
-use markerskin::markerset::{Correspondence, MarkerSet};
-use markerskin::mesh::{load_mesh, topology::Topology};
-use markerskin::mocap::read_take;
-use markerskin::retarget::{retarget, RetargetOptions};
-use std::path::Path;
+use markerskin::mesh::topology::Topology;
 
 fn main() -> anyhow::Result<()> {
     // The application's own device (here: any adapter, with its full limits).
@@ -26,20 +22,8 @@ fn main() -> anyhow::Result<()> {
     let ctx = GpuContext::from_device(&adapter, device, queue);
 
     // CPU preparation, once per mesh: retarget, bind, head rig.
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None)?;
-    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path)?;
-    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc"))?;
-    let set = MarkerSet::preset("animface41").expect("preset");
-    let r = retarget(
-        &take,
-        &mesh,
-        &corr,
-        &corr_path,
-        &set,
-        &RetargetOptions::default(),
-    )?;
+    let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None)?;
+    let (mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
     let topo = Topology::new(&mesh);
     let binding = bind(&mesh, &topo, &r, &set, &BindOptions::default())?;
     let rig = head_rig(&mesh, &r, &set);

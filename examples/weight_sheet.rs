@@ -4,32 +4,17 @@
 //! cargo run --release --example weight_sheet -- docs/pictures/weights_methods.png
 
 use markerskin::bind::{bind, BindOptions, Method};
-use markerskin::markerset::{Correspondence, MarkerSet};
-use markerskin::mesh::{load_mesh, topology::Topology};
-use markerskin::mocap::read_take;
+use markerskin::mesh::topology::Topology;
 use markerskin::picture::{contact_sheet, crop, draw_weight_map, View};
-use markerskin::retarget::{retarget, RetargetOptions};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {
     let out: PathBuf = std::env::args()
         .nth(1)
         .unwrap_or_else(|| "weights_methods.png".into())
         .into();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None)?;
-    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path)?;
-    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc"))?;
-    let set = MarkerSet::preset("animface41").expect("preset");
-    let r = retarget(
-        &take,
-        &mesh,
-        &corr,
-        &corr_path,
-        &set,
-        &RetargetOptions::default(),
-    )?;
+    let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None)?;
+    let (mesh, _take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
     let topo = Topology::new(&mesh);
     let view = View {
         forward: r.mesh_frame.forward.as_vec3(),

@@ -9,6 +9,7 @@
 pub mod bind;
 pub mod clean;
 pub mod cli;
+pub mod defaults;
 pub mod deform;
 pub mod error;
 pub mod export;

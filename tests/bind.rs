@@ -4,30 +4,14 @@
 
 use glam::{DVec3, Vec3};
 use markerskin::bind::{bind, BindOptions, Binding, Method};
-use markerskin::markerset::{Correspondence, MarkerSet};
-use markerskin::mesh::{load_mesh, topology::Topology, Mesh};
-use markerskin::mocap::read_take;
-use markerskin::retarget::{retarget, Retarget, RetargetOptions};
-use std::path::Path;
+use markerskin::markerset::MarkerSet;
+use markerskin::mesh::{topology::Topology, Mesh};
+use markerskin::retarget::Retarget;
 
 fn setup() -> (Mesh, Topology, Retarget, MarkerSet) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
-    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path).unwrap();
-    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc")).unwrap();
-    let set = MarkerSet::preset("animface41").unwrap();
-    let r = retarget(
-        &take,
-        &mesh,
-        &corr,
-        &corr_path,
-        &set,
-        &RetargetOptions::default(),
-    )
-    .unwrap();
-    let topo = Topology::new(&mesh);
-    (mesh, topo, r, set)
+    let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
+    let topo = Topology::new(&scene.mesh);
+    (scene.mesh, topo, scene.retarget, scene.set)
 }
 
 fn with(method: Method, restrict: bool, k: usize) -> BindOptions {

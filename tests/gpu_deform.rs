@@ -11,10 +11,7 @@ use markerskin::deform::engine::{DeformEngine, MeshSetup, RunOptions};
 use markerskin::deform::frames::{frame_batch, head_rig, FrameBatch, HeadPose, HeadRig};
 use markerskin::deform::{cpu, synthetic_influences, Influences};
 use markerskin::gpu::{gpu_required, GpuContext};
-use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology, Mesh};
-use markerskin::mocap::read_take;
-use markerskin::retarget::{retarget, RetargetOptions};
 use std::path::Path;
 
 /// The GPU context, or None (the test passes vacuously) only when the GPU is not required.
@@ -133,21 +130,8 @@ fn compare(
 fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
     let Some(ctx) = context() else { return };
     eprintln!("adapter: {} ({})", ctx.report.name, ctx.report.backend);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
-    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path).unwrap();
-    let take = read_take(&root.join("assets/takes/CheeksMoCap.trc")).unwrap();
-    let set = MarkerSet::preset("animface41").unwrap();
-    let r = retarget(
-        &take,
-        &mesh,
-        &corr,
-        &corr_path,
-        &set,
-        &RetargetOptions::default(),
-    )
-    .unwrap();
+    let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
+    let (mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
     let topo = Topology::new(&mesh);
     let b = bind(&mesh, &topo, &r, &set, &BindOptions::default()).unwrap();
     let track = estimate_head_motion(&take, &rigid_indices(&take, &set).unwrap(), 0).unwrap();

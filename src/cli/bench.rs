@@ -4,16 +4,13 @@
 use crate::bind::{bind, BindOptions, Method};
 use crate::clean::rigid::estimate_head_motion;
 use crate::clean::rigid_indices;
+use crate::defaults::default_scene;
 use crate::deform::cpu;
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
 use crate::deform::frames::{frame_batch, head_rig, FrameBatch};
 use crate::gpu::GpuContext;
-use crate::markerset::{Correspondence, MarkerSet};
-use crate::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology};
-use crate::mocap::read_take;
-use crate::retarget::{retarget, RetargetOptions};
+use crate::mesh::topology::Topology;
 use anyhow::{bail, Result};
-use std::path::Path;
 use std::time::Instant;
 
 #[derive(clap::Args)]
@@ -70,21 +67,10 @@ impl Run {
 }
 
 pub fn run_bench(args: BenchArgs) -> Result<()> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let asset = |p: &str| -> std::path::PathBuf {
-        let local = Path::new(p);
-        if local.exists() {
-            local.to_path_buf()
-        } else {
-            root.join(p)
-        }
-    };
-    let head = load_mesh(&asset("assets/LeePerrySmith.glb"), None)?;
-    let corr_path = asset("assets/correspondences/LeePerrySmith.toml");
-    let corr = Correspondence::load(&corr_path)?;
-    let take = read_take(&asset("assets/takes/CheeksMoCap.trc"))?;
-    let set = MarkerSet::preset("animface41").expect("embedded preset");
-    let track = estimate_head_motion(&take, &rigid_indices(&take, &set)?, 0)?;
+    // Only the take and set are needed before the sizes: the head-motion track of the take.
+    let base = default_scene("CheeksMoCap.trc", None)?;
+    let (take, set) = (&base.take, &base.set);
+    let track = estimate_head_motion(take, &rigid_indices(take, set)?, 0)?;
     let (do_cpu, do_gpu) = match (args.cpu, args.gpu) {
         (false, false) => (true, true),
         both => both,
@@ -105,31 +91,24 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
         eprintln!("adapter: {} ({})", c.report.name, c.report.backend);
     }
     for &target in &args.vertices {
-        let mesh = if target <= 2 * head.vertex_count() {
-            head.clone()
+        let scene = if target <= 2 * base.mesh.vertex_count() {
+            default_scene("CheeksMoCap.trc", None)?
         } else {
-            subdivide_to(&head, target)
+            default_scene("CheeksMoCap.trc", Some(target))?
         };
-        let topo = Topology::new(&mesh);
-        let r = retarget(
-            &take,
-            &mesh,
-            &corr,
-            &corr_path,
-            &set,
-            &RetargetOptions::default(),
-        )?;
+        let (mesh, r) = (&scene.mesh, &scene.retarget);
+        let topo = Topology::new(mesh);
         let opts = BindOptions {
             method: Method::NaturalNeighbour,
             k: args.influences,
             ..BindOptions::default()
         };
-        let binding = bind(&mesh, &topo, &r, &set, &opts)?;
-        let rig = head_rig(&mesh, &r, &set);
+        let binding = bind(mesh, &topo, r, set, &opts)?;
+        let rig = head_rig(mesh, r, set);
         let frames: Vec<usize> = (0..args.frames.max(1)).map(|i| i % take.frames()).collect();
-        let mut batch = frame_batch(&take, &r, &binding.marker_names, Some(&track), 0..0)?;
+        let mut batch = frame_batch(take, r, &binding.marker_names, Some(&track), 0..0)?;
         for &f in &frames {
-            let one = frame_batch(&take, &r, &binding.marker_names, Some(&track), f..f + 1)?;
+            let one = frame_batch(take, r, &binding.marker_names, Some(&track), f..f + 1)?;
             batch.deltas.extend(one.deltas);
             batch.head.extend(one.head);
         }
@@ -183,13 +162,13 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                 &mut out,
             );
             for fr in 0..f {
-                cpu::normals(&mesh, &topo, &out[fr * v..(fr + 1) * v], &mut n, &mut tg);
+                cpu::normals(mesh, &topo, &out[fr * v..(fr + 1) * v], &mut n, &mut tg);
             }
             run("cpu", true, true, t.elapsed().as_secs_f64()).print(args.json);
         }
         if let Some(ctx) = &ctx {
             let setup = MeshSetup {
-                mesh: &mesh,
+                mesh,
                 topology: &topo,
                 influences: &binding.influences,
                 rig: &rig,
