@@ -5,7 +5,7 @@ use crate::clean::rigid::{estimate_head_motion, stabilise};
 use crate::clean::rigid_indices;
 use crate::deform::cpu;
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
-use crate::deform::frames::{frame_batch, head_rig};
+use crate::deform::frames::{frame_batch_at, head_rig};
 use crate::export::glb::{write_glb_with, MorphAnimation};
 use crate::export::npy::write_npy_f32;
 use crate::gpu::{Engine, EnginePreference};
@@ -95,12 +95,13 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     let binding = bind(&mesh, &topo, &r, &set, &opts).with_context(context)?;
     let rig = head_rig(&mesh, &r, &set);
     let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
-    let mut batch = frame_batch(&take, &r, &binding.marker_names, Some(&track), 0..0)?;
-    for &f in &keys {
-        let one = frame_batch(&take, &r, &binding.marker_names, Some(&track), f..f + 1)?;
-        batch.deltas.extend(one.deltas);
-        batch.head.extend(one.head);
-    }
+    let batch = frame_batch_at(
+        &take,
+        &r,
+        &binding.marker_names,
+        Some(&track),
+        keys.iter().copied(),
+    )?;
     let v = mesh.vertex_count();
     let head_motion = !args.no_head_motion;
     let preference = match (args.cpu, args.gpu) {
@@ -186,14 +187,13 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
             hi = hi.max(p);
         }
         let grow = (hi - lo) * 0.6;
+        // Cropped by the rest pose, so every tile frames the same region.
+        let face = crate::picture::crop(&mesh, lo - grow, hi + grow);
         let tiles: Vec<crate::picture::Canvas> = (0..8)
             .map(|i| {
                 let k = i * (batch.frames() - 1) / 7;
-                let mut frame = mesh.clone();
+                let mut frame = face.clone();
                 frame.positions = positions[k * v..(k + 1) * v].to_vec();
-                // Crop by the rest pose so every tile frames the same region.
-                let keep = crate::picture::crop(&mesh, lo - grow, hi + grow).triangles;
-                frame.triangles = keep;
                 let mut c = crate::picture::MeshPicture::render(&frame, view, 360, 360).canvas;
                 c.text(
                     6,

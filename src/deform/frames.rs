@@ -118,6 +118,17 @@ pub fn frame_batch(
     track: Option<&HeadTrack>,
     frames: std::ops::Range<usize>,
 ) -> Result<FrameBatch> {
+    frame_batch_at(take, retarget, marker_names, track, frames)
+}
+
+/// As [`frame_batch`], for any frames of the take in any order (every Nth, repeated, ...).
+pub fn frame_batch_at(
+    take: &Take,
+    retarget: &Retarget,
+    marker_names: &[String],
+    track: Option<&HeadTrack>,
+    frames: impl IntoIterator<Item = usize>,
+) -> Result<FrameBatch> {
     let order: Vec<usize> = marker_names
         .iter()
         .map(|n| {
@@ -135,8 +146,7 @@ pub fn frame_batch(
         .iter()
         .map(|m| DVec3::from(m.position))
         .collect();
-    let mut deltas = Vec::with_capacity(frames.len() * order.len());
-    let mut head = Vec::with_capacity(frames.len());
+    let (mut deltas, mut head) = (Vec::new(), Vec::new());
     for f in frames {
         let on_mesh = retarget.marker_positions(take, f);
         for &i in &order {
