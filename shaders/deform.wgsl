@@ -45,7 +45,8 @@ struct HeadPose {
 @group(1) @binding(1) var<storage, read> uvs: array<f32>;                 // 2 per vertex (or 2 zeros)
 @group(1) @binding(2) var<storage, read> vertex_triangle_offsets: array<u32>;
 @group(1) @binding(3) var<storage, read> vertex_triangles: array<u32>;
-@group(1) @binding(4) var<storage, read_write> face_frames: array<f32>;   // 6 per triangle per frame
+@group(1) @binding(4) var<storage, read_write> face_normals_out: array<f32>;  // 3 per triangle per frame
+@group(1) @binding(7) var<storage, read_write> face_tangents: array<f32>;     // 3 per triangle per frame
 @group(1) @binding(5) var<storage, read_write> out_normals: array<f32>;   // 3 per vertex per frame
 @group(1) @binding(6) var<storage, read_write> out_tangents: array<f32>;  // 4 per vertex per frame
 
@@ -119,13 +120,14 @@ fn face_normals(@builtin(global_invocation_id) gid: vec3<u32>) {
         // Area-weighted like n: (d2.y e1 - d1.y e2) / det scaled by |det|.
         tangent = (d2.y * e1 - d1.y * e2) * sign(det);
     }
-    let o = 6u * (f * params.triangle_count + t);
-    face_frames[o] = n.x;
-    face_frames[o + 1u] = n.y;
-    face_frames[o + 2u] = n.z;
-    face_frames[o + 3u] = tangent.x;
-    face_frames[o + 4u] = tangent.y;
-    face_frames[o + 5u] = tangent.z;
+    // Normals and tangents in two buffers: half the largest binding of one buffer of both.
+    let o = 3u * (f * params.triangle_count + t);
+    face_normals_out[o] = n.x;
+    face_normals_out[o + 1u] = n.y;
+    face_normals_out[o + 2u] = n.z;
+    face_tangents[o] = tangent.x;
+    face_tangents[o + 1u] = tangent.y;
+    face_tangents[o + 2u] = tangent.z;
 }
 
 @compute @workgroup_size(64)
@@ -139,9 +141,9 @@ fn vertex_normals(@builtin(global_invocation_id) gid: vec3<u32>) {
     var t = vec3<f32>(0.0);
     var handed = 0.0;
     for (var j = vertex_triangle_offsets[v]; j < vertex_triangle_offsets[v + 1u]; j++) {
-        let o = 6u * (f * params.triangle_count + vertex_triangles[j]);
-        n += vec3<f32>(face_frames[o], face_frames[o + 1u], face_frames[o + 2u]);
-        t += vec3<f32>(face_frames[o + 3u], face_frames[o + 4u], face_frames[o + 5u]);
+        let o = 3u * (f * params.triangle_count + vertex_triangles[j]);
+        n += vec3<f32>(face_normals_out[o], face_normals_out[o + 1u], face_normals_out[o + 2u]);
+        t += vec3<f32>(face_tangents[o], face_tangents[o + 1u], face_tangents[o + 2u]);
     }
     let len = length(n);
     if (len > 0.0) {

@@ -57,7 +57,8 @@ pub struct BatchBuffers {
     head: wgpu::Buffer,
     /// `[frame][vertex]` vec3<f32> (tightly packed floats), VERTEX | STORAGE.
     pub positions: wgpu::Buffer,
-    face_frames: wgpu::Buffer,
+    face_normals: wgpu::Buffer,
+    face_tangents: wgpu::Buffer,
     /// `[frame][vertex]` vec3<f32>, VERTEX | STORAGE.
     pub normals: wgpu::Buffer,
     /// `[frame][vertex]` vec4<f32>, VERTEX | STORAGE.
@@ -126,8 +127,8 @@ impl DeformEngine {
             .report
             .max_storage_buffer_binding_size
             .min(ctx.report.max_buffer_size);
-        // The largest per-frame binding: face frames (6 floats per triangle) or tangents.
-        let per_frame = (t as u64 * 24).max(v as u64 * 16);
+        // The largest per-frame binding: face normals (3 floats per triangle) or tangents.
+        let per_frame = (t as u64 * 12).max(v as u64 * 16);
         let statics_largest = (v as u64 * setup.influences.k as u64 * 4).max(t as u64 * 12);
         if per_frame > limit || statics_largest > limit {
             return Err(Error::Gpu(format!(
@@ -332,7 +333,8 @@ impl DeformEngine {
                         vec![
                             (0, s[TRIANGLES].as_entire_binding()),
                             (1, s[UVS].as_entire_binding()),
-                            (4, b.face_frames.as_entire_binding()),
+                            (4, b.face_normals.as_entire_binding()),
+                            (7, b.face_tangents.as_entire_binding()),
                         ],
                     );
                     pass.set_pipeline(&p.face_normals);
@@ -346,9 +348,10 @@ impl DeformEngine {
                         vec![
                             (2, s[OFFSETS].as_entire_binding()),
                             (3, s[VT].as_entire_binding()),
-                            (4, b.face_frames.as_entire_binding()),
+                            (4, b.face_normals.as_entire_binding()),
                             (5, b.normals.as_entire_binding()),
                             (6, b.tangents.as_entire_binding()),
+                            (7, b.face_tangents.as_entire_binding()),
                         ],
                     );
                     pass.set_pipeline(&p.vertex_normals);
@@ -522,7 +525,8 @@ fn batch_buffers(
             ),
             head: make("head poses", f * 32, U::STORAGE | U::COPY_DST),
             positions: make("deformed positions", f * v * 12, out),
-            face_frames: make("face normals and tangents", f * t * 24, U::STORAGE),
+            face_normals: make("face normals", f * t * 12, U::STORAGE),
+            face_tangents: make("face tangents", f * t * 12, U::STORAGE),
             normals: make("deformed normals", f * v * 12, out),
             tangents: make("deformed tangents", f * v * 16, out),
             compression: make(
