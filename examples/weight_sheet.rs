@@ -5,7 +5,7 @@
 
 use markerskin::bind::{bind, BindOptions, Method};
 use markerskin::mesh::topology::Topology;
-use markerskin::picture::{contact_sheet, crop, draw_weight_map, View};
+use markerskin::picture::{contact_sheet, crop_around, draw_weight_map, View};
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {
@@ -16,19 +16,13 @@ fn main() -> anyhow::Result<()> {
     let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None)?;
     let (mesh, _take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
     let topo = Topology::new(&mesh);
-    let view = View {
-        forward: r.mesh_frame.forward.as_vec3(),
-        up: r.mesh_frame.up.as_vec3(),
-    };
+    let view = View::facing(&r.mesh_frame);
     // The face: the markers' box grown by 40 %.
-    let (mut lo, mut hi) = (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN));
-    for m in &r.markers {
-        let p = glam::DVec3::from(m.position).as_vec3();
-        lo = lo.min(p);
-        hi = hi.max(p);
-    }
-    let grow = (hi - lo) * 0.4;
-    let face = crop(&mesh, lo - grow, hi + grow);
+    let markers = r
+        .markers
+        .iter()
+        .map(|m| glam::DVec3::from(m.position).as_vec3());
+    let face = crop_around(&mesh, markers, 0.4);
     let mut tiles = Vec::new();
     let bindings: Vec<_> = Method::ALL
         .iter()

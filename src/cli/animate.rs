@@ -176,19 +176,13 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     };
     write_glb_with(&args.output, &mesh, None, Some(&anim))?;
     if let Some(path) = &args.contact_sheet {
-        let view = crate::picture::View {
-            forward: r.mesh_frame.forward.as_vec3(),
-            up: r.mesh_frame.up.as_vec3(),
-        };
-        let (mut lo, mut hi) = (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN));
-        for m in &r.markers {
-            let p = glam::DVec3::from(m.position).as_vec3();
-            lo = lo.min(p);
-            hi = hi.max(p);
-        }
-        let grow = (hi - lo) * 0.6;
+        let view = crate::picture::View::facing(&r.mesh_frame);
         // Cropped by the rest pose, so every tile frames the same region.
-        let face = crate::picture::crop(&mesh, lo - grow, hi + grow);
+        let markers = r
+            .markers
+            .iter()
+            .map(|m| glam::DVec3::from(m.position).as_vec3());
+        let face = crate::picture::crop_around(&mesh, markers, 0.6);
         let tiles: Vec<crate::picture::Canvas> = (0..8)
             .map(|i| {
                 let k = i * (batch.frames() - 1) / 7;

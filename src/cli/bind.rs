@@ -97,10 +97,7 @@ fn write_weight_maps(
     retarget: &Retarget,
     dir: &Path,
 ) -> Result<()> {
-    let view = View {
-        forward: retarget.mesh_frame.forward.as_vec3(),
-        up: retarget.mesh_frame.up.as_vec3(),
-    };
+    let view = View::facing(&retarget.mesh_frame);
     for (m, name) in binding.marker_names.iter().enumerate() {
         let w = binding.weight_map(m as u32);
         let title = format!("{name} ({})", binding.options.method.name());

@@ -169,10 +169,7 @@ pub fn draw_retarget(
     set: &MarkerSet,
     size: u32,
 ) -> crate::picture::Canvas {
-    let view = View {
-        forward: r.mesh_frame.forward.as_vec3(),
-        up: r.mesh_frame.up.as_vec3(),
-    };
+    let view = View::facing(&r.mesh_frame);
     let points: Vec<SurfacePoint> = r
         .markers
         .iter()
@@ -188,18 +185,7 @@ pub fn draw_retarget(
 
 /// The mesh cropped to the markers' box grown by half its size, so the face fills the picture.
 fn around(mesh: &Mesh, points: &[SurfacePoint]) -> Mesh {
-    let (mut lo, mut hi) = (glam::Vec3::splat(f32::MAX), glam::Vec3::splat(f32::MIN));
-    for p in points {
-        lo = lo.min(p.position);
-        hi = hi.max(p.position);
-    }
-    let grow = (hi - lo) * 0.5;
-    let cropped = crate::picture::crop(mesh, lo - grow, hi + grow);
-    if cropped.triangles.is_empty() {
-        mesh.clone()
-    } else {
-        cropped
-    }
+    crate::picture::crop_around(mesh, points.iter().map(|p| p.position), 0.5)
 }
 
 #[derive(clap::Args)]
@@ -265,10 +251,7 @@ pub fn run_propose(args: ProposeArgs) -> Result<()> {
                 ringed: !inputs.corr.vertices.contains_key(name),
             })
             .collect();
-        let view = View {
-            forward: frame.forward.as_vec3(),
-            up: frame.up.as_vec3(),
-        };
+        let view = View::facing(&frame);
         draw_points_on_mesh(&around(&inputs.mesh, &marks), &marks, view, 900).save_png(path)?;
     }
     eprintln!(

@@ -12,6 +12,6 @@ pub use canvas::Canvas;
 pub use markers::{
     draw_correspondence, draw_points_on_mesh, draw_take_frame, region_colour, SurfacePoint,
 };
-pub use raster::{crop, MeshPicture, View};
+pub use raster::{crop, crop_around, MeshPicture, View};
 pub use trajectory::{draw_trajectories, Series};
 pub use weights::{contact_sheet, draw_uv_weight_map, draw_weight_map, weight_colour};

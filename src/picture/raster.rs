@@ -23,6 +23,33 @@ impl View {
     }
 }
 
+impl View {
+    /// Looking at the face of `frame` (its forward axis towards the viewer, its up axis up).
+    pub fn facing(frame: &crate::face_frame::FaceFrame) -> View {
+        View {
+            forward: frame.forward.as_vec3(),
+            up: frame.up.as_vec3(),
+        }
+    }
+}
+
+/// The mesh cropped to the box of `points` grown by `grow` times its size on every side, so
+/// they fill a picture; the whole mesh when no triangle would remain.
+pub fn crop_around(mesh: &Mesh, points: impl IntoIterator<Item = Vec3>, grow: f32) -> Mesh {
+    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for p in points {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let margin = (hi - lo) * grow;
+    let cropped = crop(mesh, lo - margin, hi + margin);
+    if cropped.triangles.is_empty() {
+        mesh.clone()
+    } else {
+        cropped
+    }
+}
+
 /// The mesh with only the triangles that lie wholly inside the box `lo..hi`; vertices keep
 /// their indices, so a picture of the crop still picks vertices of the whole mesh.
 pub fn crop(mesh: &Mesh, lo: Vec3, hi: Vec3) -> Mesh {
