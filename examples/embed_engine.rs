@@ -54,15 +54,20 @@ fn main() -> anyhow::Result<()> {
         normals: true,
     };
     engine.run(&ctx, &batch, opts)?;
-    let positions: &wgpu::Buffer = &engine.batch.positions;
-    println!(
-        "{} frames deformed on {}: positions buffer {} bytes (usage {:?}), frame f starts at byte f × {}",
-        batch.frames(),
-        ctx.report.name,
-        positions.size(),
-        positions.usage(),
-        mesh.vertex_count() * 12
-    );
+    // A mesh within the device's binding limits is one part; a larger one runs as several,
+    // each drawn from its own buffers with its own index list (`layout.drawn`).
+    for (i, part) in engine.parts().iter().enumerate() {
+        let positions: &wgpu::Buffer = &part.buffers.positions;
+        println!(
+            "part {i}: {} frames deformed on {}: positions buffer {} bytes (usage {:?}), frame f starts at byte f × {}; draw {} triangles",
+            batch.frames(),
+            ctx.report.name,
+            positions.size(),
+            positions.usage(),
+            part.layout.vertex_count() * 12,
+            part.layout.drawn.len() / 3
+        );
+    }
     // An export reads back asynchronously while the application keeps polling.
     let mut pending = engine.read_async(&ctx, true);
     let frames = loop {

@@ -8,7 +8,9 @@
 //                 float atomics are needed;
 //   compression:  eq. 8.33, p = clamp(s * |d0 - df| / d0, 0, 1) per wrinkle pair.
 // Vertices are laid out 2D across workgroups (x fastest) so a mesh may need more than
-// 65 535 workgroups in one row; frames run along z.
+// 65 535 workgroups in one row; frames run along z. A large mesh runs as parts (see
+// src/deform/partition.rs): vertex and triangle indices here are the part's own, its owned
+// vertices first, then the halo its triangles reach.
 
 struct Params {
     vertex_count: u32,
@@ -22,7 +24,7 @@ struct Params {
     pivot: vec3<f32>,
     pair_count: u32,
     compression_scale: f32,
-    _pad0: u32,
+    owned_count: u32,     // vertices this part writes normals for (the rest are its halo)
     _pad1: u32,
     _pad2: u32,
 }
@@ -134,7 +136,7 @@ fn face_normals(@builtin(global_invocation_id) gid: vec3<u32>) {
 fn vertex_normals(@builtin(global_invocation_id) gid: vec3<u32>) {
     let v = index(gid);
     let f = gid.z;
-    if (v >= params.vertex_count || f >= params.frames) {
+    if (v >= params.owned_count || f >= params.frames) {
         return;
     }
     var n = vec3<f32>(0.0);

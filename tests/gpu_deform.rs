@@ -7,7 +7,7 @@ use glam::DQuat;
 use markerskin::bind::{bind, BindOptions};
 use markerskin::clean::rigid::estimate_head_motion;
 use markerskin::clean::rigid_indices;
-use markerskin::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use markerskin::deform::engine::{DeformEngine, Frames, MeshSetup, RunOptions};
 use markerskin::deform::frames::{frame_batch, head_rig, FrameBatch, HeadPose, HeadRig};
 use markerskin::deform::{cpu, synthetic_influences, Influences};
 use markerskin::gpu::{gpu_required, GpuContext};
@@ -126,10 +126,18 @@ fn compare(
     worst
 }
 
-#[test]
-fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
-    let Some(ctx) = context() else { return };
-    eprintln!("adapter: {} ({})", ctx.report.name, ctx.report.backend);
+/// The embedded head with its real binding and 80 frames of CheeksMoCap with head motion.
+struct LeeScene {
+    mesh: Mesh,
+    topo: Topology,
+    influences: Influences,
+    rig: HeadRig,
+    batch: FrameBatch,
+    rest: Vec<[f32; 3]>,
+    pairs: Vec<[u32; 2]>,
+}
+
+fn lee_scene() -> LeeScene {
     let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
     let (mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
     let topo = Topology::new(&mesh);
@@ -137,7 +145,6 @@ fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
     let track = estimate_head_motion(&take, &rigid_indices(&take, &set).unwrap(), 0).unwrap();
     let batch = frame_batch(&take, &r, &b.marker_names, Some(&track), 300..380).unwrap();
     let rig = head_rig(&mesh, &r, &set);
-    assert!(rig.weights.contains(&0.0), "the shoulders stay");
     let rest: Vec<[f32; 3]> = b
         .marker_names
         .iter()
@@ -152,18 +159,112 @@ fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
         .iter()
         .map(|p| [index(&p.markers[0]), index(&p.markers[1])])
         .collect();
+    LeeScene {
+        mesh,
+        topo,
+        influences: b.influences,
+        rig,
+        batch,
+        rest,
+        pairs,
+    }
+}
+
+#[test]
+fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
+    let Some(ctx) = context() else { return };
+    eprintln!("adapter: {} ({})", ctx.report.name, ctx.report.backend);
+    let s = lee_scene();
+    assert!(s.rig.weights.contains(&0.0), "the shoulders stay");
     let worst = compare(
         &ctx,
-        &mesh,
-        &topo,
-        &b.influences,
-        &rig,
-        &batch,
-        &rest,
-        &pairs,
+        &s.mesh,
+        &s.topo,
+        &s.influences,
+        &s.rig,
+        &s.batch,
+        &s.rest,
+        &s.pairs,
     );
     eprintln!("LeePerrySmith, 80 frames: worst relative GPU/CPU difference {worst:?} (positions, normals, tangents, compression)");
     assert!(worst.iter().all(|w| *w < 1e-5), "{worst:?}");
+}
+
+/// Every output of `frames` frames from the start of the batch, through `engine`.
+fn deform_all(ctx: &GpuContext, engine: &mut DeformEngine, batch: &FrameBatch) -> Vec<Frames> {
+    let opts = RunOptions {
+        amplify: 1.5,
+        head_motion: true,
+        normals: true,
+    };
+    let mut out = Vec::new();
+    let mut first = 0;
+    while first < batch.frames() {
+        let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+        engine.run(ctx, &part, opts).unwrap();
+        out.push(engine.read(ctx, true).unwrap());
+        first += part.frames();
+    }
+    out
+}
+
+/// Concatenates batches' outputs in frame order.
+fn joined(batches: Vec<Frames>) -> Frames {
+    let mut all = Frames::default();
+    for b in batches {
+        all.positions.extend(b.positions);
+        all.normals.extend(b.normals);
+        all.tangents.extend(b.tangents);
+        all.compression.extend(b.compression);
+    }
+    all
+}
+
+#[test]
+fn a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results() {
+    let Some(ctx) = context() else { return };
+    let s = lee_scene();
+    let setup = MeshSetup {
+        mesh: &s.mesh,
+        topology: &s.topo,
+        influences: &s.influences,
+        rig: &s.rig,
+        marker_count: s.batch.markers,
+        marker_rest: &s.rest,
+        pairs: &s.pairs,
+    };
+    let batch = s.batch.slice(0..12);
+    let mut whole = DeformEngine::new(&ctx, &setup).unwrap();
+    assert_eq!(whole.parts().len(), 1);
+    // A quarter of one frame's tangents: the head must split into at least four parts.
+    let limit = (s.mesh.vertex_count() as u64 * 16 / 4) & !3;
+    let mut split = DeformEngine::with_binding_limit(&ctx, &setup, limit).unwrap();
+    let parts = split.parts();
+    assert!(parts.len() >= 4, "{} parts", parts.len());
+    for p in parts {
+        assert!(p.layout.bytes_per_frame() <= limit);
+        assert!(p.buffers.positions.size() <= limit * split.capacity as u64);
+    }
+    let drawn: usize = parts.iter().map(|p| p.layout.drawn.len() / 3).sum();
+    assert_eq!(
+        drawn,
+        s.mesh.triangle_count(),
+        "each triangle drawn by one part"
+    );
+    eprintln!(
+        "{} vertices as {} parts under {limit} B, {} frame(s) per batch",
+        s.mesh.vertex_count(),
+        parts.len(),
+        split.capacity
+    );
+    let a = joined(deform_all(&ctx, &mut whole, &batch));
+    let b = joined(deform_all(&ctx, &mut split, &batch));
+    assert_eq!(a.positions.len(), s.mesh.vertex_count() * 12);
+    // The same arithmetic in the same order: bit for bit.
+    assert!(a.positions == b.positions, "positions differ");
+    assert!(a.normals == b.normals, "normals differ");
+    assert!(a.tangents == b.tangents, "tangents differ");
+    assert!(a.compression == b.compression, "compression differs");
 }
 
 #[test]

@@ -43,6 +43,8 @@ struct Run {
     head: bool,
     normals: bool,
     seconds: f64,
+    /// Mesh parts the engine ran (the GPU splits meshes past its binding limit).
+    parts: usize,
 }
 
 impl Run {
@@ -54,13 +56,13 @@ impl Run {
                 serde_json::json!({
                     "engine": self.engine, "V": self.v, "M": self.m, "K": self.k, "F": self.f,
                     "seconds": self.seconds, "vertices_per_second": vps,
-                    "head": self.head, "normals": self.normals,
+                    "head": self.head, "normals": self.normals, "parts": self.parts,
                 })
             );
         } else {
             println!(
-                "engine={} V={} M={} K={} F={} seconds={:.6} vertices_per_second={:.4e} head={} normals={}",
-                self.engine, self.v, self.m, self.k, self.f, self.seconds, vps, self.head, self.normals
+                "engine={} V={} M={} K={} F={} seconds={:.6} vertices_per_second={:.4e} head={} normals={} parts={}",
+                self.engine, self.v, self.m, self.k, self.f, self.seconds, vps, self.head, self.normals, self.parts
             );
         }
     }
@@ -113,7 +115,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
             binding.influences.k,
             batch.frames(),
         );
-        let run = |engine, head, normals, seconds| Run {
+        let run = |engine, head, normals, seconds, parts| Run {
             engine,
             v,
             m,
@@ -122,6 +124,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
             head,
             normals,
             seconds,
+            parts,
         };
         if do_cpu {
             let mut out = vec![[0.0f32; 3]; v * f];
@@ -143,7 +146,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                         best = best.min(t.elapsed().as_secs_f64());
                     }
                 }
-                run("cpu", head_motion, false, best).print(args.json);
+                run("cpu", head_motion, false, best, 1).print(args.json);
             }
             let (mut n, mut tg) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
             let t = Instant::now();
@@ -159,7 +162,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
             for fr in 0..f {
                 cpu::normals(mesh, &topo, &out[fr * v..(fr + 1) * v], &mut n, &mut tg);
             }
-            run("cpu", true, true, t.elapsed().as_secs_f64()).print(args.json);
+            run("cpu", true, true, t.elapsed().as_secs_f64(), 1).print(args.json);
         }
         if let Some(ctx) = &ctx {
             let setup = MeshSetup {
@@ -179,7 +182,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                     normals,
                 };
                 let seconds = time_gpu(ctx, &mut engine, &batch, opts)?;
-                run("gpu", head_motion, normals, seconds).print(args.json);
+                run("gpu", head_motion, normals, seconds, engine.parts().len()).print(args.json);
             }
         }
     }

@@ -14,7 +14,8 @@ const LANES: usize = 16;
 /// Vertices per task.
 const CHUNK: usize = 2048;
 
-/// One block of up to LANES frames, transposed: `dx[m * LANES + f]`, rotation rows `r[i][f]`.
+/// One block of up to LANES frames, transposed: `dx[m * LANES + f]`, rotation rows `r[i][f]`,
+/// and `t` the translation with the pivot folded in (R(p − c) + c + t = Rp + (c − Rc + t)).
 struct Block {
     frames: usize,
     dx: Vec<f32>,
@@ -24,7 +25,7 @@ struct Block {
     t: [[f32; LANES]; 3],
 }
 
-fn block(batch: &FrameBatch, first: usize, head_motion: bool) -> Block {
+fn block(batch: &FrameBatch, first: usize, head_motion: bool, pivot: [f32; 3]) -> Block {
     let frames = (batch.frames() - first).min(LANES);
     let m = batch.markers;
     let mut b = Block {
@@ -56,8 +57,11 @@ fn block(batch: &FrameBatch, first: usize, head_motion: bool) -> Block {
                 b.r[3 * i + 1][f] = row.y;
                 b.r[3 * i + 2][f] = row.z;
             }
+            let c = glam::Vec3::from(pivot);
+            let shift =
+                c - glam::Mat3::from_quat(q) * c + glam::Vec3::from_slice(&pose.translation[..3]);
             for i in 0..3 {
-                b.t[i][f] = pose.translation[i];
+                b.t[i][f] = shift[i];
             }
         }
     }
@@ -93,14 +97,13 @@ pub fn positions(
     let pivot = rig.pivot;
     let mut first = 0;
     while first < batch.frames() {
-        let b = block(batch, first, head_motion);
+        let b = block(batch, first, head_motion, pivot);
         (0..v_count.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
             let vs = c * CHUNK..((c + 1) * CHUNK).min(v_count);
             let job = Job {
                 base,
                 influences,
                 heads: &rig.weights,
-                pivot,
                 amplify,
                 head_motion,
                 k,
@@ -125,7 +128,6 @@ struct Job<'a> {
     base: &'a [[f32; 3]],
     influences: &'a Influences,
     heads: &'a [f32],
-    pivot: [f32; 3],
     amplify: f32,
     head_motion: bool,
     k: usize,
@@ -167,13 +169,12 @@ impl Job<'_> {
             }
             if self.head_motion {
                 let h = self.heads[v];
-                let c = self.pivot;
                 for f in 0..LANES {
-                    let (x, y, z) = (ax[f] - c[0], ay[f] - c[1], az[f] - c[2]);
+                    let (x, y, z) = (ax[f], ay[f], az[f]);
                     let r = |i: usize| b.r[i][f];
-                    let mx = r(0) * x + r(1) * y + r(2) * z + c[0] + b.t[0][f];
-                    let my = r(3) * x + r(4) * y + r(5) * z + c[1] + b.t[1][f];
-                    let mz = r(6) * x + r(7) * y + r(8) * z + c[2] + b.t[2][f];
+                    let mx = r(0) * x + r(1) * y + r(2) * z + b.t[0][f];
+                    let my = r(3) * x + r(4) * y + r(5) * z + b.t[1][f];
+                    let mz = r(6) * x + r(7) * y + r(8) * z + b.t[2][f];
                     ax[f] += h * (mx - ax[f]);
                     ay[f] += h * (my - ay[f]);
                     az[f] += h * (mz - az[f]);

@@ -266,7 +266,7 @@ pub fn recompute_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// (w+1) x (h+1) grid of vertices in the XY plane, two triangles per cell.

@@ -1,0 +1,562 @@
+//! The GPU deformation engine (shaders/deform.wgsl): the mesh, its binding and adjacency are
+//! uploaded once; each call deforms a batch of frames in one submission. Output buffers are
+//! VERTEX | STORAGE, so a viewer draws them without a readback; `read` and `read_async` copy
+//! them out for exports. Batches are sized so every binding fits the adapter's
+//! max_storage_buffer_binding_size; a mesh whose single frame does not fit runs as parts
+//! (`partition`), and dispatches are laid out 2D so no dimension passes
+//! max_compute_workgroups_per_dimension.
+
+mod readback;
+
+pub use readback::{Frames, Readback};
+
+use super::frames::{FrameBatch, HeadPose, HeadRig};
+use super::partition::{partition, MeshPart};
+use super::Influences;
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::mesh::topology::Topology;
+use crate::mesh::Mesh;
+use wgpu::util::DeviceExt;
+
+const WORKGROUP: u32 = 64;
+/// Frames per batch at most, whatever the limits allow: enough to amortise a submission.
+const MAX_BATCH: usize = 64;
+/// Bytes of uniforms per part: a block for vertex passes, one for triangle passes, each at a
+/// 256-byte offset (the largest min_uniform_buffer_offset_alignment wgpu allows).
+const PARAMS_STRIDE: u64 = 512;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    vertex_count: u32,
+    triangle_count: u32,
+    influences: u32,
+    marker_count: u32,
+    frames: u32,
+    row: u32,
+    amplify: f32,
+    head_motion: u32,
+    pivot: [f32; 3],
+    pair_count: u32,
+    compression_scale: f32,
+    owned_count: u32,
+    _pad: [u32; 2],
+}
+
+/// What a run computes.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions {
+    pub amplify: f32,
+    pub head_motion: bool,
+    /// Normals and tangents (positions only when false).
+    pub normals: bool,
+}
+
+struct Pipelines {
+    positions: wgpu::ComputePipeline,
+    face_normals: wgpu::ComputePipeline,
+    vertex_normals: wgpu::ComputePipeline,
+    compression: wgpu::ComputePipeline,
+}
+
+/// One part's outputs, `[frame][local vertex]` with `layout.vertex_count()` vertices per frame:
+/// a viewer binds them as vertex buffers and draws `layout.drawn`.
+pub struct PartBuffers {
+    /// vec3<f32> (tightly packed floats), VERTEX | STORAGE.
+    pub positions: wgpu::Buffer,
+    /// vec3<f32>, VERTEX | STORAGE; meaningful for the owned vertices.
+    pub normals: wgpu::Buffer,
+    /// vec4<f32>, VERTEX | STORAGE; meaningful for the owned vertices.
+    pub tangents: wgpu::Buffer,
+    face_normals: wgpu::Buffer,
+    face_tangents: wgpu::Buffer,
+}
+
+/// A part of the mesh on the device: its layout, what is uploaded once, its outputs.
+pub struct EnginePart {
+    pub layout: MeshPart,
+    statics: Vec<wgpu::Buffer>,
+    pub buffers: PartBuffers,
+}
+
+/// Buffers all parts share: uniforms, the batch's marker deltas and head poses, compression.
+struct Shared {
+    params: wgpu::Buffer,
+    deltas: wgpu::Buffer,
+    head: wgpu::Buffer,
+    pairs: wgpu::Buffer,
+    rest: wgpu::Buffer,
+    /// `[frame][pair]` f32.
+    compression: wgpu::Buffer,
+}
+
+pub struct DeformEngine {
+    pipelines: Pipelines,
+    vertex_count: usize,
+    marker_count: usize,
+    pair_count: usize,
+    k: usize,
+    pivot: [f32; 3],
+    /// Frames per batch this device and mesh allow.
+    pub capacity: usize,
+    max_groups: u32,
+    parts: Vec<EnginePart>,
+    shared: Shared,
+    /// Frames held in the output buffers after the last run.
+    pub frames: usize,
+}
+
+/// Per-part static buffer indices in `EnginePart::statics`.
+const BASE: usize = 0;
+const MARKERS: usize = 1;
+const WEIGHTS: usize = 2;
+const HEADS: usize = 3;
+const TRIANGLES: usize = 4;
+const UVS: usize = 5;
+const OFFSETS: usize = 6;
+const GATHER: usize = 7;
+
+/// The mesh side of the engine: what is uploaded once.
+pub struct MeshSetup<'a> {
+    pub mesh: &'a Mesh,
+    pub topology: &'a Topology,
+    pub influences: &'a Influences,
+    pub rig: &'a HeadRig,
+    pub marker_count: usize,
+    /// Marker rest positions on the mesh and wrinkle pairs (a, b) for the compression pass.
+    pub marker_rest: &'a [[f32; 3]],
+    pub pairs: &'a [[u32; 2]],
+}
+
+/// Rows `rows` of `src`, `width` items each.
+fn rows_of<T: Copy>(src: &[T], rows: &[u32], width: usize) -> Vec<T> {
+    rows.iter()
+        .flat_map(|&r| &src[r as usize * width..(r as usize + 1) * width])
+        .copied()
+        .collect()
+}
+
+impl DeformEngine {
+    /// An engine within the device's binding limits.
+    pub fn new(ctx: &GpuContext, setup: &MeshSetup) -> Result<DeformEngine> {
+        let limit = ctx
+            .report
+            .max_storage_buffer_binding_size
+            .min(ctx.report.max_buffer_size);
+        DeformEngine::with_binding_limit(ctx, setup, limit)
+    }
+
+    /// An engine whose bindings stay under `limit` bytes (at most the device's): a lower limit
+    /// gives smaller batches and more parts, the same results.
+    pub fn with_binding_limit(
+        ctx: &GpuContext,
+        setup: &MeshSetup,
+        limit: u64,
+    ) -> Result<DeformEngine> {
+        let mesh = setup.mesh;
+        let v = mesh.vertex_count();
+        setup.influences.validate(setup.marker_count.max(1))?;
+        if setup.influences.vertex_count() != v || setup.rig.weights.len() != v {
+            return Err(Error::Invalid(format!(
+                "engine: {v} vertices but {} influence rows and {} head weights",
+                setup.influences.vertex_count(),
+                setup.rig.weights.len()
+            )));
+        }
+        if v == 0 || setup.marker_count == 0 {
+            return Err(Error::Invalid("engine: an empty mesh or no markers".into()));
+        }
+        let markers = setup.marker_rest.len().min(setup.marker_count);
+        if let Some(p) = setup
+            .pairs
+            .iter()
+            .position(|ab| ab.iter().any(|&m| m as usize >= markers))
+        {
+            return Err(Error::Invalid(format!(
+                "engine: wrinkle pair {p} names a marker beyond the {markers} with rest positions"
+            )));
+        }
+        let device_limit = ctx
+            .report
+            .max_storage_buffer_binding_size
+            .min(ctx.report.max_buffer_size);
+        let limit = limit.min(device_limit);
+        let k = setup.influences.k;
+        let layouts = partition(mesh, setup.topology, |p| {
+            p.bytes_per_frame() <= limit && p.static_bytes(k) <= limit
+        })
+        .map_err(|e| {
+            Error::Gpu(format!(
+                "'{}' ({limit} B per binding): {e}",
+                ctx.report.name
+            ))
+        })?;
+        let capacity = layouts
+            .iter()
+            .map(|p| (limit / p.bytes_per_frame().max(1)) as usize)
+            .min()
+            .unwrap_or(1)
+            .clamp(1, MAX_BATCH);
+        let pipelines = ctx.checked("deform pipelines", || make_pipelines(&ctx.device))?;
+        let parts = layouts
+            .into_iter()
+            .map(|layout| upload_part(ctx, setup, layout, capacity))
+            .collect::<Result<Vec<_>>>()?;
+        let shared = shared_buffers(ctx, setup, capacity, parts.len())?;
+        Ok(DeformEngine {
+            pipelines,
+            vertex_count: v,
+            marker_count: setup.marker_count,
+            pair_count: setup.pairs.len(),
+            k,
+            pivot: setup.rig.pivot,
+            capacity,
+            max_groups: ctx.report.max_compute_workgroups_per_dimension.max(1),
+            parts,
+            shared,
+            frames: 0,
+        })
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.vertex_count
+    }
+
+    /// The parts the mesh runs as (one unless it passes the binding limit), with their buffers.
+    pub fn parts(&self) -> &[EnginePart] {
+        &self.parts
+    }
+
+    /// `[frame][pair]` compression rates (eq. 8.33) of the last run, STORAGE | COPY_SRC.
+    pub fn compression(&self) -> &wgpu::Buffer {
+        &self.shared.compression
+    }
+
+    /// (workgroups in x, rows) covering `n` invocations.
+    fn layout(&self, n: usize) -> (u32, u32) {
+        let groups = (n as u32).div_ceil(WORKGROUP).max(1);
+        let x = groups.min(self.max_groups);
+        (x, groups.div_ceil(x))
+    }
+
+    /// Deforms `batch` (at most `capacity` frames) into the output buffers, one submission.
+    pub fn run(&mut self, ctx: &GpuContext, batch: &FrameBatch, opts: RunOptions) -> Result<()> {
+        batch.validate()?;
+        let f = batch.frames();
+        if f == 0 || f > self.capacity || batch.markers != self.marker_count {
+            return Err(Error::Invalid(format!(
+                "engine: a batch of {f} frames of {} markers; this engine takes 1 to {} frames of {}",
+                batch.markers, self.capacity, self.marker_count
+            )));
+        }
+        for (i, part) in self.parts.iter().enumerate() {
+            let l = &part.layout;
+            let params = |row: u32| Params {
+                vertex_count: l.vertex_count() as u32,
+                triangle_count: l.triangles.len() as u32,
+                influences: self.k as u32,
+                marker_count: self.marker_count as u32,
+                frames: f as u32,
+                row,
+                amplify: opts.amplify,
+                head_motion: u32::from(opts.head_motion),
+                pivot: self.pivot,
+                pair_count: self.pair_count as u32,
+                compression_scale: super::COMPRESSION_SCALE,
+                owned_count: l.owned_count() as u32,
+                _pad: [0; 2],
+            };
+            let vrow = self.layout(l.vertex_count()).0 * WORKGROUP;
+            let trow = self.layout(l.triangles.len()).0 * WORKGROUP;
+            let at = i as u64 * PARAMS_STRIDE;
+            let q = &ctx.queue;
+            q.write_buffer(&self.shared.params, at, bytemuck::bytes_of(&params(vrow)));
+            q.write_buffer(
+                &self.shared.params,
+                at + 256,
+                bytemuck::bytes_of(&params(trow)),
+            );
+        }
+        ctx.queue
+            .write_buffer(&self.shared.deltas, 0, bytemuck::cast_slice(&batch.deltas));
+        ctx.queue.write_buffer(
+            &self.shared.head,
+            0,
+            bytemuck::cast_slice::<HeadPose, u8>(&batch.head),
+        );
+        let encoder = ctx.checked("deform dispatch", || self.encode(&ctx.device, f, opts))?;
+        ctx.queue.submit([encoder.finish()]);
+        self.frames = f;
+        Ok(())
+    }
+
+    /// The passes of one run: per part positions, then face and vertex normals; compression once.
+    fn encode(&self, device: &wgpu::Device, f: usize, opts: RunOptions) -> wgpu::CommandEncoder {
+        let sh = &self.shared;
+        let uniform = |offset: u64| {
+            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: &sh.params,
+                offset,
+                size: wgpu::BufferSize::new(std::mem::size_of::<Params>() as u64),
+            })
+        };
+        let group = |pipeline: &wgpu::ComputePipeline,
+                     index: u32,
+                     entries: Vec<(u32, wgpu::BindingResource)>| {
+            let entries: Vec<wgpu::BindGroupEntry> = entries
+                .into_iter()
+                .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
+                .collect();
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: None,
+                layout: &pipeline.get_bind_group_layout(index),
+                entries: &entries,
+            })
+        };
+        let p = &self.pipelines;
+        let f = f as u32;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("deform"),
+        });
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        for (i, part) in self.parts.iter().enumerate() {
+            let (s, b) = (&part.statics, &part.buffers);
+            let at = i as u64 * PARAMS_STRIDE;
+            let (vx, vy) = self.layout(part.layout.vertex_count());
+            let (tx, ty) = self.layout(part.layout.triangles.len());
+            let positions0 = group(
+                &p.positions,
+                0,
+                vec![
+                    (0, uniform(at)),
+                    (1, s[BASE].as_entire_binding()),
+                    (2, s[MARKERS].as_entire_binding()),
+                    (3, s[WEIGHTS].as_entire_binding()),
+                    (4, s[HEADS].as_entire_binding()),
+                    (5, sh.deltas.as_entire_binding()),
+                    (6, sh.head.as_entire_binding()),
+                    (7, b.positions.as_entire_binding()),
+                ],
+            );
+            pass.set_pipeline(&p.positions);
+            pass.set_bind_group(0, &positions0, &[]);
+            pass.dispatch_workgroups(vx, vy, f);
+            if !opts.normals {
+                continue;
+            }
+            let faces0 = group(
+                &p.face_normals,
+                0,
+                vec![(0, uniform(at + 256)), (7, b.positions.as_entire_binding())],
+            );
+            let faces1 = group(
+                &p.face_normals,
+                1,
+                vec![
+                    (0, s[TRIANGLES].as_entire_binding()),
+                    (1, s[UVS].as_entire_binding()),
+                    (4, b.face_normals.as_entire_binding()),
+                    (7, b.face_tangents.as_entire_binding()),
+                ],
+            );
+            pass.set_pipeline(&p.face_normals);
+            pass.set_bind_group(0, &faces0, &[]);
+            pass.set_bind_group(1, &faces1, &[]);
+            pass.dispatch_workgroups(tx, ty, f);
+            let verts0 = group(&p.vertex_normals, 0, vec![(0, uniform(at))]);
+            let verts1 = group(
+                &p.vertex_normals,
+                1,
+                vec![
+                    (2, s[OFFSETS].as_entire_binding()),
+                    (3, s[GATHER].as_entire_binding()),
+                    (4, b.face_normals.as_entire_binding()),
+                    (5, b.normals.as_entire_binding()),
+                    (6, b.tangents.as_entire_binding()),
+                    (7, b.face_tangents.as_entire_binding()),
+                ],
+            );
+            pass.set_pipeline(&p.vertex_normals);
+            pass.set_bind_group(0, &verts0, &[]);
+            pass.set_bind_group(1, &verts1, &[]);
+            pass.dispatch_workgroups(vx, vy, f);
+        }
+        if self.pair_count > 0 {
+            let c0 = group(
+                &p.compression,
+                0,
+                vec![(0, uniform(0)), (5, sh.deltas.as_entire_binding())],
+            );
+            let c2 = group(
+                &p.compression,
+                2,
+                vec![
+                    (0, sh.pairs.as_entire_binding()),
+                    (1, sh.rest.as_entire_binding()),
+                    (2, sh.compression.as_entire_binding()),
+                ],
+            );
+            pass.set_pipeline(&p.compression);
+            pass.set_bind_group(0, &c0, &[]);
+            pass.set_bind_group(2, &c2, &[]);
+            pass.dispatch_workgroups((self.pair_count as u32).div_ceil(WORKGROUP), 1, f);
+        }
+        drop(pass);
+        encoder
+    }
+}
+
+fn make_pipelines(device: &wgpu::Device) -> Pipelines {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("deform.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(crate::shaders::DEFORM.into()),
+    });
+    let make = |entry: &str| {
+        device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        })
+    };
+    Pipelines {
+        positions: make("positions"),
+        face_normals: make("face_normals"),
+        vertex_normals: make("vertex_normals"),
+        compression: make("compression"),
+    }
+}
+
+fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+    // WGSL has no zero-sized bindings: an empty array still gets one element.
+    let contents: &[u8] = if bytes.is_empty() { &[0; 16] } else { bytes };
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents,
+        usage: wgpu::BufferUsages::STORAGE,
+    })
+}
+
+fn output(
+    device: &wgpu::Device,
+    label: &str,
+    size: u64,
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16),
+        usage,
+        mapped_at_creation: false,
+    })
+}
+
+/// Uploads one part's slice of the mesh and binding, and makes its output buffers.
+fn upload_part(
+    ctx: &GpuContext,
+    setup: &MeshSetup,
+    layout: MeshPart,
+    frames: usize,
+) -> Result<EnginePart> {
+    let mesh = setup.mesh;
+    let d = &ctx.device;
+    let rows = &layout.vertices;
+    let k = setup.influences.k;
+    let uvs: Vec<[f32; 2]> = match &mesh.uvs {
+        Some(uv) => rows_of(uv, rows, 1),
+        None => vec![[0.0; 2]; rows.len()],
+    };
+    let statics = ctx.checked("deform uploads", || {
+        let cast = |x: &[u32]| bytemuck::cast_slice::<u32, u8>(x).to_vec();
+        vec![
+            storage(
+                d,
+                "base positions",
+                bytemuck::cast_slice(&rows_of(&mesh.positions, rows, 1)),
+            ),
+            storage(
+                d,
+                "influence markers",
+                &cast(&rows_of(&setup.influences.markers, rows, k)),
+            ),
+            storage(
+                d,
+                "influence weights",
+                bytemuck::cast_slice(&rows_of(&setup.influences.weights, rows, k)),
+            ),
+            storage(
+                d,
+                "head weights",
+                bytemuck::cast_slice(&rows_of(&setup.rig.weights, rows, 1)),
+            ),
+            storage(d, "triangles", bytemuck::cast_slice(&layout.triangles)),
+            storage(d, "uvs", bytemuck::cast_slice(&uvs)),
+            storage(d, "vertex triangle offsets", &cast(&layout.gather_offsets)),
+            storage(d, "vertex triangles", &cast(&layout.gather)),
+        ]
+    })?;
+    let (f, v, t) = (
+        frames as u64,
+        layout.vertex_count() as u64,
+        layout.triangles.len() as u64,
+    );
+    use wgpu::BufferUsages as U;
+    let out = U::STORAGE | U::VERTEX | U::COPY_SRC;
+    let buffers = ctx.checked("deform part buffers", || PartBuffers {
+        positions: output(d, "deformed positions", f * v * 12, out),
+        normals: output(d, "deformed normals", f * v * 12, out),
+        tangents: output(d, "deformed tangents", f * v * 16, out),
+        face_normals: output(d, "face normals", f * t * 12, U::STORAGE),
+        face_tangents: output(d, "face tangents", f * t * 12, U::STORAGE),
+    })?;
+    Ok(EnginePart {
+        layout,
+        statics,
+        buffers,
+    })
+}
+
+fn shared_buffers(
+    ctx: &GpuContext,
+    setup: &MeshSetup,
+    frames: usize,
+    parts: usize,
+) -> Result<Shared> {
+    let pairs: Vec<[f32; 4]> = setup
+        .pairs
+        .iter()
+        .map(|&[a, b]| {
+            let (pa, pb) = (setup.marker_rest[a as usize], setup.marker_rest[b as usize]);
+            let d0 = glam::Vec3::from(pa).distance(glam::Vec3::from(pb));
+            [a as f32, b as f32, d0, 0.0]
+        })
+        .collect();
+    let (f, d) = (frames as u64, &ctx.device);
+    use wgpu::BufferUsages as U;
+    ctx.checked("deform shared buffers", || Shared {
+        params: output(
+            d,
+            "deform params",
+            PARAMS_STRIDE * parts as u64,
+            U::UNIFORM | U::COPY_DST,
+        ),
+        deltas: output(
+            d,
+            "marker deltas",
+            f * setup.marker_count as u64 * 12,
+            U::STORAGE | U::COPY_DST,
+        ),
+        head: output(d, "head poses", f * 32, U::STORAGE | U::COPY_DST),
+        pairs: storage(d, "wrinkle pairs", bytemuck::cast_slice(&pairs)),
+        rest: storage(d, "marker rest", bytemuck::cast_slice(setup.marker_rest)),
+        compression: output(
+            d,
+            "compression rates",
+            f * setup.pairs.len() as u64 * 4,
+            U::STORAGE | U::COPY_SRC,
+        ),
+    })
+}
