@@ -22,5 +22,6 @@ pub mod mocap;
 pub mod picture;
 pub mod retarget;
 pub mod shaders;
+pub mod wrinkle;
 
 pub use error::{Error, Result};

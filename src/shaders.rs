@@ -1,9 +1,10 @@
 //! The WGSL sources, embedded so the binary needs no files beside it.
 
 pub const DEFORM: &str = include_str!("../shaders/deform.wgsl");
+pub const WRINKLE: &str = include_str!("../shaders/wrinkle.wgsl");
 
 /// Every shader with its file name, for validation.
-pub const ALL: &[(&str, &str)] = &[("deform.wgsl", DEFORM)];
+pub const ALL: &[(&str, &str)] = &[("deform.wgsl", DEFORM), ("wrinkle.wgsl", WRINKLE)];
 
 #[cfg(test)]
 mod tests {

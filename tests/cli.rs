@@ -420,3 +420,110 @@ fn bench_prints_one_line_per_run() {
     assert_eq!(v["engine"], "cpu");
     assert!(v["vertices_per_second"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn animate_switches_wrinkles_on_and_off() {
+    let dir = std::env::temp_dir().join(format!("markerskin-wrinkles-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut sheets = Vec::new();
+    for (i, on) in [true, false].into_iter().enumerate() {
+        let out = dir.join(format!("w{i}"));
+        let sheet = dir.join(format!("sheet{i}.png"));
+        let glb = dir.join(format!("a{i}.glb"));
+        let mut args = vec![
+            "animate",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            "assets/takes/EyebrowsMoCap.trc",
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--every",
+            "60",
+            "--amplify",
+            "1.5",
+            "--cpu",
+            "--wrinkles",
+            out.to_str().unwrap(),
+            "--wrinkle-resolution",
+            "256",
+            "--contact-sheet",
+            sheet.to_str().unwrap(),
+            "-o",
+            glb.to_str().unwrap(),
+        ];
+        if !on {
+            args.push("--no-wrinkles");
+        }
+        let (code, _, stderr) = markerskin(&args);
+        assert_eq!(code, 0, "{stderr}");
+        assert!(
+            stderr.contains(if on { "wrinkles on" } else { "wrinkles off" }),
+            "{stderr}"
+        );
+        assert_eq!(out.join("compression.csv").exists(), on);
+        assert_eq!(out.join("regions/forehead_L.png").exists(), on);
+        if on {
+            let csv = std::fs::read_to_string(out.join("compression.csv")).unwrap();
+            // Every frame of the take, not only the keyframes, plus the header.
+            let take =
+                markerskin::mocap::read_take(Path::new("assets/takes/EyebrowsMoCap.trc")).unwrap();
+            assert_eq!(csv.lines().count(), take.frames() + 1);
+        }
+        sheets.push(image::open(&sheet).unwrap().to_rgb8());
+    }
+    let differ = sheets[0]
+        .pixels()
+        .zip(sheets[1].pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    eprintln!("{differ} contact-sheet pixels change with wrinkles");
+    assert!(
+        differ > 2000,
+        "wrinkles show on the contact sheet: {differ}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn wrinkle_map_turns_lines_into_normals() {
+    let dir = std::env::temp_dir().join(format!("markerskin-wrinkle-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let lines = dir.join("lines.png");
+    image::RgbImage::from_fn(96, 48, |x, _| {
+        image::Rgb(if (47..=48).contains(&x) {
+            [0; 3]
+        } else {
+            [255; 3]
+        })
+    })
+    .save(&lines)
+    .unwrap();
+    let normal = dir.join("normal.png");
+    let (code, _, stderr) = markerskin(&[
+        "wrinkle-map",
+        lines.to_str().unwrap(),
+        "--width",
+        "4",
+        "-o",
+        normal.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let map = image::open(&normal).unwrap().to_rgb8();
+    assert_eq!(map.dimensions(), (96, 48));
+    assert_eq!(map.get_pixel(5, 20).0, [128, 128, 255], "paper is flat");
+    assert!(
+        map.get_pixel(45, 20).0[0] > 140,
+        "the left wall leans right"
+    );
+    assert!(
+        map.get_pixel(50, 20).0[0] < 116,
+        "the right wall leans left"
+    );
+    let (code, _, stderr) =
+        markerskin(&["wrinkle-map", "no-such.png", "-o", normal.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("no-such.png"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -13,6 +13,13 @@ use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, topology::Topology};
 use crate::mocap::read_take;
 use crate::retarget::{retarget, RetargetOptions};
+use crate::wrinkle::blend::blend;
+use crate::wrinkle::gpu::WrinkleBlender;
+use crate::wrinkle::picture::render_deformed;
+use crate::wrinkle::{
+    compression_track, default_region_maps, CompressionOptions, CompressionTrack, LineOptions,
+    NormalMap, RegionMaps,
+};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
@@ -33,9 +40,19 @@ pub struct AnimateArgs {
     /// Keep the head still (the expression only).
     #[arg(long)]
     no_head_motion: bool,
-    /// Accepted for the contract; wrinkle maps come with the wrinkle stage.
+    /// Switch the wrinkle stage off (thesis experiment 4 compares with and without).
     #[arg(long)]
     no_wrinkles: bool,
+    /// Write the wrinkle stage's artifacts here: compression.csv (p per pair per frame), the
+    /// default region maps (regions/<pair>.png) and their layout in texture space.
+    #[arg(long)]
+    wrinkles: Option<PathBuf>,
+    /// Side of the generated wrinkle maps, pixels.
+    #[arg(long, default_value_t = 1024)]
+    wrinkle_resolution: u32,
+    /// s of eq. 8.33.
+    #[arg(long, default_value_t = crate::wrinkle::compression::DEFAULT_SCALE)]
+    compression_scale: f64,
     #[arg(long, conflicts_with = "gpu")]
     cpu: bool,
     #[arg(long)]
@@ -94,6 +111,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     };
     let binding = bind(&mesh, &topo, &r, &set, &opts).with_context(context)?;
     let rig = head_rig(&mesh, &r, &set);
+    let wrinkles = wrinkle_stage(&args, &mesh, &take, &set, &r)?;
     let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
     let batch = frame_batch_at(
         &take,
@@ -110,7 +128,8 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         _ => EnginePreference::Auto,
     };
     let mut positions = vec![[0.0f32; 3]; v * batch.frames()];
-    let engine_name = match Engine::select(preference)? {
+    let engine = Engine::select(preference)?;
+    let engine_name = match &engine {
         Engine::Cpu => {
             cpu::positions(
                 &mesh.positions,
@@ -133,7 +152,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
                 marker_rest: &[],
                 pairs: &[],
             };
-            let mut engine = DeformEngine::new(&ctx, &setup)?;
+            let mut engine = DeformEngine::new(ctx, &setup)?;
             let run = RunOptions {
                 amplify: args.amplify,
                 head_motion,
@@ -142,8 +161,8 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
             let mut first = 0;
             while first < batch.frames() {
                 let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
-                engine.run(&ctx, &part, run)?;
-                let out = engine.read(&ctx, false)?;
+                engine.run(ctx, &part, run)?;
+                let out = engine.read(ctx, false)?;
                 positions[first * v..(first + part.frames()) * v].copy_from_slice(&out.positions);
                 first += part.frames();
             }
@@ -176,39 +195,155 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     };
     write_glb_with(&args.output, &mesh, None, Some(&anim))?;
     if let Some(path) = &args.contact_sheet {
-        let view = crate::picture::View::facing(&r.mesh_frame);
-        // Cropped by the rest pose, so every tile frames the same region.
-        let markers = r
-            .markers
-            .iter()
-            .map(|m| glam::DVec3::from(m.position).as_vec3());
-        let face = crate::picture::crop_around(&mesh, markers, 0.6);
-        let tiles: Vec<crate::picture::Canvas> = (0..8)
-            .map(|i| {
-                let k = i * (batch.frames() - 1) / 7;
-                let mut frame = face.clone();
-                frame.positions = positions[k * v..(k + 1) * v].to_vec();
-                let mut c = crate::picture::MeshPicture::render(&frame, view, 360, 360).canvas;
-                c.text(
-                    6,
-                    6,
-                    &format!("frame {} ({:.2} s)", keys[k], times[k]),
-                    1,
-                    [0, 0, 0],
-                    [255, 255, 255],
-                );
-                c
-            })
-            .collect();
-        crate::picture::contact_sheet(&tiles, 4).save_png(path)?;
+        let sheet = Sheet {
+            mesh: &mesh,
+            topo: &topo,
+            retarget: &r,
+            positions: &positions,
+            keys: &keys,
+            rate_hz: take.rate_hz,
+        };
+        let ctx = match &engine {
+            Engine::Gpu(ctx) => Some(ctx),
+            Engine::Cpu => None,
+        };
+        sheet.draw(wrinkles.as_ref(), ctx)?.save_png(path)?;
     }
     eprintln!(
-        "{} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {})",
+        "{} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {}, wrinkles {})",
         batch.frames(),
         args.output.display(),
         args.method.name(),
         args.amplify,
-        if head_motion { "on" } else { "off" }
+        if head_motion { "on" } else { "off" },
+        if wrinkles.is_some() { "on" } else { "off" }
     );
     Ok(())
+}
+
+/// The wrinkle stage's inputs for this take and mesh: the compression track and the default
+/// region maps over a flat base. None when switched off, or when the mesh has no UVs (said).
+fn wrinkle_stage(
+    args: &AnimateArgs,
+    mesh: &crate::mesh::Mesh,
+    take: &crate::mocap::Take,
+    set: &MarkerSet,
+    r: &crate::retarget::Retarget,
+) -> Result<Option<Wrinkles>> {
+    if args.no_wrinkles {
+        return Ok(None);
+    }
+    if mesh.uvs.is_none() {
+        eprintln!(
+            "note: {} has no texture coordinates, so no wrinkle maps",
+            args.mesh.display()
+        );
+        return Ok(None);
+    }
+    let opts = CompressionOptions {
+        reference_frame: r.options.rest_frame,
+        scale: args.compression_scale,
+        amplify: args.amplify as f64,
+    };
+    let track = compression_track(take, set, &opts)?;
+    let regions = default_region_maps(
+        mesh,
+        r,
+        set,
+        args.wrinkle_resolution,
+        &LineOptions::default(),
+    )?;
+    if let Some(dir) = &args.wrinkles {
+        track.write_csv(&dir.join("compression.csv"))?;
+        for (name, map) in regions.pairs.iter().zip(&regions.maps) {
+            map.save_png(&dir.join("regions").join(format!("{name}.png")))?;
+        }
+        crate::wrinkle::picture::draw_region_masks(mesh, &regions, 768)
+            .save_png(&dir.join("region_layout.png"))?;
+    }
+    let base = NormalMap::flat(regions.resolution, regions.resolution);
+    Ok(Some(Wrinkles {
+        track,
+        regions,
+        base,
+    }))
+}
+
+struct Wrinkles {
+    track: CompressionTrack,
+    regions: RegionMaps,
+    base: NormalMap,
+}
+
+/// Eight evenly spaced frames, from the front, lit per pixel (through each frame's wrinkle map
+/// when wrinkles are on; blended on the GPU when the GPU deformed them).
+struct Sheet<'a> {
+    mesh: &'a crate::mesh::Mesh,
+    topo: &'a Topology,
+    retarget: &'a crate::retarget::Retarget,
+    positions: &'a [[f32; 3]],
+    keys: &'a [usize],
+    rate_hz: f64,
+}
+
+impl Sheet<'_> {
+    fn draw(
+        &self,
+        wrinkles: Option<&Wrinkles>,
+        ctx: Option<&crate::gpu::GpuContext>,
+    ) -> Result<crate::picture::Canvas> {
+        let v = self.mesh.vertex_count();
+        let view = crate::picture::View::facing(&self.retarget.mesh_frame);
+        // Cropped by the rest pose, so every tile frames the same region.
+        let markers = self
+            .retarget
+            .markers
+            .iter()
+            .map(|m| glam::DVec3::from(m.position).as_vec3());
+        let face = crate::picture::crop_around(self.mesh, markers, 0.6);
+        let blender = match (wrinkles, ctx) {
+            (Some(w), Some(ctx)) => Some(WrinkleBlender::new(ctx, &w.base, &w.regions.maps)?),
+            _ => None,
+        };
+        let frames = self.positions.len() / v;
+        let mut tiles = Vec::new();
+        for i in 0..8 {
+            let k = i * (frames - 1) / 7;
+            let map = match wrinkles {
+                None => None,
+                Some(w) => {
+                    let weights = w.track.weights(self.keys[k]);
+                    Some(match (&blender, ctx) {
+                        (Some(b), Some(ctx)) => {
+                            b.blend(ctx, &weights)?;
+                            b.read(ctx)?
+                        }
+                        _ => blend(&w.base, &w.regions.maps, &weights)?,
+                    })
+                }
+            };
+            let at = &self.positions[k * v..(k + 1) * v];
+            let mut c = render_deformed(
+                self.mesh,
+                self.topo,
+                &face,
+                at,
+                map.as_ref(),
+                view,
+                360,
+                360,
+            );
+            let t = self.keys[k] as f64 / self.rate_hz;
+            c.text(
+                6,
+                6,
+                &format!("frame {} ({t:.2} s)", self.keys[k]),
+                1,
+                [0, 0, 0],
+                [255, 255, 255],
+            );
+            tiles.push(c);
+        }
+        Ok(crate::picture::contact_sheet(&tiles, 4))
+    }
 }

@@ -7,6 +7,7 @@ mod bind;
 mod clean;
 mod inspect;
 mod retarget;
+mod wrinkle;
 
 use clap::{Parser, Subcommand};
 
@@ -37,6 +38,10 @@ enum Command {
     Bind(bind::BindArgs),
     /// Animate a mesh with a take: retarget, bind, deform every frame; glTF and .npy out.
     Animate(animate::AnimateArgs),
+    /// Turn a drawing of dark wrinkle lines into a tangent-space normal map.
+    WrinkleMap(wrinkle::WrinkleMapArgs),
+    /// Compression rates (eq. 8.33) of the marker set's wrinkle pairs, per frame, as CSV.
+    Compression(wrinkle::CompressionArgs),
     /// Deformation throughput, CPU and GPU, on the embedded head subdivided to benchmark sizes.
     Bench(bench::BenchArgs),
 }
@@ -77,6 +82,8 @@ pub fn main() -> i32 {
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Animate(args) => animate::run_animate(args),
+        Command::WrinkleMap(args) => wrinkle::run_wrinkle_map(args),
+        Command::Compression(args) => wrinkle::run_compression(args),
     };
     match result {
         Ok(()) => 0,

@@ -96,21 +96,71 @@ impl MeshPicture {
         height: u32,
         colours: Option<&[[u8; 3]]>,
     ) -> MeshPicture {
+        let mut pic = MeshPicture::fitted(mesh, view, width, height);
+        let pts: Vec<Vec3> = mesh.positions.iter().map(|p| Vec3::from(*p)).collect();
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let [a, b, c] = tri.map(|i| pts.get(i as usize).copied().unwrap_or(Vec3::ZERO));
+            let n = (b - a).cross(c - a).normalize_or_zero();
+            // Two-sided Lambert with a little ambient: enough to read the shape.
+            let shade = 0.25 + 0.75 * n.dot(pic.view.forward).abs();
+            let vc = colours.map(|cs| {
+                tri.map(|i| {
+                    let c = cs.get(i as usize).copied().unwrap_or([255; 3]);
+                    Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32)
+                })
+            });
+            let g = shade.clamp(0.0, 1.0);
+            pic.fill_triangle(t as u32, [a, b, c], |l| match vc {
+                Some(c) => (c[0] * l[0] + c[1] * l[1] + c[2] * l[2]) * (0.35 + 0.65 * g),
+                None => Vec3::new(235.0, 235.0, 211.5 + 20.0 / g.max(1e-3)) * g,
+            });
+        }
+        pic
+    }
+
+    /// Renders `mesh` with a colour (0…255) per pixel from `shade(triangle, barycentric)`:
+    /// per-pixel lighting, normal mapping and the like belong to the caller.
+    pub fn render_with(
+        mesh: &Mesh,
+        view: View,
+        width: u32,
+        height: u32,
+        shade: impl Fn(u32, [f32; 3]) -> Vec3,
+    ) -> MeshPicture {
+        let mut pic = MeshPicture::fitted(mesh, view, width, height);
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let corners = tri.map(|i| {
+                mesh.positions
+                    .get(i as usize)
+                    .map_or(Vec3::ZERO, |p| Vec3::from(*p))
+            });
+            pic.fill_triangle(t as u32, corners, |l| shade(t as u32, l));
+        }
+        pic
+    }
+
+    /// The view's axes (right, up, forward), as drawn.
+    pub fn axes(&self) -> (Vec3, Vec3, Vec3) {
+        (self.view.right(), self.view.up, self.view.forward)
+    }
+
+    /// A blank picture whose projection fits `mesh` into `width × height` with a margin.
+    fn fitted(mesh: &Mesh, view: View, width: u32, height: u32) -> MeshPicture {
         let right = view.right();
         let up = right.cross(-view.forward).normalize();
         let view = View {
             forward: view.forward.normalize(),
             up,
         };
-        let pts: Vec<Vec3> = mesh.positions.iter().map(|p| Vec3::from(*p)).collect();
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         // Fit what is drawn: vertices that some triangle uses (see `crop`).
         for p in mesh
             .triangles
             .iter()
             .flatten()
-            .filter_map(|&i| pts.get(i as usize))
+            .filter_map(|&i| mesh.positions.get(i as usize))
         {
+            let p = Vec3::from(*p);
             let s = Vec3::new(p.dot(right), p.dot(up), p.dot(view.forward));
             lo = lo.min(s);
             hi = hi.max(s);
@@ -119,28 +169,14 @@ impl MeshPicture {
         let pixels_per_unit = 0.92 * (width as f32 / extent.x).min(height as f32 / extent.y);
         let mid = (lo + hi) * 0.5;
         let centre = right * mid.x + up * mid.y + view.forward * mid.z;
-        let mut pic = MeshPicture {
+        MeshPicture {
             canvas: Canvas::new(width, height, [255, 255, 255]),
             triangle_ids: vec![u32::MAX; (width * height) as usize],
             depth: vec![f32::NEG_INFINITY; (width * height) as usize],
             view,
             centre,
             pixels_per_unit,
-        };
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            let [a, b, c] = tri.map(|i| pts.get(i as usize).copied().unwrap_or(Vec3::ZERO));
-            let n = (b - a).cross(c - a).normalize_or_zero();
-            // Two-sided Lambert with a little ambient: enough to read the shape.
-            let shade = 0.25 + 0.75 * n.dot(view.forward).abs();
-            let vc = colours.map(|cs| {
-                tri.map(|i| {
-                    let c = cs.get(i as usize).copied().unwrap_or([255; 3]);
-                    Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32)
-                })
-            });
-            pic.fill_triangle(t as u32, [a, b, c], shade, vc);
         }
-        pic
     }
 
     /// Pixel coordinates and depth of a world point.
@@ -174,10 +210,9 @@ impl MeshPicture {
         Some(self.triangle_ids[(y * self.canvas.width() + x) as usize]).filter(|&t| t != u32::MAX)
     }
 
-    fn fill_triangle(&mut self, id: u32, tri: [Vec3; 3], shade: f32, colours: Option<[Vec3; 3]>) {
+    fn fill_triangle(&mut self, id: u32, tri: [Vec3; 3], colour: impl Fn([f32; 3]) -> Vec3) {
         let s = tri.map(|p| self.project(p));
         let (w, h) = (self.canvas.width(), self.canvas.height());
-        let g = shade.clamp(0.0, 1.0);
         for_each_pixel(
             [(s[0].0, s[0].1), (s[1].0, s[1].1), (s[2].0, s[2].1)],
             w,
@@ -188,11 +223,7 @@ impl MeshPicture {
                 if z > self.depth[i] {
                     self.depth[i] = z;
                     self.triangle_ids[i] = id;
-                    let c = match colours {
-                        Some(c) => (c[0] * l[0] + c[1] * l[1] + c[2] * l[2]) * (0.35 + 0.65 * g),
-                        None => Vec3::new(235.0, 235.0, 211.5 + 20.0 / g.max(1e-3)) * g,
-                    };
-                    let c = c.clamp(Vec3::ZERO, Vec3::splat(255.0));
+                    let c = colour(l).clamp(Vec3::ZERO, Vec3::splat(255.0));
                     self.canvas.image.put_pixel(
                         x,
                         y,

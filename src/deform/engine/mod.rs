@@ -124,7 +124,9 @@ pub struct MeshSetup<'a> {
     pub influences: &'a Influences,
     pub rig: &'a HeadRig,
     pub marker_count: usize,
-    /// Marker rest positions on the mesh and wrinkle pairs (a, b) for the compression pass.
+    /// Marker rest positions and wrinkle pairs (a, b) for the compression pass: eq. 8.33 on the
+    /// markers the engine is given (rest + amplify · delta), for an embedder streaming markers
+    /// without a take. The pipeline's wrinkle weights come from `wrinkle::compression`, on the take.
     pub marker_rest: &'a [[f32; 3]],
     pub pairs: &'a [[u32; 2]],
 }
