@@ -2,9 +2,14 @@
 
 pub const DEFORM: &str = include_str!("../shaders/deform.wgsl");
 pub const WRINKLE: &str = include_str!("../shaders/wrinkle.wgsl");
+pub const RENDER: &str = include_str!("../shaders/render.wgsl");
 
 /// Every shader with its file name, for validation.
-pub const ALL: &[(&str, &str)] = &[("deform.wgsl", DEFORM), ("wrinkle.wgsl", WRINKLE)];
+pub const ALL: &[(&str, &str)] = &[
+    ("deform.wgsl", DEFORM),
+    ("wrinkle.wgsl", WRINKLE),
+    ("render.wgsl", RENDER),
+];
 
 #[cfg(test)]
 mod tests {

@@ -30,6 +30,11 @@ impl Method {
             Method::GaussVoronoi => "gauss-voronoi",
         }
     }
+
+    /// The method `name()` names.
+    pub fn parse(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == name)
+    }
 }
 
 /// Weights below this are dropped: e^{-x} < 1e-4 changes no vertex visibly.

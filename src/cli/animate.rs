@@ -1,18 +1,16 @@
 //! `markerskin animate`: take → head motion split off → retarget → bind → deform → outputs.
 
-use crate::bind::{bind, BindOptions, Method};
-use crate::clean::rigid::{estimate_head_motion, stabilise};
-use crate::clean::rigid_indices;
+use crate::bind::Method;
 use crate::deform::cpu;
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
-use crate::deform::frames::{frame_batch_at, head_rig};
-use crate::export::glb::{write_glb_with, MorphAnimation};
+use crate::deform::frames::frame_batch_at;
+use crate::experiment::chain::{prepare, Prepared};
+use crate::export::glb::write_animated_glb;
 use crate::export::npy::write_npy_f32;
-use crate::gpu::{Engine, EnginePreference};
+use crate::gpu::Engine;
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, topology::Topology};
 use crate::mocap::read_take;
-use crate::retarget::{retarget, RetargetOptions};
 use crate::wrinkle::blend::blend;
 use crate::wrinkle::gpu::WrinkleBlender;
 use crate::wrinkle::picture::render_deformed;
@@ -53,10 +51,8 @@ pub struct AnimateArgs {
     /// s of eq. 8.33.
     #[arg(long, default_value_t = crate::wrinkle::compression::DEFAULT_SCALE)]
     compression_scale: f64,
-    #[arg(long, conflicts_with = "gpu")]
-    cpu: bool,
-    #[arg(long)]
-    gpu: bool,
+    #[command(flatten)]
+    engine: super::EngineFlags,
     /// Every Nth frame of the take becomes a keyframe of the glTF.
     #[arg(long, default_value_t = 1)]
     every: usize,
@@ -90,27 +86,16 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     });
     let set = MarkerSet::resolve(&set_name)?;
     let context = || format!("{} on {}", args.take.display(), args.mesh.display());
-    // The rigid head motion is split off first so that it does not leak into the expression
-    // (thesis §7.3.2), and put back onto the mesh as a whole-head pose (§8.5).
-    let rigid = rigid_indices(&raw, &set).with_context(context)?;
-    let track = estimate_head_motion(&raw, &rigid, 0).with_context(context)?;
-    let take = stabilise(&raw, &track);
-    let r = retarget(
-        &take,
-        &mesh,
-        &corr,
-        &args.correspondence,
-        &set,
-        &RetargetOptions::default(),
-    )
-    .with_context(context)?;
-    let topo = Topology::new(&mesh);
-    let opts = BindOptions {
-        method: args.method,
-        ..BindOptions::default()
-    };
-    let binding = bind(&mesh, &topo, &r, &set, &opts).with_context(context)?;
-    let rig = head_rig(&mesh, &r, &set);
+    let Prepared {
+        mesh,
+        topo,
+        take,
+        head: track,
+        retarget: r,
+        binding,
+        rig,
+    } = prepare(mesh, &raw, &corr, &args.correspondence, &set, args.method)
+        .with_context(context)?;
     let wrinkles = wrinkle_stage(&args, &mesh, &take, &set, &r)?;
     let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
     let batch = frame_batch_at(
@@ -122,11 +107,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     )?;
     let v = mesh.vertex_count();
     let head_motion = !args.no_head_motion;
-    let preference = match (args.cpu, args.gpu) {
-        (true, _) => EnginePreference::Cpu,
-        (_, true) => EnginePreference::Gpu,
-        _ => EnginePreference::Auto,
-    };
+    let preference = args.engine.preference();
     let mut positions = vec![[0.0f32; 3]; v * batch.frames()];
     let engine = Engine::select(preference)?;
     let engine_name = match &engine {
@@ -176,24 +157,11 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
             bytemuck::cast_slice(&positions),
         )?;
     }
-    let offsets: Vec<[f32; 3]> = positions
-        .chunks(v)
-        .flat_map(|frame| {
-            frame
-                .iter()
-                .zip(&mesh.positions)
-                .map(|(p, b)| [p[0] - b[0], p[1] - b[1], p[2] - b[2]])
-        })
-        .collect();
     let times: Vec<f32> = keys
         .iter()
         .map(|&f| f as f32 / take.rate_hz as f32)
         .collect();
-    let anim = MorphAnimation {
-        times_s: &times,
-        offsets: &offsets,
-    };
-    write_glb_with(&args.output, &mesh, None, Some(&anim))?;
+    write_animated_glb(&args.output, &mesh, &positions, &times)?;
     if let Some(path) = &args.contact_sheet {
         let sheet = Sheet {
             mesh: &mesh,

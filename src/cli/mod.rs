@@ -5,7 +5,9 @@ mod animate;
 mod bench;
 mod bind;
 mod clean;
+mod demo;
 mod inspect;
+mod render;
 mod retarget;
 mod wrinkle;
 
@@ -24,6 +26,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job on the embedded data: clean, retarget, bind, render a stimulus, glTF.
+    Demo(demo::DemoArgs),
     /// Describe a take (.c3d .trc .csv) or a mesh (.glb .gltf .obj); --gpu lists the adapters.
     Inspect(inspect::InspectArgs),
     /// Clean a raw take: merge, fill gaps, label, low-pass, remove the rigid head motion.
@@ -38,12 +42,36 @@ enum Command {
     Bind(bind::BindArgs),
     /// Animate a mesh with a take: retarget, bind, deform every frame; glTF and .npy out.
     Animate(animate::AnimateArgs),
+    /// Render stimuli headless: an experiment (meshes × takes × conditions) or one stimulus.
+    Render(render::RenderArgs),
     /// Turn a drawing of dark wrinkle lines into a tangent-space normal map.
     WrinkleMap(wrinkle::WrinkleMapArgs),
     /// Compression rates (eq. 8.33) of the marker set's wrinkle pairs, per frame, as CSV.
     Compression(wrinkle::CompressionArgs),
     /// Deformation throughput, CPU and GPU, on the embedded head subdivided to benchmark sizes.
     Bench(bench::BenchArgs),
+}
+
+/// `--cpu` / `--gpu`: which path does the per-frame work (neither: the GPU when there is one).
+#[derive(clap::Args)]
+pub struct EngineFlags {
+    /// The CPU reference path.
+    #[arg(long, conflicts_with = "gpu")]
+    cpu: bool,
+    /// The GPU, or an error when there is none.
+    #[arg(long)]
+    gpu: bool,
+}
+
+impl EngineFlags {
+    pub fn preference(&self) -> crate::gpu::EnginePreference {
+        use crate::gpu::EnginePreference as P;
+        match (self.cpu, self.gpu) {
+            (true, _) => P::Cpu,
+            (_, true) => P::Gpu,
+            _ => P::Auto,
+        }
+    }
 }
 
 /// Library warnings (a truncated C3D read to its last whole frame, ...) go to stderr.
@@ -74,6 +102,7 @@ pub fn main() -> i32 {
         }
     };
     let result = match cli.command {
+        Command::Demo(args) => demo::run_demo(args),
         Command::Inspect(args) => inspect::run(args),
         Command::Clean(args) => clean::run_clean(args),
         Command::Corrupt(args) => clean::run_corrupt(args),
@@ -82,6 +111,7 @@ pub fn main() -> i32 {
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Animate(args) => animate::run_animate(args),
+        Command::Render(args) => render::run_render(args),
         Command::WrinkleMap(args) => wrinkle::run_wrinkle_map(args),
         Command::Compression(args) => wrinkle::run_compression(args),
     };

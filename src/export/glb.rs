@@ -2,7 +2,7 @@
 //! 32-bit indices. Written by hand from the glTF 2.0 spec (a JSON chunk and a BIN chunk): the
 //! gltf crate reads and validates but does not write, and this is all the layout there is.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use serde_json::{json, Value};
 use std::io::Write;
@@ -76,6 +76,38 @@ pub struct MorphAnimation<'a> {
 /// Writes `mesh` as GLB (atomically), with `colours` as COLOR_0 when given.
 pub fn write_glb(path: &Path, mesh: &Mesh, colours: Option<&[[u8; 3]]>) -> Result<()> {
     write_glb_with(path, mesh, colours, None)
+}
+
+/// Writes `mesh` animated by `positions` (`[keyframe][vertex]`, world space) at `times_s`: one
+/// morph target per keyframe, played by an animation.
+pub fn write_animated_glb(
+    path: &Path,
+    mesh: &Mesh,
+    positions: &[[f32; 3]],
+    times_s: &[f32],
+) -> Result<()> {
+    let v = mesh.vertex_count();
+    if positions.len() != v * times_s.len() {
+        return Err(Error::Invalid(format!(
+            "animated glTF: {} positions for {} keyframes of {v} vertices",
+            positions.len(),
+            times_s.len()
+        )));
+    }
+    let offsets: Vec<[f32; 3]> = positions
+        .chunks(v.max(1))
+        .flat_map(|frame| {
+            frame
+                .iter()
+                .zip(&mesh.positions)
+                .map(|(p, b)| [p[0] - b[0], p[1] - b[1], p[2] - b[2]])
+        })
+        .collect();
+    let anim = MorphAnimation {
+        times_s,
+        offsets: &offsets,
+    };
+    write_glb_with(path, mesh, None, Some(&anim))
 }
 
 /// Writes `mesh` as GLB with optional vertex colours and a morph-target animation.

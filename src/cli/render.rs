@@ -1,0 +1,178 @@
+//! `markerskin render`: an experiment's stimuli (or one stimulus from --mesh/--take), rendered
+//! headless into a tree named by condition, with a manifest; `markerskin demo` runs the main
+//! job on the embedded data.
+
+use crate::bind::Method;
+use crate::experiment::spec::{Conditions, MeshEntry, RenderSettings, TakeEntry};
+use crate::experiment::{run_experiment, Experiment, Shard, Summary};
+use crate::gpu::{Engine, EnginePreference};
+use anyhow::{bail, Result};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Meshes × takes × conditions (TOML); see `experiment::spec`.
+    #[arg(long, conflicts_with_all = ["mesh", "take", "correspondence"])]
+    experiment: Option<PathBuf>,
+    #[arg(long, requires_all = ["take", "correspondence"])]
+    mesh: Option<PathBuf>,
+    #[arg(long)]
+    take: Option<PathBuf>,
+    #[arg(long)]
+    correspondence: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = Method::NaturalNeighbour)]
+    method: Method,
+    #[arg(long, default_value_t = 1.0)]
+    amplify: f64,
+    #[arg(long)]
+    no_wrinkles: bool,
+    #[arg(long)]
+    no_head_motion: bool,
+    /// A part of the take: START,END in seconds.
+    #[arg(long, value_delimiter = ',')]
+    seconds: Option<Vec<f64>>,
+    #[arg(long, default_value_t = 1280)]
+    width: u32,
+    #[arg(long, default_value_t = 720)]
+    height: u32,
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+    /// PNG frames only, no MP4.
+    #[arg(long)]
+    no_video: bool,
+    /// This job's share of the stimuli, I/N (stimulus k goes to shard k mod N): for job arrays.
+    #[arg(long, default_value = "1/1")]
+    shard: Shard,
+    #[command(flatten)]
+    engine: super::EngineFlags,
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+fn name_of(path: &Path) -> String {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let clean: String = stem
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if clean.is_empty() {
+        "unnamed".into()
+    } else {
+        clean
+    }
+}
+
+pub fn run_render(args: RenderArgs) -> Result<()> {
+    let mut exp = match (
+        &args.experiment,
+        &args.mesh,
+        &args.take,
+        &args.correspondence,
+    ) {
+        (Some(spec), _, _, _) => Experiment::load(spec)?,
+        (None, Some(mesh), Some(take), Some(corr)) => Experiment {
+            name: "stimulus".into(),
+            meshes: vec![MeshEntry {
+                name: name_of(mesh),
+                mesh: mesh.clone(),
+                correspondence: corr.clone(),
+            }],
+            takes: vec![TakeEntry {
+                name: name_of(take),
+                take: take.clone(),
+                seconds: args
+                    .seconds
+                    .as_ref()
+                    .filter(|s| s.len() == 2)
+                    .map(|s| [s[0], s[1]]),
+            }],
+            conditions: Conditions {
+                method: vec![args.method.name().into()],
+                amplify: vec![args.amplify],
+                wrinkles: vec![!args.no_wrinkles],
+                head_motion: vec![!args.no_head_motion],
+                morph: vec!["none".into()],
+            },
+            render: RenderSettings {
+                width: args.width,
+                height: args.height,
+                fps: args.fps,
+                ..RenderSettings::default()
+            },
+        },
+        _ => bail!("give --experiment SPEC.toml, or --mesh, --take and --correspondence"),
+    };
+    if args.seconds.as_ref().is_some_and(|s| s.len() != 2) {
+        bail!("--seconds takes START,END");
+    }
+    if args.no_video {
+        exp.render.video = false;
+    }
+    exp.validate(
+        args.experiment
+            .as_deref()
+            .unwrap_or(Path::new("command line")),
+    )?;
+    let preference = args.engine.preference();
+    let summary = render_batch(&exp, &args.output, args.shard, preference)?;
+    finish(&summary)
+}
+
+/// Runs `exp` on the engine `preference` picks and prints what happened.
+pub fn render_batch(
+    exp: &Experiment,
+    out: &Path,
+    shard: Shard,
+    preference: EnginePreference,
+) -> Result<Summary> {
+    let engine = Engine::select(preference)?;
+    let ctx = match &engine {
+        Engine::Gpu(ctx) => Some(ctx),
+        Engine::Cpu => None,
+    };
+    let summary = run_experiment(exp, out, shard, ctx)?;
+    let fps = if summary.seconds > 0.0 {
+        summary.frames as f64 / summary.seconds
+    } else {
+        0.0
+    };
+    eprintln!(
+        "{}: {} rendered, {} already there, {} failed; {} frames at {}×{} on the {} in {:.1} s ({fps:.2} frames/s); manifest {}",
+        exp.name,
+        summary.rendered.len(),
+        summary.skipped.len(),
+        summary.failed.len(),
+        summary.frames,
+        exp.render.width,
+        exp.render.height,
+        match &engine {
+            Engine::Gpu(ctx) => format!("gpu ({})", ctx.report.name),
+            Engine::Cpu => "cpu".into(),
+        },
+        summary.seconds,
+        out.join(crate::experiment::batch::MANIFEST).display()
+    );
+    Ok(summary)
+}
+
+fn finish(summary: &Summary) -> Result<()> {
+    if summary.failed.is_empty() {
+        return Ok(());
+    }
+    let names: Vec<&str> = summary.failed.iter().map(|(id, _)| id.as_str()).collect();
+    bail!(
+        "{} stimuli failed ({}); run again to retry them: {}",
+        names.len(),
+        names.join(", "),
+        summary.failed[0].1
+    )
+}

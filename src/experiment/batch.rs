@@ -1,0 +1,213 @@
+//! Running an experiment: each stimulus this shard owns is rendered into `OUT/.partial/<id>`
+//! and renamed to `OUT/<id>` once complete, so a killed run leaves no half stimulus where a
+//! finished one belongs, and a second run skips what is finished. `manifest.csv` is rebuilt
+//! from the finished stimuli after each one. A stimulus that fails is reported and the batch
+//! goes on; a rerun tries it again.
+
+use super::chain::{prepare, Prepared};
+use super::spec::{Experiment, Shard, Stimulus};
+use super::stimulus::{render_stimulus, Job, StimulusRecord};
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::load_mesh;
+use crate::mocap::read_take;
+use crate::wrinkle::{default_region_maps, LineOptions, RegionMaps};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+pub const MANIFEST: &str = "manifest.csv";
+pub const RECORD: &str = "stimulus.json";
+
+#[derive(Debug, Default)]
+pub struct Summary {
+    pub rendered: Vec<String>,
+    pub skipped: Vec<String>,
+    pub failed: Vec<(String, String)>,
+    /// Frames rendered and the seconds they took, for a frames-per-second figure.
+    pub frames: usize,
+    pub seconds: f64,
+}
+
+/// Runs the stimuli of `shard` into `out`, on `ctx` or (None) the CPU path.
+pub fn run_experiment(
+    exp: &Experiment,
+    out: &Path,
+    shard: Shard,
+    ctx: Option<&GpuContext>,
+) -> Result<Summary> {
+    let partial = out.join(".partial");
+    std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
+    let all = exp.stimuli();
+    let owned: Vec<&Stimulus> = all
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| shard.owns(*k))
+        .map(|(_, s)| s)
+        .collect();
+    let bars = indicatif::MultiProgress::new();
+    let overall = bars.add(indicatif::ProgressBar::new(owned.len() as u64));
+    overall.set_style(
+        indicatif::ProgressStyle::with_template("{pos}/{len} stimuli {wide_bar} {elapsed}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let frames_bar = bars.add(indicatif::ProgressBar::new(0));
+    frames_bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} {pos}/{len} frames {wide_bar} {per_sec}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut prepared: HashMap<(usize, usize, crate::bind::Method), (Prepared, MarkerSet)> =
+        HashMap::new();
+    let mut regions: HashMap<(usize, usize), Option<RegionMaps>> = HashMap::new();
+    let mut summary = Summary::default();
+    for s in owned {
+        overall.inc(1);
+        let done = out.join(&s.id);
+        if done.join(RECORD).is_file() {
+            summary.skipped.push(s.id.clone());
+            continue;
+        }
+        let work = partial.join(&s.id);
+        remove_dir(&work)?;
+        frames_bar.set_message(s.id.clone());
+        let result = (|| -> Result<StimulusRecord> {
+            let key = (s.mesh, s.take, s.method);
+            if !prepared.contains_key(&key) {
+                prepared.insert(key, prepare_entry(exp, s)?);
+            }
+            let (p, set) = &prepared[&key];
+            if !regions.contains_key(&(s.mesh, s.take)) && s.wrinkles {
+                let maps = match p.mesh.uvs {
+                    Some(_) => Some(default_region_maps(
+                        &p.mesh,
+                        &p.retarget,
+                        set,
+                        exp.render.wrinkle_resolution,
+                        &LineOptions::default(),
+                    )?),
+                    None => None,
+                };
+                regions.insert((s.mesh, s.take), maps);
+            }
+            let job = Job {
+                prepared: p,
+                set,
+                stimulus: s,
+                mesh_name: &exp.meshes[s.mesh].name,
+                take_name: &exp.takes[s.take].name,
+                seconds: exp.takes[s.take].seconds,
+                settings: &exp.render,
+                regions: regions.get(&(s.mesh, s.take)).and_then(|r| r.as_ref()),
+            };
+            let record = render_stimulus(&job, ctx, &work, &frames_bar)?;
+            let json =
+                serde_json::to_vec_pretty(&record).map_err(|e| Error::Invalid(e.to_string()))?;
+            crate::io::write_atomic(&work.join(RECORD), &json)?;
+            remove_dir(&done)?;
+            std::fs::rename(&work, &done).map_err(|e| Error::io(&done, e))?;
+            Ok(record)
+        })();
+        match result {
+            Ok(r) => {
+                summary.frames += r.frames;
+                summary.seconds += r.render_seconds;
+                summary.rendered.push(s.id.clone());
+            }
+            Err(e) => {
+                remove_dir(&work).ok();
+                bars.println(format!("stimulus {} failed: {e}", s.id)).ok();
+                summary.failed.push((s.id.clone(), e.to_string()));
+            }
+        }
+        write_manifest(out, &all)?;
+    }
+    write_manifest(out, &all)?;
+    overall.finish_and_clear();
+    frames_bar.finish_and_clear();
+    std::fs::remove_dir(&partial).ok();
+    Ok(summary)
+}
+
+/// The stimulus' mesh prepared for its take, with the marker set its correspondence names.
+fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)> {
+    let m = &exp.meshes[s.mesh];
+    let corr = Correspondence::load(&m.correspondence)?;
+    let set = MarkerSet::resolve(if corr.markerset.is_empty() {
+        "animface41"
+    } else {
+        &corr.markerset
+    })?;
+    let mesh = load_mesh(&m.mesh, corr.mesh_node.as_deref())?;
+    let raw = read_take(&exp.takes[s.take].take)?;
+    Ok((
+        prepare(mesh, &raw, &corr, &m.correspondence, &set, s.method)?,
+        set,
+    ))
+}
+
+fn remove_dir(dir: &Path) -> Result<()> {
+    match std::fs::remove_dir_all(dir) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(dir, e)),
+        _ => Ok(()),
+    }
+}
+
+const COLUMNS: &str = "stimulus,mesh,take,method,amplify,wrinkles,head_motion,morph,frames,fps,duration_s,width,height,engine,frames_dir,contact_sheet,video,video_note,sha256,render_seconds";
+
+/// A CSV field: quoted when it holds a comma, quote or newline.
+fn field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// The manifest of every finished stimulus under `out`, in the experiment's order (stimuli of
+/// other shards included once they are there).
+pub fn write_manifest(out: &Path, all: &[Stimulus]) -> Result<PathBuf> {
+    let mut text = format!("{COLUMNS}\n");
+    for s in all {
+        let path = out.join(&s.id).join(RECORD);
+        let Ok(bytes) = std::fs::read(&path) else {
+            continue;
+        };
+        let r: StimulusRecord = serde_json::from_slice(&bytes)
+            .map_err(|e| Error::format(&path, "json", e.to_string()))?;
+        let dir = |f: &str| {
+            if f.is_empty() {
+                String::new()
+            } else {
+                format!("{}/{f}", r.id)
+            }
+        };
+        let row = [
+            r.id.clone(),
+            r.mesh,
+            r.take,
+            r.method,
+            format!("{}", r.amplify),
+            r.wrinkles.to_string(),
+            r.head_motion.to_string(),
+            r.morph,
+            r.frames.to_string(),
+            format!("{}", r.fps),
+            format!("{:.4}", r.duration_s),
+            r.width.to_string(),
+            r.height.to_string(),
+            r.engine,
+            dir(&r.frames_dir),
+            dir(&r.contact_sheet),
+            dir(&r.video),
+            r.video_note,
+            r.sha256,
+            format!("{:.3}", r.render_seconds),
+        ];
+        let row: Vec<String> = row.iter().map(|f| field(f)).collect();
+        text.push_str(&row.join(","));
+        text.push('\n');
+    }
+    let path = out.join(MANIFEST);
+    crate::io::write_atomic(&path, text.as_bytes())?;
+    Ok(path)
+}

@@ -1,0 +1,368 @@
+//! The experiment file (TOML): meshes × takes × conditions → stimuli. Paths are relative to the
+//! file. Every combination of the condition lists is one stimulus, named by its condition so
+//! the output tree reads as the design:
+//!
+//! ```toml
+//! name = "amplification"
+//! [[meshes]]
+//! name = "lee"
+//! mesh = "../assets/LeePerrySmith.glb"
+//! correspondence = "../assets/correspondences/LeePerrySmith.toml"
+//! [[takes]]
+//! name = "cheeks"
+//! take = "../assets/takes/CheeksMoCap.trc"
+//! seconds = [2.0, 6.0]          # optional: a part of the take
+//! [conditions]
+//! method = ["natural-neighbour"]
+//! amplify = [1.0, 1.5, 2.0]
+//! wrinkles = [true, false]
+//! head_motion = [true]
+//! morph = ["none"]
+//! [render]
+//! width = 1280
+//! height = 720
+//! fps = 30
+//! ```
+
+use crate::bind::Method;
+use crate::error::{Error, Result};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshEntry {
+    pub name: String,
+    pub mesh: PathBuf,
+    pub correspondence: PathBuf,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TakeEntry {
+    pub name: String,
+    pub take: PathBuf,
+    /// [start, end) in seconds of the take; the whole take when absent.
+    pub seconds: Option<[f64; 2]>,
+}
+
+fn default_methods() -> Vec<String> {
+    vec!["natural-neighbour".into()]
+}
+fn default_amplify() -> Vec<f64> {
+    vec![1.0]
+}
+fn default_on() -> Vec<bool> {
+    vec![true]
+}
+fn default_morph() -> Vec<String> {
+    vec!["none".into()]
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Conditions {
+    #[serde(default = "default_methods")]
+    pub method: Vec<String>,
+    #[serde(default = "default_amplify")]
+    pub amplify: Vec<f64>,
+    #[serde(default = "default_on")]
+    pub wrinkles: Vec<bool>,
+    #[serde(default = "default_on")]
+    pub head_motion: Vec<bool>,
+    /// Geometric modification presets (thesis §8.2.2); "none" leaves the mesh as it is.
+    #[serde(default = "default_morph")]
+    pub morph: Vec<String>,
+}
+
+impl Default for Conditions {
+    fn default() -> Self {
+        Conditions {
+            method: default_methods(),
+            amplify: default_amplify(),
+            wrinkles: default_on(),
+            head_motion: default_on(),
+            morph: default_morph(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSettings {
+    #[serde(default = "RenderSettings::default_width")]
+    pub width: u32,
+    #[serde(default = "RenderSettings::default_height")]
+    pub height: u32,
+    /// Stimulus frame rate: the take is stepped by round(rate / fps) frames.
+    #[serde(default = "RenderSettings::default_fps")]
+    pub fps: f64,
+    /// Side of the generated wrinkle maps.
+    #[serde(default = "RenderSettings::default_wrinkle_resolution")]
+    pub wrinkle_resolution: u32,
+    /// Encode an MP4 when an ffmpeg binary is on PATH.
+    #[serde(default = "RenderSettings::default_video")]
+    pub video: bool,
+}
+
+impl RenderSettings {
+    fn default_width() -> u32 {
+        1280
+    }
+    fn default_height() -> u32 {
+        720
+    }
+    fn default_fps() -> f64 {
+        30.0
+    }
+    fn default_wrinkle_resolution() -> u32 {
+        1024
+    }
+    fn default_video() -> bool {
+        true
+    }
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            width: 1280,
+            height: 720,
+            fps: 30.0,
+            wrinkle_resolution: 1024,
+            video: true,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    pub name: String,
+    pub meshes: Vec<MeshEntry>,
+    pub takes: Vec<TakeEntry>,
+    #[serde(default)]
+    pub conditions: Conditions,
+    #[serde(default)]
+    pub render: RenderSettings,
+}
+
+/// One stimulus: a mesh, a take and one value of every condition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stimulus {
+    pub id: String,
+    pub mesh: usize,
+    pub take: usize,
+    pub method: Method,
+    pub amplify: f64,
+    pub wrinkles: bool,
+    pub head_motion: bool,
+    pub morph: String,
+}
+
+fn on_off(b: bool) -> &'static str {
+    if b {
+        "on"
+    } else {
+        "off"
+    }
+}
+
+/// A name safe as one path component: letters, digits, '-', '_' and '.'.
+fn checked_name(kind: &str, name: &str, file: &Path) -> Result<()> {
+    let ok = !name.is_empty()
+        && name != "."
+        && name != ".."
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::format(
+            file,
+            kind,
+            format!("name '{name}' must be letters, digits, '-', '_' or '.'"),
+        ))
+    }
+}
+
+impl Experiment {
+    /// Reads an experiment file; its relative paths become relative to the file's folder.
+    pub fn load(path: &Path) -> Result<Experiment> {
+        let text = crate::io::read_text(path)?;
+        let mut e: Experiment = toml::from_str(&text)
+            .map_err(|err| Error::format(path, "toml", err.message().to_string()))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        for m in &mut e.meshes {
+            m.mesh = dir.join(&m.mesh);
+            m.correspondence = dir.join(&m.correspondence);
+        }
+        for t in &mut e.takes {
+            t.take = dir.join(&t.take);
+        }
+        e.validate(path)?;
+        Ok(e)
+    }
+
+    pub fn validate(&self, file: &Path) -> Result<()> {
+        checked_name("name", &self.name, file)?;
+        if self.meshes.is_empty() || self.takes.is_empty() {
+            return Err(Error::format(
+                file,
+                "meshes/takes",
+                "an experiment needs a mesh and a take",
+            ));
+        }
+        for (i, m) in self.meshes.iter().enumerate() {
+            checked_name(&format!("meshes[{i}].name"), &m.name, file)?;
+        }
+        for (i, t) in self.takes.iter().enumerate() {
+            checked_name(&format!("takes[{i}].name"), &t.name, file)?;
+            if let Some([a, b]) = t.seconds {
+                if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
+                    return Err(Error::format(
+                        file,
+                        format!("takes[{i}].seconds"),
+                        format!("[{a}, {b}] is not a span of time"),
+                    ));
+                }
+            }
+        }
+        let c = &self.conditions;
+        for (i, m) in c.method.iter().enumerate() {
+            if Method::parse(m).is_none() {
+                return Err(Error::format(
+                    file,
+                    format!("conditions.method[{i}]"),
+                    format!("unknown method '{m}'"),
+                ));
+            }
+        }
+        if let Some(a) = c.amplify.iter().find(|a| !(a.is_finite() && **a >= 0.0)) {
+            return Err(Error::format(
+                file,
+                "conditions.amplify",
+                format!("{a} is not a non-negative number"),
+            ));
+        }
+        if let Some(m) = c.morph.iter().find(|m| m.as_str() != "none") {
+            return Err(Error::format(
+                file,
+                "conditions.morph",
+                format!("unknown morph preset '{m}' (this build has: none)"),
+            ));
+        }
+        for (field, empty) in [
+            ("method", c.method.is_empty()),
+            ("amplify", c.amplify.is_empty()),
+            ("wrinkles", c.wrinkles.is_empty()),
+            ("head_motion", c.head_motion.is_empty()),
+            ("morph", c.morph.is_empty()),
+        ] {
+            if empty {
+                return Err(Error::format(
+                    file,
+                    format!("conditions.{field}"),
+                    "an empty list makes no stimuli",
+                ));
+            }
+        }
+        let r = &self.render;
+        if r.width == 0 || r.height == 0 || r.width > 8192 || r.height > 8192 {
+            return Err(Error::format(
+                file,
+                "render",
+                format!("{}×{} is outside 1…8192", r.width, r.height),
+            ));
+        }
+        if !(r.fps.is_finite() && r.fps > 0.0) {
+            return Err(Error::format(
+                file,
+                "render.fps",
+                format!("{} is not a frame rate", r.fps),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every stimulus, in a fixed order (mesh, take, then the conditions as listed).
+    pub fn stimuli(&self) -> Vec<Stimulus> {
+        let c = &self.conditions;
+        let mut out = Vec::new();
+        for (mi, m) in self.meshes.iter().enumerate() {
+            for (ti, t) in self.takes.iter().enumerate() {
+                for method in &c.method {
+                    for &amplify in &c.amplify {
+                        for &wrinkles in &c.wrinkles {
+                            for &head_motion in &c.head_motion {
+                                for morph in &c.morph {
+                                    let method =
+                                        Method::parse(method).unwrap_or(Method::NaturalNeighbour);
+                                    let id = format!(
+                                        "{}_{}_{}_amp{amplify:.2}_wrinkles-{}_head-{}_morph-{morph}",
+                                        m.name,
+                                        t.name,
+                                        method.name(),
+                                        on_off(wrinkles),
+                                        on_off(head_motion)
+                                    );
+                                    out.push(Stimulus {
+                                        id,
+                                        mesh: mi,
+                                        take: ti,
+                                        method,
+                                        amplify,
+                                        wrinkles,
+                                        head_motion,
+                                        morph: morph.clone(),
+                                    });
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// `--shard I/N`: stimulus k belongs to shard k mod N (1-based I in the text).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Shard, String> {
+        let (i, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("'{s}' is not I/N"))?;
+        let (i, n): (usize, usize) = (
+            i.trim()
+                .parse()
+                .map_err(|_| format!("'{i}' is not a shard number"))?,
+            n.trim()
+                .parse()
+                .map_err(|_| format!("'{n}' is not a shard count"))?,
+        );
+        if n == 0 || i == 0 || i > n {
+            return Err(format!("shard {i}/{n}: I must be 1…N"));
+        }
+        Ok(Shard {
+            index: i - 1,
+            count: n,
+        })
+    }
+}
+
+impl Shard {
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    pub fn owns(&self, k: usize) -> bool {
+        k % self.count == self.index
+    }
+}

@@ -1,0 +1,388 @@
+//! One stimulus rendered into a folder: PNG frames, a contact sheet, an MP4 when ffmpeg is on
+//! PATH, and `stimulus.json` (its manifest row), written last. On the GPU the engine deforms
+//! batches of frames, the wrinkle blend makes each frame's map and the renderer draws the
+//! engine's buffers in place; without an adapter the CPU path draws the same frames.
+
+use super::chain::Prepared;
+use super::spec::{RenderSettings, Stimulus};
+use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::frames::FrameBatch;
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::markerset::MarkerSet;
+use crate::picture::{contact_sheet, Canvas};
+use crate::render::{Framing, StimulusRenderer};
+use crate::wrinkle::{
+    compression_track, CompressionOptions, CompressionTrack, NormalMap, RegionMaps,
+};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::path::Path;
+
+/// What a finished stimulus is: one row of the manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StimulusRecord {
+    pub id: String,
+    pub mesh: String,
+    pub take: String,
+    pub method: String,
+    pub amplify: f64,
+    pub wrinkles: bool,
+    pub head_motion: bool,
+    pub morph: String,
+    pub frames: usize,
+    pub fps: f64,
+    pub duration_s: f64,
+    pub width: u32,
+    pub height: u32,
+    /// "gpu (<adapter>)" or "cpu".
+    pub engine: String,
+    /// Frame files, relative to the stimulus folder: frames/frame_00000.png, ...
+    pub frames_dir: String,
+    pub contact_sheet: String,
+    /// stimulus.mp4, or empty when none was made (`video_note` says why).
+    pub video: String,
+    pub video_note: String,
+    /// SHA-256 over the frame PNGs in order, then the contact sheet.
+    pub sha256: String,
+    pub render_seconds: f64,
+}
+
+/// Everything one stimulus needs besides its conditions.
+pub struct Job<'a> {
+    pub prepared: &'a Prepared,
+    pub set: &'a MarkerSet,
+    pub stimulus: &'a Stimulus,
+    pub mesh_name: &'a str,
+    pub take_name: &'a str,
+    pub seconds: Option<[f64; 2]>,
+    pub settings: &'a RenderSettings,
+    /// The default region maps of this mesh and take (when wrinkles are on and it has UVs).
+    pub regions: Option<&'a RegionMaps>,
+}
+
+/// Take frames of the stimulus: its span stepped to the stimulus frame rate.
+pub fn key_frames(rate_hz: f64, frames: usize, seconds: Option<[f64; 2]>, fps: f64) -> Vec<usize> {
+    let (a, b) = match seconds {
+        Some([a, b]) => (
+            ((a * rate_hz).floor() as usize).min(frames),
+            ((b * rate_hz).ceil() as usize).min(frames),
+        ),
+        None => (0, frames),
+    };
+    let step = (rate_hz / fps).round().max(1.0) as usize;
+    (a..b).step_by(step).collect()
+}
+
+/// Frames rendered so far, hashed and kept for the contact sheet.
+struct Output<'a> {
+    dir: &'a Path,
+    hash: Sha256,
+    sheet_at: Vec<usize>,
+    tiles: Vec<Canvas>,
+    written: usize,
+}
+
+impl Output<'_> {
+    fn frame(&mut self, image: image::RgbImage) -> Result<()> {
+        let path = self
+            .dir
+            .join("frames")
+            .join(format!("frame_{:05}.png", self.written));
+        let mut bytes = Vec::new();
+        image
+            .write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
+            .map_err(|e| Error::format(&path, "png", e.to_string()))?;
+        crate::io::write_atomic(&path, &bytes)?;
+        self.hash.update(&bytes);
+        if self.sheet_at.contains(&self.written) {
+            let w = 320;
+            let h = (image.height() as u64 * w as u64 / image.width().max(1) as u64).max(1) as u32;
+            let small =
+                image::imageops::resize(&image, w, h, image::imageops::FilterType::Triangle);
+            self.tiles.push(Canvas { image: small });
+        }
+        self.written += 1;
+        Ok(())
+    }
+}
+
+/// Renders `job` into `dir` (which the caller renames into place when this returns Ok).
+pub fn render_stimulus(
+    job: &Job,
+    ctx: Option<&GpuContext>,
+    dir: &Path,
+    progress: &indicatif::ProgressBar,
+) -> Result<StimulusRecord> {
+    let started = std::time::Instant::now();
+    let p = job.prepared;
+    let s = job.stimulus;
+    let keys = key_frames(
+        p.take.rate_hz,
+        p.take.frames(),
+        job.seconds,
+        job.settings.fps,
+    );
+    if keys.is_empty() {
+        return Err(Error::Invalid(format!(
+            "stimulus {}: the take's span holds no frames",
+            s.id
+        )));
+    }
+    let batch = p.frame_batch(&keys)?;
+    let wrinkles = match (s.wrinkles, job.regions) {
+        (true, Some(regions)) => {
+            let opts = CompressionOptions {
+                reference_frame: p.retarget.options.rest_frame,
+                amplify: s.amplify,
+                ..CompressionOptions::default()
+            };
+            Some((compression_track(&p.take, job.set, &opts)?, regions))
+        }
+        _ => None,
+    };
+    let n = keys.len();
+    let mut out = Output {
+        dir,
+        hash: Sha256::new(),
+        sheet_at: (0..8).map(|i| i * (n - 1) / 7).collect(),
+        tiles: Vec::new(),
+        written: 0,
+    };
+    progress.set_length(n as u64);
+    progress.set_position(0);
+    let (w, h) = (job.settings.width, job.settings.height);
+    let work = Work {
+        job,
+        batch: &batch,
+        keys: &keys,
+        wrinkles: wrinkles.as_ref(),
+    };
+    let engine = match ctx {
+        Some(ctx) => {
+            gpu_frames(ctx, &work, &mut out, progress)?;
+            format!("gpu ({})", ctx.report.name)
+        }
+        None => {
+            cpu_frames(&work, &mut out, progress)?;
+            "cpu".to_string()
+        }
+    };
+    let mut tiles = std::mem::take(&mut out.tiles);
+    for (tile, &k) in tiles.iter_mut().zip(&out.sheet_at) {
+        let t = keys[k] as f64 / p.take.rate_hz;
+        tile.text(
+            6,
+            6,
+            &format!("take frame {} ({t:.2} s)", keys[k]),
+            1,
+            [0, 0, 0],
+            [255, 255, 255],
+        );
+    }
+    let sheet_path = dir.join("contact_sheet.png");
+    contact_sheet(&tiles, 4).save_png(&sheet_path)?;
+    out.hash.update(crate::io::read(&sheet_path)?);
+    let (video, video_note) = if job.settings.video {
+        encode_video(dir, job.settings.fps)
+    } else {
+        (String::new(), "video switched off".into())
+    };
+    Ok(StimulusRecord {
+        id: s.id.clone(),
+        mesh: job.mesh_name.into(),
+        take: job.take_name.into(),
+        method: s.method.name().into(),
+        amplify: s.amplify,
+        wrinkles: wrinkles.is_some(),
+        head_motion: s.head_motion,
+        morph: s.morph.clone(),
+        frames: n,
+        fps: job.settings.fps,
+        duration_s: n as f64 / job.settings.fps,
+        width: w,
+        height: h,
+        engine,
+        frames_dir: "frames".into(),
+        contact_sheet: "contact_sheet.png".into(),
+        video,
+        video_note,
+        sha256: format!("{:x}", out.hash.finalize()),
+        render_seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+type Wrinkles<'a> = (CompressionTrack, &'a RegionMaps);
+
+/// What both frame paths draw: the stimulus, its frames' marker input, their take frames and
+/// wrinkle weights.
+struct Work<'a> {
+    job: &'a Job<'a>,
+    batch: &'a FrameBatch,
+    keys: &'a [usize],
+    wrinkles: Option<&'a Wrinkles<'a>>,
+}
+
+fn gpu_frames(
+    ctx: &GpuContext,
+    w: &Work,
+    out: &mut Output,
+    progress: &indicatif::ProgressBar,
+) -> Result<()> {
+    let Work {
+        job,
+        batch,
+        keys,
+        wrinkles,
+    } = *w;
+    let p = job.prepared;
+    let setup = MeshSetup {
+        mesh: &p.mesh,
+        topology: &p.topo,
+        influences: &p.binding.influences,
+        rig: &p.rig,
+        marker_count: batch.markers,
+        marker_rest: &[],
+        pairs: &[],
+    };
+    let mut engine = DeformEngine::new(ctx, &setup)?;
+    let (w, h) = (job.settings.width, job.settings.height);
+    let renderer = StimulusRenderer::new(ctx, &engine, &p.mesh, w, h)?;
+    let blender = match wrinkles {
+        Some((_, regions)) => {
+            let base = NormalMap::flat(regions.resolution, regions.resolution);
+            Some(crate::wrinkle::gpu::WrinkleBlender::new(
+                ctx,
+                &base,
+                &regions.maps,
+            )?)
+        }
+        None => None,
+    };
+    let rest: Vec<glam::DVec3> = p
+        .retarget
+        .markers
+        .iter()
+        .map(|m| glam::DVec3::from(m.position))
+        .collect();
+    let framing = Framing::face(&p.retarget.mesh_frame, &rest, w as f32 / h as f32, 1.25);
+    let opts = RunOptions {
+        amplify: job.stimulus.amplify as f32,
+        head_motion: job.stimulus.head_motion,
+        normals: true,
+    };
+    let mut first = 0;
+    while first < batch.frames() {
+        let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+        engine.run(ctx, &part, opts)?;
+        for i in 0..part.frames() {
+            let map = match (&blender, wrinkles) {
+                (Some(b), Some((track, _))) => {
+                    b.blend(ctx, &track.weights(keys[first + i]))?;
+                    Some(&b.output)
+                }
+                _ => None,
+            };
+            renderer.draw(ctx, &engine, i, &framing, map)?;
+            let picture = image::DynamicImage::ImageRgba8(renderer.read(ctx)?).to_rgb8();
+            out.frame(picture)?;
+            progress.inc(1);
+        }
+        first += part.frames();
+    }
+    Ok(())
+}
+
+fn cpu_frames(w: &Work, out: &mut Output, progress: &indicatif::ProgressBar) -> Result<()> {
+    let Work {
+        job,
+        batch,
+        keys,
+        wrinkles,
+    } = *w;
+    let p = job.prepared;
+    let v = p.mesh.vertex_count();
+    let markers = p
+        .retarget
+        .markers
+        .iter()
+        .map(|m| glam::DVec3::from(m.position).as_vec3());
+    let face = crate::picture::crop_around(&p.mesh, markers, 0.5);
+    let view = crate::picture::View::facing(&p.retarget.mesh_frame);
+    let base = wrinkles.map(|(_, r)| NormalMap::flat(r.resolution, r.resolution));
+    // Chunks of frames, so memory stays at a chunk's positions whatever the take's length.
+    const CHUNK: usize = 16;
+    let mut positions = vec![[0.0f32; 3]; v * CHUNK];
+    let mut first = 0;
+    while first < batch.frames() {
+        let part = batch.slice(first..(first + CHUNK).min(batch.frames()));
+        let at = &mut positions[..v * part.frames()];
+        crate::deform::cpu::positions(
+            &p.mesh.positions,
+            &p.binding.influences,
+            &p.rig,
+            &part,
+            job.stimulus.amplify as f32,
+            job.stimulus.head_motion,
+            at,
+        );
+        for i in 0..part.frames() {
+            let map = match (wrinkles, &base) {
+                (Some((track, regions)), Some(base)) => Some(crate::wrinkle::blend::blend(
+                    base,
+                    &regions.maps,
+                    &track.weights(keys[first + i]),
+                )?),
+                _ => None,
+            };
+            let frame = &at[i * v..(i + 1) * v];
+            let picture = crate::wrinkle::picture::render_deformed(
+                &p.mesh,
+                &p.topo,
+                &face,
+                frame,
+                map.as_ref(),
+                view,
+                job.settings.width,
+                job.settings.height,
+            );
+            out.frame(picture.image)?;
+            progress.inc(1);
+        }
+        first += part.frames();
+    }
+    Ok(())
+}
+
+/// An MP4 of the frames with ffmpeg when it is on PATH: (file, note).
+fn encode_video(dir: &Path, fps: f64) -> (String, String) {
+    let status = std::process::Command::new("ffmpeg")
+        .current_dir(dir)
+        .args(["-y", "-loglevel", "error", "-framerate"])
+        .arg(format!("{fps}"))
+        .args([
+            "-i",
+            "frames/frame_%05d.png",
+            "-c:v",
+            "libx264",
+            "-pix_fmt",
+            "yuv420p",
+        ])
+        .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "stimulus.mp4"])
+        .stdin(std::process::Stdio::null())
+        .output();
+    match status {
+        Ok(o) if o.status.success() => ("stimulus.mp4".into(), "ffmpeg".into()),
+        Ok(o) => (
+            String::new(),
+            format!(
+                "ffmpeg failed: {}",
+                String::from_utf8_lossy(&o.stderr).trim()
+            ),
+        ),
+        Err(_) => (String::new(), "no ffmpeg on PATH: PNG frames only".into()),
+    }
+}

@@ -1,0 +1,356 @@
+//! Stimulus rendering end to end through the CLI: the demo on the embedded data, experiment
+//! batches (shards, resuming, a killed run), and the CPU fallback without an adapter.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn markerskin(args: &[&str], env: &[(&str, Option<&str>)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_markerskin"));
+    c.args(args).current_dir(env!("CARGO_MANIFEST_DIR"));
+    for (k, v) in env {
+        match v {
+            Some(v) => c.env(k, v),
+            None => c.env_remove(k),
+        };
+    }
+    c.output().unwrap()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Luminance spread, and the box of pixels unlike the corner (the background) as fractions of
+/// the picture's width and height.
+fn look(frame: &Path) -> (f64, f64, f64) {
+    let img = image::open(frame).unwrap().to_rgb8();
+    let bg = *img.get_pixel(0, 0);
+    let lum: Vec<f64> = img
+        .pixels()
+        .map(|p| p.0.iter().map(|&c| c as f64).sum::<f64>() / 3.0)
+        .collect();
+    let mean = lum.iter().sum::<f64>() / lum.len() as f64;
+    let sd = (lum.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / lum.len() as f64).sqrt();
+    let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0, u32::MAX, 0);
+    for (x, y, p) in img.enumerate_pixels() {
+        if p.0.iter().zip(bg.0).any(|(a, b)| a.abs_diff(b) > 8) {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+    }
+    let w = (x1.saturating_sub(x0) + 1) as f64 / img.width() as f64;
+    let h = (y1.saturating_sub(y0) + 1) as f64 / img.height() as f64;
+    (sd, w, h)
+}
+
+/// The manifest's rows, fields split as CSV does (quoted fields may hold commas).
+fn manifest_rows(path: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let split = |line: &str| {
+        let (mut fields, mut field, mut quoted) = (Vec::new(), String::new(), false);
+        for c in line.chars() {
+            match c {
+                '"' => quoted = !quoted,
+                ',' if !quoted => fields.push(std::mem::take(&mut field)),
+                c => field.push(c),
+            }
+        }
+        fields.push(field);
+        fields
+    };
+    let mut lines = text.lines();
+    assert_eq!(split(lines.next().unwrap()).len(), 20, "manifest columns");
+    lines.map(split).collect()
+}
+
+#[test]
+fn demo_renders_non_blank_frames_that_the_face_fills() {
+    let dir = temp("demo");
+    let out = markerskin(
+        &[
+            "demo",
+            "-o",
+            dir.to_str().unwrap(),
+            "--seconds",
+            "0.5",
+            "--width",
+            "640",
+            "--height",
+            "360",
+        ],
+        &[],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    for what in [
+        "cleaned take",
+        "stimulus",
+        "contact sheet",
+        "manifest",
+        "animated glTF",
+    ] {
+        assert!(stdout.contains(what), "{stdout}");
+    }
+    let rows = manifest_rows(&dir.join("stimuli/manifest.csv"));
+    assert_eq!(rows.len(), 1);
+    let frames_dir = dir.join("stimuli").join(&rows[0][14]);
+    let frames: Vec<PathBuf> = {
+        let mut f: Vec<PathBuf> = std::fs::read_dir(&frames_dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        f.sort();
+        f
+    };
+    assert_eq!(frames.len(), 15, "0.5 s at 30 frames/s");
+    assert_eq!(rows[0][8], "15");
+    for f in frames.iter().step_by(7) {
+        let (sd, w, h) = look(f);
+        eprintln!(
+            "{}: luminance sd {sd:.1}, face box {:.0} % × {:.0} %",
+            f.display(),
+            w * 100.0,
+            h * 100.0
+        );
+        assert!(sd > 10.0, "{} is blank", f.display());
+        assert!(
+            h > 0.9 && w > 0.3,
+            "the face fills the frame: {w:.2} × {h:.2}"
+        );
+    }
+    assert!(
+        dir.join("stimuli").join(&rows[0][15]).is_file(),
+        "contact sheet"
+    );
+    let glb = markerskin::mesh::load_mesh(&dir.join("CheeksMoCap.glb"), None).unwrap();
+    assert_eq!(glb.morph_targets.len(), 15);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+const SPEC: &str = r#"
+name = "batch"
+[[meshes]]
+name = "lee"
+mesh = "MANIFEST_DIR/assets/LeePerrySmith.glb"
+correspondence = "MANIFEST_DIR/assets/correspondences/LeePerrySmith.toml"
+[[takes]]
+name = "brows"
+take = "MANIFEST_DIR/assets/takes/EyebrowsMoCap.trc"
+seconds = [SPAN]
+[conditions]
+amplify = [1.0, 1.5]
+wrinkles = [true, false]
+[render]
+width = 160
+height = 96
+video = false
+"#;
+
+fn spec(dir: &Path, span: &str) -> PathBuf {
+    let path = dir.join("spec.toml");
+    let text = SPEC
+        .replace("MANIFEST_DIR", env!("CARGO_MANIFEST_DIR"))
+        .replace("SPAN", span);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn experiment_batches_shard_and_resume() {
+    let dir = temp("batch");
+    let spec = spec(&dir, "10.0, 10.3");
+    let out = dir.join("out");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "render",
+            "--experiment",
+            spec.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = markerskin(&args, &[]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let first = run(&["--shard", "1/2"]);
+    assert!(first.contains("2 rendered"), "{first}");
+    assert_eq!(manifest_rows(&out.join("manifest.csv")).len(), 2);
+    let second = run(&["--shard", "2/2"]);
+    assert!(second.contains("2 rendered, 0 already there"), "{second}");
+    let rows = manifest_rows(&out.join("manifest.csv"));
+    assert_eq!(rows.len(), 4, "both shards' stimuli");
+    let ids: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    assert!(
+        ids.contains(&"lee_brows_natural-neighbour_amp1.50_wrinkles-off_head-on_morph-none"),
+        "{ids:?}"
+    );
+    assert!(!out.join(".partial").exists());
+    let record = out.join(ids[0]).join("stimulus.json");
+    let stamp = std::fs::metadata(&record).unwrap().modified().unwrap();
+    let again = run(&[]);
+    assert!(again.contains("0 rendered, 4 already there"), "{again}");
+    assert_eq!(
+        std::fs::metadata(&record).unwrap().modified().unwrap(),
+        stamp
+    );
+    // Wrinkles on and off differ; the checksums say so too.
+    let sheet = |wrinkles: &str| {
+        image::open(out.join(format!("lee_brows_natural-neighbour_amp1.50_wrinkles-{wrinkles}_head-on_morph-none/contact_sheet.png")))
+            .unwrap()
+            .to_rgb8()
+    };
+    assert_ne!(sheet("on"), sheet("off"));
+    let sums: std::collections::HashSet<&str> = rows.iter().map(|r| r[18].as_str()).collect();
+    assert_eq!(sums.len(), 4);
+    // A bad experiment is one line naming the file.
+    std::fs::write(dir.join("bad.toml"), "name = \"x\"\nwidth = 3\n").unwrap();
+    let bad = markerskin(
+        &[
+            "render",
+            "--experiment",
+            dir.join("bad.toml").to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    assert_eq!(stderr(&bad).trim().lines().count(), 1, "{}", stderr(&bad));
+    assert!(stderr(&bad).contains("bad.toml"), "{}", stderr(&bad));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
+    let dir = temp("kill");
+    let spec = spec(&dir, "0.0, 8.0");
+    let out = dir.join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .args([
+            "render",
+            "--experiment",
+            spec.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--shard",
+            "1/4",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let partial = out.join(".partial");
+    let started = std::time::Instant::now();
+    // Wait for frames to appear, then kill it mid-stimulus.
+    loop {
+        let frames = std::fs::read_dir(&partial)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| std::fs::read_dir(e.ok()?.path().join("frames")).ok())
+            .map_or(0, |d| d.count());
+        if frames >= 3 || started.elapsed().as_secs() > 300 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let id = "lee_brows_natural-neighbour_amp1.00_wrinkles-on_head-on_morph-none";
+    assert!(!out.join(id).exists(), "a killed stimulus is not in place");
+    let rows = if out.join("manifest.csv").exists() {
+        manifest_rows(&out.join("manifest.csv"))
+    } else {
+        vec![]
+    };
+    assert!(rows.is_empty(), "{rows:?}");
+    let o = markerskin(
+        &[
+            "render",
+            "--experiment",
+            spec.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--shard",
+            "1/4",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = manifest_rows(&out.join("manifest.csv"));
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0][0], id);
+    assert_eq!(rows[0][8], "240");
+    assert!(!partial.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn without_an_adapter_rendering_falls_back_to_the_cpu_and_says_so() {
+    let dir = temp("fallback");
+    let out = dir.join("out");
+    let o = markerskin(
+        &[
+            "render",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            "assets/takes/NoseMoCap.trc",
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--seconds",
+            "3,3.2",
+            "--width",
+            "200",
+            "--height",
+            "120",
+            "--no-video",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &[
+            ("WGPU_ADAPTER_NAME", Some("no-such-adapter-anywhere")),
+            ("MARKERSKIN_REQUIRE_GPU", None),
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("using the CPU path"), "{}", stderr(&o));
+    let rows = manifest_rows(&out.join("manifest.csv"));
+    assert_eq!(rows[0][13], "cpu");
+    let frame = out.join(&rows[0][14]).join("frame_00000.png");
+    let (sd, _, h) = look(&frame);
+    assert!(sd > 10.0 && h > 0.5, "sd {sd}, height {h}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_shipped_experiment_expands_to_its_design() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let exp = markerskin::experiment::Experiment::load(
+        &root.join("assets/experiments/amplification.toml"),
+    )
+    .unwrap();
+    let stimuli = exp.stimuli();
+    assert_eq!(stimuli.len(), 30);
+    assert!(
+        exp.meshes[0].mesh.is_file(),
+        "paths are relative to the file"
+    );
+    let ids: std::collections::HashSet<&str> = stimuli.iter().map(|s| s.id.as_str()).collect();
+    assert_eq!(ids.len(), 30, "names are unique");
+    let shard: Vec<usize> = (0..30)
+        .filter(|&k| {
+            "2/4"
+                .parse::<markerskin::experiment::Shard>()
+                .unwrap()
+                .owns(k)
+        })
+        .collect();
+    assert_eq!(shard, vec![1, 5, 9, 13, 17, 21, 25, 29]);
+    assert!("0/4".parse::<markerskin::experiment::Shard>().is_err());
+}
