@@ -349,6 +349,8 @@ fn animate_writes_npy_and_an_animated_glb_and_cpu_matches_gpu() {
             "--amplify",
             "1.5",
             engine,
+            "--gltf",
+            "morph",
             "--positions",
             npy.to_str().unwrap(),
             "-o",

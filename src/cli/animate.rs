@@ -7,6 +7,7 @@ use crate::deform::frames::frame_batch_at;
 use crate::experiment::chain::{prepare, Prepared};
 use crate::export::glb::write_animated_glb;
 use crate::export::npy::write_npy_f32;
+use crate::export::skinned::{compare, write_skinned_glb, Skin, SkinnedAnimation};
 use crate::gpu::Engine;
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, topology::Topology};
@@ -65,9 +66,26 @@ pub struct AnimateArgs {
     /// A contact sheet of eight evenly spaced frames, seen from the front of the face.
     #[arg(long)]
     contact_sheet: Option<PathBuf>,
-    /// The animated glTF (morph targets played by an animation).
+    /// The animated glTF: skinned (a joint per marker and the head; compact, any viewer) or
+    /// morph (one baked target per keyframe, for viewers without skinning; short clips).
     #[arg(short, long)]
     output: PathBuf,
+    #[arg(long, value_enum, default_value_t = GltfKind::Skinned)]
+    gltf: GltfKind,
+    /// Influences per vertex in the skinned glTF: 8 (two sets, Blender) or 4 (three.js reads
+    /// only the first set); the binding is re-fitted and the error reported.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..=8))]
+    max_influences: u8,
+    /// The skinned glTF's own positions ([frames, vertices, 3], linear blend skinning of what
+    /// the file holds, as a viewer computes it): what viewers are checked against.
+    #[arg(long)]
+    skin_positions: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GltfKind {
+    Skinned,
+    Morph,
 }
 
 pub fn run_animate(args: AnimateArgs) -> Result<()> {
@@ -161,7 +179,63 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         .iter()
         .map(|&f| f as f32 / take.rate_hz as f32)
         .collect();
-    write_animated_glb(&args.output, &mesh, &positions, &times)?;
+    let skin_note = match args.gltf {
+        GltfKind::Morph => {
+            write_animated_glb(&args.output, &mesh, &positions, &times)?;
+            "morph targets".to_string()
+        }
+        GltfKind::Skinned => {
+            let rest: Vec<[f32; 3]> = binding
+                .marker_names
+                .iter()
+                .map(|n| {
+                    let m = r.markers.iter().find(|m| &m.name == n);
+                    m.map_or([0.0; 3], |m| {
+                        glam::DVec3::from(m.position).as_vec3().to_array()
+                    })
+                })
+                .collect();
+            let skin = Skin::new(
+                &binding.influences,
+                &rig,
+                &binding.marker_names,
+                &rest,
+                args.max_influences as usize,
+            )?;
+            let report = compare(&skin, &mesh, &batch, &positions, args.amplify, head_motion);
+            let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
+            cpu::normals(&mesh, &topo, &mesh.positions, &mut normals, &mut tangents);
+            let anim = SkinnedAnimation {
+                times_s: &times,
+                batch: &batch,
+                amplify: args.amplify,
+                head_motion,
+                tangents: Some(&tangents),
+                normal_map: wrinkles.as_ref().map(|w| &w.base),
+            };
+            write_skinned_glb(&args.output, &mesh, &skin, &anim)?;
+            if let Some(path) = &args.skin_positions {
+                let skinned: Vec<[f32; 3]> = (0..batch.frames())
+                    .flat_map(|f| {
+                        skin.skinned(&mesh.positions, &batch, f, args.amplify, head_motion)
+                    })
+                    .collect();
+                write_npy_f32(
+                    path,
+                    &[batch.frames(), v, 3],
+                    bytemuck::cast_slice(&skinned),
+                )?;
+            }
+            format!(
+                "skinned, {} joints, ≤ {} influences: {:.2e} of the face's size from the full binding at worst, {:.2e} on average",
+                skin.joint_count(),
+                skin.max_influences,
+                report.max_error / report.face_size,
+                report.mean_error / report.face_size
+            )
+        }
+    };
+    eprintln!("glTF: {skin_note}");
     if let Some(path) = &args.contact_sheet {
         let sheet = Sheet {
             mesh: &mesh,

@@ -28,6 +28,10 @@ pub struct CleanArgs {
     /// Head track CSV: frame, time, qw, qx, qy, qz, rx, ry, rz, tx, ty, tz.
     #[arg(long)]
     head_track: Option<PathBuf>,
+    /// Add the head track to the output as four points (HEAD_ORIGIN, HEAD_X/Y/Z: the rigid
+    /// markers' centroid and 5 cm axes, moved as the head moved), for C3D and TRC readers.
+    #[arg(long)]
+    head_points: bool,
     /// Everything the cleaning decided, as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -69,7 +73,17 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
     }
     let result = clean_take(&raw, &set, reference.as_ref(), &opts)
         .with_context(|| args.raw.display().to_string())?;
-    write_take(&result.take, &args.output)?;
+    let cleaned = match (&result.head_track, args.head_points) {
+        (Some(track), true) => {
+            let rigid = crate::clean::rigid_indices(&result.take, &set)?;
+            crate::clean::rigid::with_head_points(&result.take, track, &rigid)?
+        }
+        (None, true) => anyhow::bail!(
+            "--head-points needs the head motion (drop --no-head-motion-removal's twin: the track)"
+        ),
+        _ => result.take.clone(),
+    };
+    write_take(&cleaned, &args.output)?;
     if let (Some(path), Some(track)) = (&args.head_track, &result.head_track) {
         crate::clean::rigid::write_head_track_csv(track, path)?;
     }

@@ -2,68 +2,11 @@
 //! 32-bit indices. Written by hand from the glTF 2.0 spec (a JSON chunk and a BIN chunk): the
 //! gltf crate reads and validates but does not write, and this is all the layout there is.
 
+use super::gltf_doc::{mesh_attributes, write_container, Bin, FLOAT, UNSIGNED_BYTE, UNSIGNED_INT};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use serde_json::{json, Value};
-use std::io::Write;
+use serde_json::json;
 use std::path::Path;
-
-/// Buffer views and accessors appended to one binary buffer.
-struct Bin {
-    data: Vec<u8>,
-    views: Vec<Value>,
-    accessors: Vec<Value>,
-}
-
-impl Bin {
-    /// Adds `bytes` as a view and an accessor; returns the accessor index.
-    fn add(
-        &mut self,
-        bytes: &[u8],
-        count: usize,
-        component: u32,
-        kind: &str,
-        extra: Value,
-    ) -> usize {
-        let target = if kind == "SCALAR" { 34963 } else { 34962 };
-        self.add_view(bytes, count, component, kind, extra, Some(target))
-    }
-
-    /// As `add`, with the view's target given (`None` for animation data).
-    fn add_view(
-        &mut self,
-        bytes: &[u8],
-        count: usize,
-        component: u32,
-        kind: &str,
-        extra: Value,
-        target: Option<u32>,
-    ) -> usize {
-        while self.data.len() % 4 != 0 {
-            self.data.push(0);
-        }
-        let mut view = json!({
-            "buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len()
-        });
-        if let (Some(t), Value::Object(v)) = (target, &mut view) {
-            v.insert("target".into(), t.into());
-        }
-        self.views.push(view);
-        self.data.extend_from_slice(bytes);
-        let mut accessor = json!({
-            "bufferView": self.views.len() - 1, "componentType": component, "count": count, "type": kind
-        });
-        if let (Value::Object(a), Value::Object(e)) = (&mut accessor, extra) {
-            a.extend(e);
-        }
-        self.accessors.push(accessor);
-        self.accessors.len() - 1
-    }
-}
-
-const FLOAT: u32 = 5126;
-const UNSIGNED_BYTE: u32 = 5121;
-const UNSIGNED_INT: u32 = 5125;
 
 /// Keyframes played as morph targets: target f holds frame f's position offsets from the
 /// mesh, and the animation blends from each to the next (LINEAR weights).
@@ -117,30 +60,9 @@ pub fn write_glb_with(
     colours: Option<&[[u8; 3]]>,
     animation: Option<&MorphAnimation>,
 ) -> Result<()> {
-    let mut bin = Bin {
-        data: Vec::new(),
-        views: Vec::new(),
-        accessors: Vec::new(),
-    };
-    let (lo, hi) = mesh.bounds();
+    let mut bin = Bin::default();
     let n = mesh.vertex_count();
-    let mut attributes = serde_json::Map::new();
-    let pos = bin.add(
-        bytemuck::cast_slice(&mesh.positions),
-        n,
-        FLOAT,
-        "VEC3",
-        json!({ "min": lo, "max": hi }),
-    );
-    attributes.insert("POSITION".into(), pos.into());
-    if let Some(normals) = mesh.normals.as_ref().filter(|v| v.len() == n) {
-        let a = bin.add(bytemuck::cast_slice(normals), n, FLOAT, "VEC3", json!({}));
-        attributes.insert("NORMAL".into(), a.into());
-    }
-    if let Some(uvs) = mesh.uvs.as_ref().filter(|v| v.len() == n) {
-        let a = bin.add(bytemuck::cast_slice(uvs), n, FLOAT, "VEC2", json!({}));
-        attributes.insert("TEXCOORD_0".into(), a.into());
-    }
+    let mut attributes = mesh_attributes(&mut bin, mesh);
     if let Some(c) = colours.filter(|c| c.len() == n) {
         // RGBA so every element is 4-byte aligned, as the spec requires of vertex attributes.
         let rgba: Vec<u8> = c.iter().flat_map(|c| [c[0], c[1], c[2], 255]).collect();
@@ -215,38 +137,17 @@ pub fn write_glb_with(
         }));
     }
     mesh_json["primitives"] = json!([primitive]);
-    while bin.data.len() % 4 != 0 {
-        bin.data.push(0);
-    }
     let mut doc = json!({
         "asset": { "version": "2.0", "generator": concat!("markerskin ", env!("CARGO_PKG_VERSION")) },
         "scene": 0,
         "scenes": [{ "nodes": [0] }],
         "nodes": [{ "mesh": 0, "name": mesh.name }],
         "meshes": [mesh_json],
-        "buffers": [{ "byteLength": bin.data.len() }],
-        "bufferViews": bin.views,
-        "accessors": bin.accessors,
     });
     if !animations.is_empty() {
         doc["animations"] = animations.into();
     }
-    let mut text = serde_json::to_vec(&doc).unwrap_or_default();
-    while text.len() % 4 != 0 {
-        text.push(b' ');
-    }
-    let total = 12 + 8 + text.len() + 8 + bin.data.len();
-    crate::io::write_atomic_with(path, |w| {
-        w.write_all(b"glTF")?;
-        w.write_all(&2u32.to_le_bytes())?;
-        w.write_all(&(total as u32).to_le_bytes())?;
-        w.write_all(&(text.len() as u32).to_le_bytes())?;
-        w.write_all(b"JSON")?;
-        w.write_all(&text)?;
-        w.write_all(&(bin.data.len() as u32).to_le_bytes())?;
-        w.write_all(b"BIN\0")?;
-        w.write_all(&bin.data)
-    })
+    write_container(path, &doc, bin)
 }
 
 #[cfg(test)]

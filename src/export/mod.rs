@@ -2,4 +2,6 @@
 //! morph targets, and NumPy arrays.
 
 pub mod glb;
+mod gltf_doc;
 pub mod npy;
+pub mod skinned;

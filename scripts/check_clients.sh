@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# markerskin's exports in real clients (issue: exports that real clients play). Needs Debian's
+# blender, python3-numpy and chromium, Node.js and pip; .ci/run installs them.
+#   scripts/check_clients.sh [MARKERSKIN_BINARY]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin=${1:-./target/debug/markerskin}
+out=out/clients
+mkdir -p "$out"
+take=assets/takes/CheeksMoCap.trc
+common=(animate --mesh assets/LeePerrySmith.glb --take "$take"
+    --correspondence assets/correspondences/LeePerrySmith.toml --every 30 --amplify 1.5)
+# Keyframes every 30 take frames (60 Hz): 0.5 s apart.
+"$bin" "${common[@]}" -o "$out/skinned8.glb" --skin-positions "$out/skinned8.npy" --max-influences 8
+"$bin" "${common[@]}" -o "$out/skinned4.glb" --skin-positions "$out/skinned4.npy" --max-influences 4
+"$bin" "${common[@]}" -o "$out/morph.glb" --gltf morph
+
+(cd scripts/gltf-check && npm ci --no-audit --no-fund --silent)
+node scripts/gltf-check/validate.mjs "$out/skinned8.glb" "$out/skinned4.glb" "$out/morph.glb"
+# Blender reads both influence sets (JOINTS_1/WEIGHTS_1); three.js only the first.
+blender -b --factory-startup --python scripts/blender_check.py -- "$out/skinned8.glb" "$out/skinned8.npy" \
+    2>&1 | grep -E "against|FAIL|Error" ; test "${PIPESTATUS[0]}" -eq 0
+node scripts/gltf-check/three_check.mjs "$out/skinned4.glb" "$out/skinned4.npy" 0.5 "$out/threejs.png"
+
+# The cleaned take with its head track, as C3D and TRC; ezc3d reads the C3D.
+"$bin" clean assets/takes/NoseMoCap.trc --markerset animface41 -o "$out/NoseMoCap_clean.c3d" --head-points
+"$bin" clean assets/takes/NoseMoCap.trc --markerset animface41 -o "$out/NoseMoCap_clean.trc" --head-points
+python3 scripts/c3d_check.py "$out/NoseMoCap_clean.c3d" "$out/NoseMoCap_clean.trc"
+echo "clients: all checks passed"
