@@ -7,6 +7,7 @@ mod bind;
 mod clean;
 mod demo;
 mod inspect;
+mod morph;
 mod render;
 mod retarget;
 mod wrinkle;
@@ -42,6 +43,8 @@ enum Command {
     Bind(bind::BindArgs),
     /// Animate a mesh with a take: retarget, bind, deform every frame; glTF and .npy out.
     Animate(animate::AnimateArgs),
+    /// Age regression and shape changes of a head (thesis eq. 8.1–8.8), topology kept.
+    Morph(morph::MorphArgs),
     /// Render stimuli headless: an experiment (meshes × takes × conditions) or one stimulus.
     Render(render::RenderArgs),
     /// Turn a drawing of dark wrinkle lines into a tangent-space normal map.
@@ -112,6 +115,7 @@ pub fn main() -> i32 {
         Command::Bench(args) => bench::run_bench(args),
         Command::Animate(args) => animate::run_animate(args),
         Command::Render(args) => render::run_render(args),
+        Command::Morph(args) => morph::run_morph(args),
         Command::WrinkleMap(args) => wrinkle::run_wrinkle_map(args),
         Command::Compression(args) => wrinkle::run_compression(args),
     };

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::load_mesh;
+use crate::mesh::morph::{mesh_face_frame, morph, MorphParams};
 use crate::mocap::read_take;
 use crate::wrinkle::{default_region_maps, LineOptions, RegionMaps};
 use std::collections::HashMap;
@@ -56,9 +57,11 @@ pub fn run_experiment(
         indicatif::ProgressStyle::with_template("{msg} {pos}/{len} frames {wide_bar} {per_sec}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let mut prepared: HashMap<(usize, usize, crate::bind::Method), (Prepared, MarkerSet)> =
-        HashMap::new();
-    let mut regions: HashMap<(usize, usize), Option<RegionMaps>> = HashMap::new();
+    // Prepared meshes and region maps, shared by the stimuli that differ only in conditions
+    // applied per frame (amplification, wrinkles, head motion).
+    type Key = (usize, usize, crate::bind::Method, String);
+    let mut prepared: HashMap<Key, (Prepared, MarkerSet)> = HashMap::new();
+    let mut regions: HashMap<Key, Option<RegionMaps>> = HashMap::new();
     let mut summary = Summary::default();
     for s in owned {
         overall.inc(1);
@@ -71,12 +74,12 @@ pub fn run_experiment(
         remove_dir(&work)?;
         frames_bar.set_message(s.id.clone());
         let result = (|| -> Result<StimulusRecord> {
-            let key = (s.mesh, s.take, s.method);
+            let key = (s.mesh, s.take, s.method, s.morph.clone());
             if !prepared.contains_key(&key) {
-                prepared.insert(key, prepare_entry(exp, s)?);
+                prepared.insert(key.clone(), prepare_entry(exp, s)?);
             }
             let (p, set) = &prepared[&key];
-            if !regions.contains_key(&(s.mesh, s.take)) && s.wrinkles {
+            if !regions.contains_key(&key) && s.wrinkles {
                 let maps = match p.mesh.uvs {
                     Some(_) => Some(default_region_maps(
                         &p.mesh,
@@ -87,7 +90,7 @@ pub fn run_experiment(
                     )?),
                     None => None,
                 };
-                regions.insert((s.mesh, s.take), maps);
+                regions.insert(key.clone(), maps);
             }
             let job = Job {
                 prepared: p,
@@ -97,7 +100,7 @@ pub fn run_experiment(
                 take_name: &exp.takes[s.take].name,
                 seconds: exp.takes[s.take].seconds,
                 settings: &exp.render,
-                regions: regions.get(&(s.mesh, s.take)).and_then(|r| r.as_ref()),
+                regions: regions.get(&key).and_then(|r| r.as_ref()),
             };
             let record = render_stimulus(&job, ctx, &work, &frames_bar)?;
             let json =
@@ -137,7 +140,13 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
     } else {
         &corr.markerset
     })?;
-    let mesh = load_mesh(&m.mesh, corr.mesh_node.as_deref())?;
+    let mut mesh = load_mesh(&m.mesh, corr.mesh_node.as_deref())?;
+    // The morph condition (thesis §8.2.2) changes the shape only, so the correspondence holds.
+    if s.morph != "none" {
+        let params = MorphParams::resolve(&s.morph)?;
+        let frame = mesh_face_frame(&mesh, &corr, &set)?;
+        mesh = morph(&mesh, &frame, &params);
+    }
     let raw = read_take(&exp.takes[s.take].take)?;
     Ok((
         prepare(mesh, &raw, &corr, &m.correspondence, &set, s.method)?,

@@ -70,7 +70,8 @@ pub struct Conditions {
     pub wrinkles: Vec<bool>,
     #[serde(default = "default_on")]
     pub head_motion: Vec<bool>,
-    /// Geometric modification presets (thesis §8.2.2); "none" leaves the mesh as it is.
+    /// Geometric modification presets (thesis §8.2.2, `markerskin morph`); "none" leaves the
+    /// mesh as it is.
     #[serde(default = "default_morph")]
     pub morph: Vec<String>,
 }

@@ -4,6 +4,7 @@ pub mod geodesic;
 pub mod gltf;
 mod gltf_accessor;
 mod model;
+pub mod morph;
 pub mod obj;
 pub mod subdivide;
 pub mod topology;
