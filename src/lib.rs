@@ -15,6 +15,8 @@ pub mod error;
 pub mod experiment;
 pub mod export;
 pub mod face_frame;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod gpu;
 pub mod io;
 pub mod markerset;

@@ -45,6 +45,11 @@ impl Binding {
 
     pub fn load(path: &Path) -> Result<Binding> {
         let bytes = crate::io::read(path)?;
+        Binding::from_bytes(path, &bytes)
+    }
+
+    /// As `load`, from the file's bytes (`path` names it in errors).
+    pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Binding> {
         let bad = |at: usize, msg: String| Error::format(path, format!("byte {at}"), msg);
         if bytes.len() < 16 || &bytes[..8] != MAGIC {
             return Err(bad(0, "not a markerskin binding (no MSKBIND magic)".into()));

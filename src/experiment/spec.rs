@@ -192,6 +192,11 @@ impl Experiment {
     /// Reads an experiment file; its relative paths become relative to the file's folder.
     pub fn load(path: &Path) -> Result<Experiment> {
         let text = crate::io::read_text(path)?;
+        Experiment::from_toml(&text, path)
+    }
+
+    /// As `load`, from the file's text.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Experiment> {
         let mut e: Experiment = toml::from_str(&text)
             .map_err(|err| Error::format(path, "toml", err.message().to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));

@@ -16,7 +16,13 @@ use std::path::Path;
 /// by mesh name.
 pub fn load_gltf(path: &Path, node: Option<&str>) -> Result<Mesh> {
     let bytes = crate::io::read(path)?;
-    let (doc, blob) = parse(path, &bytes)?;
+    gltf_from_bytes(path, &bytes, node)
+}
+
+/// As `load_gltf`, from the file's bytes (`path` names it in errors and locates external
+/// buffers).
+pub fn gltf_from_bytes(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<Mesh> {
+    let (doc, blob) = parse(path, bytes)?;
     let buffers = gltf::import_buffers(&doc, path.parent(), blob)
         .map_err(|e| Error::format(path, "buffers", e.to_string()))?;
     let reader = Reader {
@@ -53,9 +59,48 @@ fn parse(path: &Path, bytes: &[u8]) -> Result<(Document, Option<Vec<u8>>)> {
             extension: ext.to_string(),
         });
     }
-    let doc = Document::from_json(gltf.document.into_json())
+    let json = gltf.document.into_json();
+    check_accessor_references(path, &json)?;
+    let doc = std::panic::catch_unwind(|| Document::from_json(json))
+        .map_err(|_| {
+            Error::format(
+                path,
+                "validation",
+                "glTF validator failed on malformed data",
+            )
+        })?
         .map_err(|e| Error::format(path, "validation", e.to_string()))?;
     Ok((doc, gltf.blob))
+}
+
+/// gltf-json's validation indexes a primitive's POSITION accessor before checking that it
+/// exists (found by fuzzing: an out-of-range index panicked), so primitive accessor
+/// references are checked here first.
+fn check_accessor_references(path: &Path, root: &gltf::json::Root) -> Result<()> {
+    let n = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            let targets = prim
+                .targets
+                .iter()
+                .flatten()
+                .flat_map(|t| [&t.positions, &t.normals, &t.tangents])
+                .flatten();
+            let indices = prim
+                .attributes
+                .values()
+                .chain(prim.indices.iter())
+                .chain(targets);
+            if let Some(i) = indices.map(|i| i.value()).find(|&i| i >= n) {
+                return Err(Error::format(
+                    path,
+                    format!("meshes[{m}].primitives[{p}]"),
+                    format!("accessor {i} does not exist ({n} accessors)"),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Roots of the default scene, else of all scenes, else every parentless node.

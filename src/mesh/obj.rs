@@ -26,7 +26,7 @@ struct Face {
     seen: [usize; 3],
 }
 
-pub(crate) fn parse_obj(path: &Path, text: &str) -> Result<Mesh> {
+pub fn parse_obj(path: &Path, text: &str) -> Result<Mesh> {
     let mut positions: Vec<[f32; 3]> = Vec::new();
     let mut texcoords: Vec<[f32; 2]> = Vec::new();
     let mut normals_in: Vec<[f32; 3]> = Vec::new();

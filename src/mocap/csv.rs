@@ -14,7 +14,10 @@ pub fn read_csv(path: &Path) -> Result<Take> {
 /// Splits `Name_x` / `Name.x` / `Name:X` / `Name X` into ("Name", axis 0..3).
 fn split_axis(column: &str) -> Option<(&str, usize)> {
     let c = column.trim();
-    let (stem, axis) = c.split_at(c.len().checked_sub(1)?);
+    // Split before the last character, not the last byte: a label may end in any letter
+    // (found by fuzzing: "NoSe.\u{fffd}" panicked).
+    let (last, _) = c.char_indices().last()?;
+    let (stem, axis) = c.split_at(last);
     let axis = match axis {
         "x" | "X" => 0,
         "y" | "Y" => 1,
@@ -90,6 +93,13 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Take> {
                 ))
             }
         }
+    }
+    if let Some((label, a, b)) = super::take::duplicate_label(&labels) {
+        return Err(Error::format(
+            path,
+            format!("line {}", hi + 1),
+            format!("'{label}' labels markers {} and {}", a + 1, b + 1),
+        ));
     }
     let scale = units.to_metres();
     let mut times = Vec::new();

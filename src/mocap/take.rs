@@ -209,6 +209,19 @@ impl Take {
     }
 }
 
+/// The first label that appears twice, with both positions: a take's markers are found by
+/// name, so a repeated one would silently hide the other.
+pub fn duplicate_label(labels: &[String]) -> Option<(String, usize, usize)> {
+    let mut seen = std::collections::HashMap::new();
+    for (i, l) in labels.iter().enumerate() {
+        if let Some(&first) = seen.get(l.as_str()) {
+            return Some((l.clone(), first, i));
+        }
+        seen.insert(l.as_str(), i);
+    }
+    None
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -80,6 +80,13 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Take> {
             ),
         ));
     }
+    if let Some((label, a, b)) = super::take::duplicate_label(&labels) {
+        return Err(Error::format(
+            path,
+            "line 4: marker labels",
+            format!("'{label}' labels markers {} and {}", a + 1, b + 1),
+        ));
+    }
     let scale = units.to_metres();
     let width = 2 + 3 * labels.len();
     let mut positions = Vec::new();

@@ -1,0 +1,7 @@
+//! Fuzz target: the markerset reader on arbitrary bytes; it may refuse them, never panic.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let _ = markerskin::fuzzing::reader("markerset", data);
+});

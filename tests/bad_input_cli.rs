@@ -1,0 +1,225 @@
+//! The bad-input suite at the command line: damaged and degenerate real data through the whole
+//! chain (`inspect`, `clean`, `animate`). Every case ends in exit 0 (with a warning where the
+//! result had to be adapted) or exit 2 with one line naming the file; never a panic, and never
+//! an output file from a failed run.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+struct Case {
+    dir: PathBuf,
+}
+
+impl Case {
+    fn new(tag: &str) -> Case {
+        let dir =
+            std::env::temp_dir().join(format!("markerskin-badcli-{tag}-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::create_dir_all(&dir).unwrap();
+        Case { dir }
+    }
+    fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+    /// Runs markerskin; checks the contract and returns (exit code, stderr).
+    fn run(&self, args: &[&str], names: &str, outputs: &[&Path]) -> (i32, String) {
+        let o = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+            .args(args)
+            .current_dir(root())
+            .env("MARKERSKIN_REQUIRE_GPU", "0")
+            .output()
+            .unwrap();
+        let code = o.status.code().unwrap_or(-1);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(
+            code == 0 || code == 2,
+            "{args:?}: exit {code} (a panic is 101): {err}"
+        );
+        if code == 2 {
+            assert_eq!(err.trim().lines().count(), 1, "{args:?}: one line: {err}");
+            assert!(
+                err.contains(names),
+                "{args:?}: the error names {names}: {err}"
+            );
+            for p in outputs {
+                assert!(!p.exists(), "{args:?}: a failed run left {}", p.display());
+            }
+        }
+        (code, err)
+    }
+}
+
+/// The CheeksMoCap TRC with `edit` applied to its lines (header lines 0-4, a blank line, data
+/// from line 6).
+fn trc_with(edit: impl Fn(&mut Vec<String>)) -> String {
+    let text = std::fs::read_to_string(root().join("assets/takes/CheeksMoCap.trc")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    edit(&mut lines);
+    lines.join("\n") + "\n"
+}
+
+fn animate(case: &Case, mesh: &str, take: &str, tag: &str) -> (i32, String) {
+    let out = case.dir.join(format!("{tag}.glb"));
+    let npy = case.dir.join(format!("{tag}.npy"));
+    let args = [
+        "animate",
+        "--mesh",
+        mesh,
+        "--take",
+        take,
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "--every",
+        "200",
+        "--cpu",
+        "--no-wrinkles",
+        "-o",
+        out.to_str().unwrap(),
+        "--positions",
+        npy.to_str().unwrap(),
+    ];
+    let name = Path::new(if take.contains(tag) { take } else { mesh })
+        .file_name()
+        .unwrap()
+        .to_str()
+        .unwrap()
+        .to_string();
+    case.run(&args, &name, &[&out, &npy])
+}
+
+#[test]
+fn damaged_takes_are_refused_or_repaired_through_the_chain() {
+    let case = Case::new("takes");
+    let lee = "assets/LeePerrySmith.glb";
+    let cases: Vec<(&str, String)> = vec![
+        // Header only: no frames.
+        ("empty", trc_with(|l| l.truncate(6))),
+        // One frame.
+        ("one_frame", trc_with(|l| l.truncate(7))),
+        // NaN and infinite coordinates in a few samples.
+        (
+            "nan_inf",
+            trc_with(|l| {
+                for (i, row) in l.iter_mut().enumerate().skip(6).step_by(97) {
+                    let mut cells: Vec<String> = row.split('\t').map(String::from).collect();
+                    cells[2 + (i % 40) * 3] = if i % 2 == 0 {
+                        "NaN".into()
+                    } else {
+                        "inf".into()
+                    };
+                    *row = cells.join("\t");
+                }
+            }),
+        ),
+        // Two markers with the same label.
+        (
+            "duplicate_label",
+            trc_with(|l| l[3] = l[3].replacen("ForeHead_L", "ForeHead_M", 1)),
+        ),
+        // A marker the set needs is missing entirely (its label renamed).
+        (
+            "missing_label",
+            trc_with(|l| l[3] = l[3].replacen("NoseHead", "Unknown", 1)),
+        ),
+        // Every marker in one plane (z = 0).
+        (
+            "coplanar",
+            trc_with(|l| {
+                for row in l.iter_mut().skip(6) {
+                    let mut cells: Vec<String> = row.split('\t').map(String::from).collect();
+                    for c in (4..cells.len()).step_by(3) {
+                        cells[c] = "0".into();
+                    }
+                    *row = cells.join("\t");
+                }
+            }),
+        ),
+    ];
+    for (tag, text) in &cases {
+        let path = case.write(&format!("{tag}.trc"), text);
+        let p = path.to_str().unwrap();
+        let (code, err) = case.run(&["inspect", p], &format!("{tag}.trc"), &[]);
+        eprintln!("inspect {tag}: exit {code} {}", err.trim());
+        let clean_out = case.dir.join(format!("{tag}_clean.trc"));
+        let (code, err) = case.run(
+            &[
+                "clean",
+                p,
+                "--markerset",
+                "animface41",
+                "-o",
+                clean_out.to_str().unwrap(),
+            ],
+            &format!("{tag}.trc"),
+            &[&clean_out],
+        );
+        eprintln!(
+            "clean {tag}: exit {code} {}",
+            err.trim().lines().last().unwrap_or("")
+        );
+        let (code, err) = animate(&case, lee, p, tag);
+        eprintln!(
+            "animate {tag}: exit {code} {}",
+            err.trim().lines().last().unwrap_or("")
+        );
+        if *tag == "empty" || *tag == "missing_label" || *tag == "duplicate_label" {
+            assert_eq!(code, 2, "{tag} cannot animate: {err}");
+        }
+        if *tag == "duplicate_label" {
+            assert!(err.contains("'ForeHead_M' labels markers 1 and 2"), "{err}");
+        }
+    }
+    std::fs::remove_dir_all(&case.dir).ok();
+}
+
+/// LeePerrySmith's positions as OBJ (same vertex order, so the correspondence holds), without
+/// UVs, with `extra` faces appended.
+fn lee_obj(extra: &str, duplicate_vertex: bool) -> String {
+    let mesh = markerskin::mesh::load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mut s = String::new();
+    for p in &mesh.positions {
+        s.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+    }
+    if duplicate_vertex {
+        let p = mesh.positions[100];
+        s.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+    }
+    for t in &mesh.triangles {
+        s.push_str(&format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1));
+    }
+    s + extra
+}
+
+#[test]
+fn degenerate_meshes_animate_or_say_why() {
+    let case = Case::new("meshes");
+    let take = "assets/takes/NoseMoCap.trc";
+    let cases = [
+        ("no_uvs", lee_obj("", false)),
+        // A zero-area triangle (a repeated corner) and a collinear one.
+        ("zero_area", lee_obj("f 1 1 2\nf 10 11 10\n", false)),
+        // A duplicated vertex used by a new triangle.
+        ("duplicate_vertex", lee_obj("f 101 9280 102\n", true)),
+        // A third triangle on an existing edge: non-manifold.
+        ("non_manifold", lee_obj("f 1 2 300\n", false)),
+    ];
+    for (tag, text) in &cases {
+        let path = case.write(&format!("{tag}.obj"), text);
+        let p = path.to_str().unwrap();
+        let (code, err) = case.run(&["inspect", p], &format!("{tag}.obj"), &[]);
+        assert_eq!(code, 0, "{tag}: {err}");
+        let (code, err) = animate(&case, p, take, tag);
+        eprintln!(
+            "animate {tag}: exit {code} {}",
+            err.trim().lines().last().unwrap_or("")
+        );
+        assert_eq!(code, 0, "{tag} still animates: {err}");
+    }
+    std::fs::remove_dir_all(&case.dir).ok();
+}
