@@ -181,7 +181,7 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
             .iter()
             .copied()
             .min_by_key(|&m| (first_raw[m], m))
-            .unwrap()
+            .expect("a track has at least one member")
     };
     let name = |t: &Track| raw.labels[earliest(t)].clone();
     let mut alive = tracks.len();
@@ -224,7 +224,7 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
         };
         let keep: Vec<bool> = candidates.iter().map(|c| !beaten(c)).collect();
         let mut keep = keep.into_iter();
-        candidates.retain(|_| keep.next().unwrap());
+        candidates.retain(|_| keep.next().unwrap_or(false));
         let Some(level) = candidates.iter().map(|c| c.level).min() else {
             break;
         };
@@ -339,7 +339,11 @@ fn list_events(
         seen
     };
     let position = |t: &Track, f: usize| {
-        let m = t.members.iter().find(|&&m| !raw.is_missing(f, m)).unwrap();
+        let m = t
+            .members
+            .iter()
+            .find(|&&m| !raw.is_missing(f, m))
+            .expect("asked only for frames inside one of the track's runs");
         raw.position(f, *m)
     };
     let (mut vanish, mut appear) = (Vec::new(), Vec::new());

@@ -108,15 +108,7 @@ pub fn write_glb_with(
         }
         primitive["targets"] = targets.into();
         mesh_json["weights"] = vec![0.0; frames].into();
-        let (t0, t1) = (a.times_s[0], a.times_s[frames - 1]);
-        let input = bin.add_view(
-            bytemuck::cast_slice(a.times_s),
-            frames,
-            FLOAT,
-            "SCALAR",
-            json!({ "min": [t0], "max": [t1] }),
-            None,
-        );
+        let input = bin.add_times(a.times_s);
         // Key f: target f at weight 1, the others 0.
         let mut weights = vec![0f32; frames * frames];
         for f in 0..frames {

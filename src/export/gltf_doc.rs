@@ -32,6 +32,22 @@ impl Bin {
         self.add_view(bytes, count, component, kind, extra, Some(target))
     }
 
+    /// An animation's keyframe times (seconds): the sampler input, with its bounds.
+    pub fn add_times(&mut self, times_s: &[f32]) -> usize {
+        let (t0, t1) = (
+            times_s.first().copied().unwrap_or(0.0),
+            times_s.last().copied().unwrap_or(0.0),
+        );
+        self.add_view(
+            bytemuck::cast_slice(times_s),
+            times_s.len(),
+            FLOAT,
+            "SCALAR",
+            json!({ "min": [t0], "max": [t1] }),
+            None,
+        )
+    }
+
     /// As `add`, with the view's target given (`None` for animation data).
     pub fn add_view(
         &mut self,

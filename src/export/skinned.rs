@@ -318,15 +318,7 @@ pub fn write_skinned_glb(
         json!({}),
         None,
     );
-    let (t0, t1) = (anim.times_s[0], anim.times_s[frames - 1]);
-    let input = bin.add_view(
-        bytemuck::cast_slice(anim.times_s),
-        frames,
-        FLOAT,
-        "SCALAR",
-        json!({ "min": [t0], "max": [t1] }),
-        None,
-    );
+    let input = bin.add_times(anim.times_s);
     let poses: Vec<Vec<(Vec3, Quat)>> = (0..frames)
         .map(|f| {
             let d = &anim.batch.deltas[f * anim.batch.markers..(f + 1) * anim.batch.markers];
