@@ -286,7 +286,7 @@ pub fn write_skinned_glb(
         "SCALAR",
         json!({}),
     );
-    let mut primitive = json!({ "attributes": attributes, "indices": indices, "material": 0 });
+    let primitive = json!({ "attributes": attributes, "indices": indices, "material": 0 });
     // Nodes: 0 the mesh, then the joints in skin order (parents first).
     let j0 = 1;
     let mut nodes = vec![json!({ "mesh": 0, "skin": 0, "name": mesh.name })];
@@ -380,7 +380,6 @@ pub fn write_skinned_glb(
         doc["textures"] = json!([{ "source": 0, "sampler": 0 }]);
         material["normalTexture"] = json!({ "index": 0 });
     }
-    primitive["material"] = 0.into();
     doc["materials"] = json!([material]);
     doc["meshes"] = json!([{ "name": mesh.name, "primitives": [primitive] }]);
     write_container(path, &doc, bin)

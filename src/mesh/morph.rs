@@ -169,9 +169,7 @@ impl MorphParams {
 
     /// 1 + Σ k·term at a point with half polar angle `theta` and azimuth `phi` (eq. 8.4).
     pub fn factor(&self, theta: f64, phi: f64) -> f64 {
-        let head = self.head.k * (theta.cos().powf(self.head.n).abs()).min(f64::MAX);
-        let head = if head.is_finite() { head } else { 0.0 };
-        1.0 + head
+        1.0 + self.head.k * theta.cos().powf(self.head.n).abs()
             + self.nose_bridge.k * self.nose_bridge.value(theta, phi)
             + self.nose_tip.k * self.nose_tip.value(theta, phi)
             + self.cheeks.k * self.cheeks.value(theta, phi)

@@ -21,6 +21,16 @@ impl View {
     fn right(&self) -> Vec3 {
         self.up.cross(self.forward).normalize()
     }
+
+    /// The axes (right, up, forward) as a picture draws them: up made orthogonal to forward.
+    pub fn axes(&self) -> (Vec3, Vec3, Vec3) {
+        let right = self.right();
+        (
+            right,
+            right.cross(-self.forward).normalize(),
+            self.forward.normalize(),
+        )
+    }
 }
 
 impl View {
@@ -139,19 +149,10 @@ impl MeshPicture {
         pic
     }
 
-    /// The view's axes (right, up, forward), as drawn.
-    pub fn axes(&self) -> (Vec3, Vec3, Vec3) {
-        (self.view.right(), self.view.up, self.view.forward)
-    }
-
     /// A blank picture whose projection fits `mesh` into `width × height` with a margin.
     fn fitted(mesh: &Mesh, view: View, width: u32, height: u32) -> MeshPicture {
-        let right = view.right();
-        let up = right.cross(-view.forward).normalize();
-        let view = View {
-            forward: view.forward.normalize(),
-            up,
-        };
+        let (right, up, forward) = view.axes();
+        let view = View { forward, up };
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         // Fit what is drawn: vertices that some triangle uses (see `crop`).
         for p in mesh

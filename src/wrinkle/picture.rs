@@ -25,8 +25,7 @@ pub fn render_skin(
 ) -> Canvas {
     let uvs = mesh.uvs.as_deref();
     // The axes as the picture will draw them, for lights fixed to the viewer.
-    let probe = MeshPicture::render_with(mesh, view, 1, 1, |_, _| Vec3::ZERO);
-    let (right, up, forward) = probe.axes();
+    let (right, up, forward) = view.axes();
     let to_viewer = -forward;
     let key = (up * 0.9 - right * 0.55 + to_viewer * 0.45).normalize();
     let fill = (right * 0.6 + to_viewer * 0.8 - up * 0.1).normalize();
