@@ -1,7 +1,9 @@
 //! The CPU reference of shaders/deform.wgsl, written for speed: vertices in chunks across
 //! threads (rayon), and inside a chunk up to `LANES` frames at once, so each vertex's weights
 //! are read once per batch and the frame loop runs in SIMD lanes (deltas and head poses are
-//! transposed to frame-minor arrays for that).
+//! transposed to frame-minor arrays for that). A chunk's frames are staged in cache-sized rows
+//! and leave as whole streamed cache lines; on AVX-512 machines whole tiles of 16 vertices go
+//! through `avx512::tile`.
 
 use super::frames::{FrameBatch, HeadRig};
 use super::Influences;
@@ -10,19 +12,19 @@ use crate::mesh::Mesh;
 use rayon::prelude::*;
 
 /// Frames processed together per vertex.
-const LANES: usize = 16;
+pub(super) const LANES: usize = 16;
 /// Vertices per task.
 const CHUNK: usize = 2048;
 
 /// One block of up to LANES frames, transposed: `dx[m * LANES + f]`, rotation rows `r[i][f]`,
 /// and `t` the translation with the pivot folded in (R(p − c) + c + t = Rp + (c − Rc + t)).
-struct Block {
-    frames: usize,
-    dx: Vec<f32>,
-    dy: Vec<f32>,
-    dz: Vec<f32>,
-    r: [[f32; LANES]; 9],
-    t: [[f32; LANES]; 3],
+pub(super) struct Block {
+    pub(super) frames: usize,
+    pub(super) dx: Vec<f32>,
+    pub(super) dy: Vec<f32>,
+    pub(super) dz: Vec<f32>,
+    pub(super) r: [[f32; LANES]; 9],
+    pub(super) t: [[f32; LANES]; 3],
 }
 
 fn block(batch: &FrameBatch, first: usize, head_motion: bool, pivot: [f32; 3]) -> Block {
@@ -68,16 +70,58 @@ fn block(batch: &FrameBatch, first: usize, head_motion: bool, pivot: [f32; 3]) -
     b
 }
 
+/// Vertices whose frames are gathered in a stack tile before they are written: one frame's
+/// row of a tile is 64 × 12 bytes, twelve cache lines written whole.
+const TILE: usize = 64;
+
+thread_local! {
+    /// Each worker's staging rows: a chunk's vertices for every frame of a block (L2-sized).
+    static STAGING: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Output rows written by disjoint vertex chunks of every frame at once.
 #[derive(Clone, Copy)]
-struct Out(*mut [f32; 3]);
-// SAFETY: each task writes only indices f * V + v of its own vertex chunk; no two tasks share one.
+struct Out(*mut f32);
+// SAFETY: each task writes only rows f * V + v of its own vertex chunk; no two tasks share one.
 unsafe impl Send for Out {}
 unsafe impl Sync for Out {}
+
+impl Out {
+    /// # Safety
+    /// `i` lies inside the output.
+    unsafe fn at(self, i: usize) -> *mut f32 {
+        self.0.add(i)
+    }
+}
 
 /// The deformed positions of every frame of `batch`: `out[f * V + v]` (shaders/deform.wgsl
 /// `positions`).
 pub fn positions(
+    base: &[[f32; 3]],
+    influences: &Influences,
+    rig: &HeadRig,
+    batch: &FrameBatch,
+    amplify: f32,
+    head_motion: bool,
+    out: &mut [[f32; 3]],
+) {
+    let kernel = Kernel::detect(batch.markers, influences);
+    positions_with(
+        kernel,
+        base,
+        influences,
+        rig,
+        batch,
+        amplify,
+        head_motion,
+        out,
+    )
+}
+
+/// `positions` through a chosen kernel (the tests hold each SIMD kernel to the portable one).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn positions_with(
+    kernel: Kernel,
     base: &[[f32; 3]],
     influences: &Influences,
     rig: &HeadRig,
@@ -93,13 +137,12 @@ pub fn positions(
         "output holds frames × vertices"
     );
     let k = influences.k;
-    let sink = Out(out.as_mut_ptr());
+    let sink = Out(out.as_mut_ptr().cast());
     let pivot = rig.pivot;
     let mut first = 0;
     while first < batch.frames() {
         let b = block(batch, first, head_motion, pivot);
         (0..v_count.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
-            let vs = c * CHUNK..((c + 1) * CHUNK).min(v_count);
             let job = Job {
                 base,
                 influences,
@@ -107,43 +150,151 @@ pub fn positions(
                 amplify,
                 head_motion,
                 k,
-                first,
-                v_count,
             };
-            #[cfg(target_arch = "x86_64")]
-            {
-                if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-                    // SAFETY: the features were just detected.
-                    unsafe { job.run_avx2(&b, vs, sink) };
-                    return;
+            let chunk = c * CHUNK..((c + 1) * CHUNK).min(v_count);
+            STAGING.with_borrow_mut(|rows| {
+                rows.resize(LANES * 3 * CHUNK, 0.0);
+                let mut v0 = chunk.start;
+                while v0 < chunk.end {
+                    let tile = v0..(v0 + TILE).min(chunk.end);
+                    job.tile(&b, tile.clone(), chunk.start, rows, kernel);
+                    v0 = tile.end;
                 }
-            }
-            job.run(&b, vs, sink);
+                let len = 3 * chunk.len();
+                for f in 0..b.frames {
+                    // SAFETY: the chunk's rows are this task's alone (see `Out`), f < frames.
+                    unsafe {
+                        let dst = sink.at(3 * ((first + f) * v_count + chunk.start));
+                        write_row(dst, &rows[f * 3 * CHUNK..][..len]);
+                    }
+                }
+            });
+            // Streaming stores are weakly ordered: fence them before the task reports done.
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: sfence has no preconditions (SSE is baseline on x86_64).
+            unsafe {
+                std::arch::x86_64::_mm_sfence()
+            };
         });
         first += b.frames;
     }
 }
 
-struct Job<'a> {
-    base: &'a [[f32; 3]],
-    influences: &'a Influences,
-    heads: &'a [f32],
-    amplify: f32,
-    head_motion: bool,
-    k: usize,
-    first: usize,
-    v_count: usize,
+/// Copies one frame's row of a chunk to the output. The bulk goes out as non-temporal stores:
+/// the rows are written once and never read back here, and plain stores would first read
+/// every destination line (the output is far larger than the caches), which halves the
+/// bandwidth left for writing.
+///
+/// # Safety
+/// `dst` is valid for `src.len()` floats and no other thread writes them.
+#[inline(always)]
+unsafe fn write_row(dst: *mut f32, src: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_loadu_ps, _mm_stream_ps};
+        // Only whole cache lines are streamed: a line written partly by streaming and partly
+        // by plain stores (the neighbouring tile's) would flush its write-combining buffer early.
+        let n = src.len();
+        let mut i = 0;
+        while i < n && !(dst.add(i) as usize).is_multiple_of(64) {
+            *dst.add(i) = src[i];
+            i += 1;
+        }
+        while i + 16 <= n {
+            for j in (i..i + 16).step_by(4) {
+                _mm_stream_ps(dst.add(j), _mm_loadu_ps(src.as_ptr().add(j)));
+            }
+            i += 16;
+        }
+        while i < n {
+            *dst.add(i) = src[i];
+            i += 1;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len());
+}
+
+pub(super) struct Job<'a> {
+    pub(super) base: &'a [[f32; 3]],
+    pub(super) influences: &'a Influences,
+    pub(super) heads: &'a [f32],
+    pub(super) amplify: f32,
+    pub(super) head_motion: bool,
+    pub(super) k: usize,
+}
+
+/// The widest loop the processor runs.
+#[derive(Clone, Copy, PartialEq, Debug)]
+pub(super) enum Kernel {
+    Portable,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Kernel {
+    /// The widest kernel available; the unchecked AVX-512 loads need every slot to name a
+    /// marker of the batch (the portable loops check each index as they go).
+    pub(super) fn detect(markers: usize, influences: &Influences) -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let named = influences.markers.len() == influences.weights.len()
+                && influences.markers.iter().all(|&m| (m as usize) < markers);
+            if named && super::avx512::available() {
+                return Kernel::Avx512;
+            }
+            if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                return Kernel::Avx2;
+            }
+        }
+        let _ = (markers, influences);
+        Kernel::Portable
+    }
 }
 
 impl Job<'_> {
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn run_avx2(&self, b: &Block, vs: std::ops::Range<usize>, sink: Out) {
-        self.run(b, vs, sink)
+    /// One tile of at most TILE vertices into the chunk's staging rows.
+    fn tile(
+        &self,
+        b: &Block,
+        vs: std::ops::Range<usize>,
+        at: usize,
+        rows: &mut [f32],
+        kernel: Kernel,
+    ) {
+        match kernel {
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                use super::avx512::TILE16;
+                let mut v = vs.start;
+                while v + TILE16 <= vs.end {
+                    // SAFETY: detect() found AVX-512F and every slot naming a marker of the block;
+                    // the rows hold the chunk.
+                    unsafe { super::avx512::tile(self, b, v, at, 3 * CHUNK, rows) };
+                    v += TILE16;
+                }
+                // SAFETY: AVX-512F implies AVX2 and FMA.
+                unsafe { self.run_avx2(b, v..vs.end, at, rows) };
+            }
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: detect() found the features.
+            Kernel::Avx2 => unsafe { self.run_avx2(b, vs, at, rows) },
+            Kernel::Portable => self.run(b, vs, at, rows),
+        }
     }
 
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn run_avx2(&self, b: &Block, vs: std::ops::Range<usize>, at: usize, rows: &mut [f32]) {
+        self.run(b, vs, at, rows)
+    }
+
+    /// One tile of at most TILE vertices: every frame of the block in lanes, then each frame's
+    /// row written whole.
     #[inline(always)]
-    fn run(&self, b: &Block, vs: std::ops::Range<usize>, sink: Out) {
+    fn run(&self, b: &Block, vs: std::ops::Range<usize>, at: usize, rows: &mut [f32]) {
         let k = self.k;
         for v in vs {
             let (mut ax, mut ay, mut az) = ([0f32; LANES], [0f32; LANES], [0f32; LANES]);
@@ -180,11 +331,9 @@ impl Job<'_> {
                     az[f] += h * (mz - az[f]);
                 }
             }
-            for f in 0..b.frames {
-                // SAFETY: v lies in this task's chunk (see `Out`), f < frames of the batch.
-                unsafe {
-                    *sink.0.add((self.first + f) * self.v_count + v) = [ax[f], ay[f], az[f]];
-                }
+            let i = 3 * (v - at);
+            for f in 0..LANES {
+                rows[f * 3 * CHUNK + i..][..3].copy_from_slice(&[ax[f], ay[f], az[f]]);
             }
         }
     }
@@ -275,4 +424,101 @@ pub fn compression(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::deform::frames::HeadPose;
+    use crate::deform::synthetic_influences;
+
+    /// Every SIMD kernel gives the portable loop's positions: sizes that leave partial tiles,
+    /// chunks and frame blocks, with and without the head pose. Not bit for bit: the vector
+    /// kernels fuse multiply-adds where the portable loop rounds twice.
+    #[test]
+    fn kernels_agree_with_the_portable_loop() {
+        let (v, m, frames) = (CHUNK + 16 * 5 + 7, 13, 16 + 5);
+        let base: Vec<[f32; 3]> = (0..v)
+            .map(|i| {
+                let t = i as f32 * 0.37;
+                [t.sin(), (0.5 * t).cos(), 0.01 * (i % 97) as f32]
+            })
+            .collect();
+        let influences = synthetic_influences(v, 4, m, 7);
+        let rig = HeadRig {
+            pivot: [0.1, -0.2, 0.3],
+            weights: (0..v).map(|i| (i % 11) as f32 / 10.0).collect(),
+        };
+        let batch = FrameBatch {
+            markers: m,
+            deltas: (0..frames * m)
+                .map(|i| {
+                    let t = i as f32;
+                    [
+                        0.01 * (0.3 * t).sin(),
+                        0.02 * (0.7 * t).cos(),
+                        0.005 * t.sin(),
+                    ]
+                })
+                .collect(),
+            head: (0..frames)
+                .map(|f| {
+                    let q = glam::Quat::from_euler(
+                        glam::EulerRot::XYZ,
+                        0.02 * f as f32,
+                        -0.01 * f as f32,
+                        0.03,
+                    );
+                    HeadPose {
+                        rotation: q.to_array(),
+                        translation: [0.001 * f as f32, 0.0, -0.002, 0.0],
+                    }
+                })
+                .collect(),
+        };
+        let kernels: Vec<Kernel> = {
+            let best = Kernel::detect(m, &influences);
+            let mut all = vec![Kernel::Portable];
+            #[cfg(target_arch = "x86_64")]
+            if best != Kernel::Portable {
+                all.push(Kernel::Avx2);
+            }
+            if !all.contains(&best) {
+                all.push(best);
+            }
+            all
+        };
+        for head_motion in [false, true] {
+            let run = |kernel| {
+                let mut out = vec![[f32::NAN; 3]; v * frames];
+                positions_with(
+                    kernel,
+                    &base,
+                    &influences,
+                    &rig,
+                    &batch,
+                    1.5,
+                    head_motion,
+                    &mut out,
+                );
+                out
+            };
+            let reference = run(Kernel::Portable);
+            assert!(
+                reference.iter().flatten().all(|x| x.is_finite()),
+                "every row written"
+            );
+            for &kernel in &kernels[1..] {
+                let out = run(kernel);
+                let worst = out
+                    .iter()
+                    .flatten()
+                    .zip(reference.iter().flatten())
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(worst < 1e-6, "{kernel:?} head={head_motion}: worst {worst}");
+            }
+        }
+        eprintln!("kernels compared: {kernels:?}");
+    }
 }

@@ -1,6 +1,8 @@
 //! Per-frame deformation (thesis §8.4–8.7): the CPU reference path and the WGSL compute engine,
 //! which must agree. `frames` prepares what both consume.
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 pub mod cpu;
 pub mod engine;
 pub mod frames;
