@@ -223,3 +223,65 @@ fn degenerate_meshes_animate_or_say_why() {
     }
     std::fs::remove_dir_all(&case.dir).ok();
 }
+
+/// A marker the correspondence does not place, lifted 60 cm above the head in every frame: the
+/// network puts it far off the surface, so it is left out of the binding with a warning and
+/// the rest animates as before.
+#[test]
+fn a_marker_the_mesh_does_not_reach_is_left_out_with_a_warning() {
+    let case = Case::new("reach");
+    let take = trc_with(|l| {
+        l.truncate(6 + 400);
+        for row in l.iter_mut().skip(6) {
+            let mut cells: Vec<String> = row.split('\t').map(String::from).collect();
+            // ForeHead_M is the first marker: X, Y, Z in columns 2, 3, 4 (cm, Y up).
+            let y: f64 = cells[3].parse().unwrap();
+            cells[3] = format!("{:.6}", y + 60.0);
+            *row = cells.join("\t");
+        }
+    });
+    let take = case.write("lifted.trc", &take);
+    let corr = std::fs::read_to_string(root().join("assets/correspondences/LeePerrySmith.toml"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with("ForeHead_M"))
+        .map(|l| {
+            l.replace(
+                "\"LeePerrySmith.glb\"",
+                "\"../../assets/LeePerrySmith.glb\"",
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let corr = case.write("no_forehead_m.toml", &corr);
+    let out = case.dir.join("lifted.glb");
+    let (code, err) = case.run(
+        &[
+            "animate",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            take.to_str().unwrap(),
+            "--correspondence",
+            corr.to_str().unwrap(),
+            "--every",
+            "50",
+            "--cpu",
+            "--no-wrinkles",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        "lifted.trc",
+        &[&out],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("warning: marker 'ForeHead_M'") && err.contains("left out of the binding"),
+        "{err}"
+    );
+    // 84 joints with every marker; one marker fewer is two joints fewer (its joint and its
+    // static copy).
+    assert!(err.contains("skinned, 82 joints"), "{err}");
+    assert!(out.is_file());
+    std::fs::remove_dir_all(&case.dir).ok();
+}

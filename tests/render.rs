@@ -1,6 +1,8 @@
 //! Stimulus rendering end to end through the CLI: the demo on the embedded data, experiment
 //! batches (shards, resuming, a killed run), and the CPU fallback without an adapter.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -133,32 +135,8 @@ fn demo_renders_non_blank_frames_that_the_face_fills() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-const SPEC: &str = r#"
-name = "batch"
-[[meshes]]
-name = "lee"
-mesh = "MANIFEST_DIR/assets/LeePerrySmith.glb"
-correspondence = "MANIFEST_DIR/assets/correspondences/LeePerrySmith.toml"
-[[takes]]
-name = "brows"
-take = "MANIFEST_DIR/assets/takes/EyebrowsMoCap.trc"
-seconds = [SPAN]
-[conditions]
-amplify = [1.0, 1.5]
-wrinkles = [true, false]
-[render]
-width = 160
-height = 96
-video = false
-"#;
-
 fn spec(dir: &Path, span: &str) -> PathBuf {
-    let path = dir.join("spec.toml");
-    let text = SPEC
-        .replace("MANIFEST_DIR", env!("CARGO_MANIFEST_DIR"))
-        .replace("SPAN", span);
-    std::fs::write(&path, text).unwrap();
-    path
+    common::four_stimulus_spec(dir, span, (160, 96))
 }
 
 #[test]

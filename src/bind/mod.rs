@@ -61,6 +61,9 @@ pub struct BindReport {
     /// σ per marker of the cell Gaussian (gauss-voronoi), radians.
     pub cell_sigma_rad: Vec<f64>,
     pub notes: Vec<String>,
+    /// Markers left out of the binding, each with why (outside the mesh's angular range).
+    #[serde(default)]
+    pub left_out: Vec<String>,
 }
 
 /// The artifact of the bind stage.
@@ -109,6 +112,89 @@ fn project(frame: &crate::face_frame::FaceFrame, p: DVec3) -> [f64; 2] {
     [azimuth, polar]
 }
 
+/// Farthest a network-placed marker may sit off the surface before snapping, as a share of the
+/// correspondence markers' extent.
+const MAX_SNAP_SHARE: f64 = 0.25;
+
+/// The retargeted markers the mesh reaches, and a reason for each one left out. A marker the
+/// network places outside the mesh's angular range (the box of its vertices' azimuths and
+/// polar angles), or far off its surface, lies where the mesh has no face (a mask without a
+/// forehead, a stray unlisted marker): snapped to the border it would own a Voronoi cell there
+/// and drag the border vertices after a motion that is not theirs.
+fn reached_markers<'a>(
+    mesh: &Mesh,
+    retarget: &'a Retarget,
+) -> Result<(Vec<&'a crate::retarget::RetargetedMarker>, Vec<String>)> {
+    use crate::retarget::Placement;
+    let frame = &retarget.mesh_frame;
+    let none = || ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let grow = |(lo, hi): ([f64; 2], [f64; 2]), (a, b): ([f64; 2], [f64; 2])| {
+        (
+            [lo[0].min(a[0]), lo[1].min(a[1])],
+            [hi[0].max(b[0]), hi[1].max(b[1])],
+        )
+    };
+    let (lo, hi) = mesh
+        .positions
+        .par_iter()
+        .map(|p| {
+            let q = project(frame, glam::Vec3::from(*p).as_dvec3());
+            (q, q)
+        })
+        .reduce(none, grow);
+    let anchors = retarget
+        .markers
+        .iter()
+        .filter(|m| m.placement == Placement::Correspondence)
+        .map(|m| DVec3::from(m.position));
+    let (a_lo, a_hi) = anchors.fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(l, h), p| {
+        (l.min(p), h.max(p))
+    });
+    let extent = (a_hi - a_lo).length();
+    let (mut kept, mut left_out) = (Vec::new(), Vec::new());
+    for m in &retarget.markers {
+        let Some(placed) = m.network_position.map(DVec3::from) else {
+            kept.push(m);
+            continue;
+        };
+        let q = project(frame, placed);
+        let off = placed.distance(DVec3::from(m.position));
+        let why = if !(0..2).all(|i| q[i] >= lo[i] && q[i] <= hi[i]) {
+            format!(
+                "projects to azimuth {:.0}°, polar {:.0}°, outside the mesh's range (azimuth \
+                 {:.0}° to {:.0}°, polar {:.0}° to {:.0}°)",
+                q[0].to_degrees(),
+                q[1].to_degrees(),
+                lo[0].to_degrees(),
+                hi[0].to_degrees(),
+                lo[1].to_degrees(),
+                hi[1].to_degrees()
+            )
+        } else if extent.is_finite() && off > MAX_SNAP_SHARE * extent {
+            format!(
+                "lies {:.0} % of the face's extent off the surface",
+                100.0 * off / extent
+            )
+        } else {
+            kept.push(m);
+            continue;
+        };
+        left_out.push(format!(
+            "marker '{}' {why}: left out of the binding",
+            m.name
+        ));
+    }
+    if kept.len() < 3 {
+        return Err(Error::Invalid(format!(
+            "bind: only {} of {} markers lie on the mesh ({})",
+            kept.len(),
+            retarget.markers.len(),
+            left_out.join("; ")
+        )));
+    }
+    Ok((kept, left_out))
+}
+
 /// Binds `mesh` to the markers of `retarget` (thesis §8.4).
 pub fn bind(
     mesh: &Mesh,
@@ -127,14 +213,13 @@ pub fn bind(
         )));
     }
     let frame = &retarget.mesh_frame;
-    let names: Vec<String> = retarget.markers.iter().map(|m| m.name.clone()).collect();
-    let marker_2d: Vec<[f64; 2]> = retarget
-        .markers
+    let (kept, left_out) = reached_markers(mesh, retarget)?;
+    let names: Vec<String> = kept.iter().map(|m| m.name.clone()).collect();
+    let marker_2d: Vec<[f64; 2]> = kept
         .iter()
         .map(|m| project(frame, DVec3::from(m.position)))
         .collect();
-    let marker_vertex: Vec<u32> = retarget
-        .markers
+    let marker_vertex: Vec<u32> = kept
         .iter()
         .map(|m| match m.vertex {
             Some(v) if (v as usize) < mesh.vertex_count() => Ok(v),
@@ -231,6 +316,7 @@ pub fn bind(
             } else {
                 0.0
             },
+            left_out,
             cell_sigma_rad: cell_sigma,
             notes,
         },

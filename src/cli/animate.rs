@@ -2,12 +2,13 @@
 
 use crate::bind::Method;
 use crate::deform::cpu;
-use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::engine::{MeshSetup, RunOptions};
 use crate::deform::frames::frame_batch_at;
+use crate::deform::stream::{deform_streamed, PASS_BYTES};
 use crate::experiment::chain::{prepare, Prepared};
 use crate::export::glb::write_animated_glb;
-use crate::export::npy::write_npy_f32;
-use crate::export::skinned::{compare, write_skinned_glb, Skin, SkinnedAnimation};
+use crate::export::npy::NpyWriter;
+use crate::export::skinned::{write_skinned_glb, Skin, SkinErrors, SkinnedAnimation};
 use crate::gpu::Engine;
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, topology::Topology};
@@ -36,6 +37,10 @@ pub struct AnimateArgs {
     /// Scales the expression (thesis §8.7: normalised skinning damps it; 1.0-2.0 is typical).
     #[arg(long, default_value_t = 1.0)]
     amplify: f32,
+    /// Subdivide the mesh uniformly (UVs carried) until it has at least this many vertices
+    /// before binding: dense meshes for a viewer, or for measuring the limits (at most 50 M).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=50_000_000))]
+    subdivide_to: Option<u64>,
     /// Keep the head still (the expression only).
     #[arg(long)]
     no_head_motion: bool,
@@ -93,7 +98,10 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         bail!("--amplify {} must be a non-negative number", args.amplify);
     }
     let corr = Correspondence::load(&args.correspondence)?;
-    let mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;
+    let mut mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;
+    if let Some(n) = args.subdivide_to {
+        mesh = crate::mesh::subdivide::subdivide_to(&mesh, n as usize);
+    }
     let raw = read_take(&args.take)?;
     let set_name = args.markerset.clone().unwrap_or_else(|| {
         if corr.markerset.is_empty() {
@@ -114,6 +122,9 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         rig,
     } = prepare(mesh, &raw, &corr, &args.correspondence, &set, args.method)
         .with_context(context)?;
+    for left in &binding.report.left_out {
+        eprintln!("warning: {left}");
+    }
     let wrinkles = wrinkle_stage(&args, &mesh, &take, &set, &r)?;
     let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
     let batch = frame_batch_at(
@@ -125,65 +136,10 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     )?;
     let v = mesh.vertex_count();
     let head_motion = !args.no_head_motion;
-    let preference = args.engine.preference();
-    let mut positions = vec![[0.0f32; 3]; v * batch.frames()];
-    let engine = Engine::select(preference)?;
-    let engine_name = match &engine {
-        Engine::Cpu => {
-            cpu::positions(
-                &mesh.positions,
-                &binding.influences,
-                &rig,
-                &batch,
-                args.amplify,
-                head_motion,
-                &mut positions,
-            );
-            "cpu".to_string()
-        }
-        Engine::Gpu(ctx) => {
-            let setup = MeshSetup {
-                mesh: &mesh,
-                topology: &topo,
-                influences: &binding.influences,
-                rig: &rig,
-                marker_count: batch.markers,
-                marker_rest: &[],
-                pairs: &[],
-            };
-            let mut engine = DeformEngine::new(ctx, &setup)?;
-            let run = RunOptions {
-                amplify: args.amplify,
-                head_motion,
-                normals: false,
-            };
-            let mut first = 0;
-            while first < batch.frames() {
-                let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
-                engine.run(ctx, &part, run)?;
-                let out = engine.read(ctx, false)?;
-                positions[first * v..(first + part.frames()) * v].copy_from_slice(&out.positions);
-                first += part.frames();
-            }
-            format!("gpu ({})", ctx.report.name)
-        }
-    };
-    if let Some(path) = &args.positions {
-        write_npy_f32(
-            path,
-            &[batch.frames(), v, 3],
-            bytemuck::cast_slice(&positions),
-        )?;
-    }
-    let times: Vec<f32> = keys
-        .iter()
-        .map(|&f| f as f32 / take.rate_hz as f32)
-        .collect();
-    let skin_note = match args.gltf {
-        GltfKind::Morph => {
-            write_animated_glb(&args.output, &mesh, &positions, &times)?;
-            "morph targets".to_string()
-        }
+    let frames = batch.frames();
+    let engine = Engine::select(args.engine.preference())?;
+    let skin = match args.gltf {
+        GltfKind::Morph => None,
         GltfKind::Skinned => {
             let rest: Vec<[f32; 3]> = binding
                 .marker_names
@@ -195,14 +151,74 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
                     })
                 })
                 .collect();
-            let skin = Skin::new(
+            Some(Skin::new(
                 &binding.influences,
                 &rig,
                 &binding.marker_names,
                 &rest,
                 args.max_influences as usize,
-            )?;
-            let report = compare(&skin, &mesh, &batch, &positions, args.amplify, head_motion);
+            )?)
+        }
+    };
+    // Positions stream through in passes: only what an output must hold is kept (every frame
+    // for a morph-target glTF, eight frames for the contact sheet).
+    let mut npy = match &args.positions {
+        Some(path) => Some(NpyWriter::create(path, &[frames, v, 3])?),
+        None => None,
+    };
+    let mut baked = Vec::new();
+    let mut picked: Vec<usize> = match &args.contact_sheet {
+        Some(_) => (0..8).map(|i| i * (frames - 1) / 7).collect(),
+        None => Vec::new(),
+    };
+    picked.dedup();
+    let mut sheet_positions = Vec::with_capacity(picked.len() * v);
+    let mut errors = SkinErrors::default();
+    let setup = MeshSetup {
+        mesh: &mesh,
+        topology: &topo,
+        influences: &binding.influences,
+        rig: &rig,
+        marker_count: batch.markers,
+        marker_rest: &[],
+        pairs: &[],
+    };
+    let opts = RunOptions {
+        amplify: args.amplify,
+        head_motion,
+        normals: false,
+    };
+    let engine_name = deform_streamed(&engine, &setup, &batch, opts, PASS_BYTES, |first, out| {
+        if let Some(w) = &mut npy {
+            w.write(bytemuck::cast_slice(out))?;
+        }
+        if args.gltf == GltfKind::Morph {
+            baked.extend_from_slice(out);
+        }
+        for (i, frame) in out.chunks_exact(v).enumerate() {
+            if picked.contains(&(first + i)) {
+                sheet_positions.extend_from_slice(frame);
+            }
+        }
+        if let Some(skin) = &skin {
+            errors.add(skin, &mesh, &batch, first, out, args.amplify, head_motion);
+        }
+        Ok(())
+    })?;
+    if let Some(w) = npy {
+        w.finish()?;
+    }
+    let times: Vec<f32> = keys
+        .iter()
+        .map(|&f| f as f32 / take.rate_hz as f32)
+        .collect();
+    let skin_note = match &skin {
+        None => {
+            write_animated_glb(&args.output, &mesh, &baked, &times)?;
+            "morph targets".to_string()
+        }
+        Some(skin) => {
+            let report = errors.report(skin);
             let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
             cpu::normals(&mesh, &topo, &mesh.positions, &mut normals, &mut tangents);
             let anim = SkinnedAnimation {
@@ -213,18 +229,15 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
                 tangents: Some(&tangents),
                 normal_map: wrinkles.as_ref().map(|w| &w.base),
             };
-            write_skinned_glb(&args.output, &mesh, &skin, &anim)?;
+            write_skinned_glb(&args.output, &mesh, skin, &anim)?;
             if let Some(path) = &args.skin_positions {
-                let skinned: Vec<[f32; 3]> = (0..batch.frames())
-                    .flat_map(|f| {
-                        skin.skinned(&mesh.positions, &batch, f, args.amplify, head_motion)
-                    })
-                    .collect();
-                write_npy_f32(
-                    path,
-                    &[batch.frames(), v, 3],
-                    bytemuck::cast_slice(&skinned),
-                )?;
+                let mut w = NpyWriter::create(path, &[frames, v, 3])?;
+                for f in 0..frames {
+                    let skinned =
+                        skin.skinned(&mesh.positions, &batch, f, args.amplify, head_motion);
+                    w.write(bytemuck::cast_slice(&skinned))?;
+                }
+                w.finish()?;
             }
             format!(
                 "skinned, {} joints, ≤ {} influences: {:.2e} of the face's size from the full binding at worst, {:.2e} on average",
@@ -237,12 +250,13 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     };
     eprintln!("glTF: {skin_note}");
     if let Some(path) = &args.contact_sheet {
+        let picked_keys: Vec<usize> = picked.iter().map(|&k| keys[k]).collect();
         let sheet = Sheet {
             mesh: &mesh,
             topo: &topo,
             retarget: &r,
-            positions: &positions,
-            keys: &keys,
+            positions: &sheet_positions,
+            keys: &picked_keys,
             rate_hz: take.rate_hz,
         };
         let ctx = match &engine {
@@ -252,8 +266,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         sheet.draw(wrinkles.as_ref(), ctx)?.save_png(path)?;
     }
     eprintln!(
-        "{} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {}, wrinkles {})",
-        batch.frames(),
+        "{frames} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {}, wrinkles {})",
         args.output.display(),
         args.method.name(),
         args.amplify,
@@ -317,7 +330,7 @@ struct Wrinkles {
     base: NormalMap,
 }
 
-/// Eight evenly spaced frames, from the front, lit per pixel (through each frame's wrinkle map
+/// Eight evenly spaced frames (`positions` holds just those, `keys` their take frames), from the front, lit per pixel (through each frame's wrinkle map
 /// when wrinkles are on; blended on the GPU when the GPU deformed them).
 struct Sheet<'a> {
     mesh: &'a crate::mesh::Mesh,
@@ -347,10 +360,8 @@ impl Sheet<'_> {
             (Some(w), Some(ctx)) => Some(WrinkleBlender::new(ctx, &w.base, &w.regions.maps)?),
             _ => None,
         };
-        let frames = self.positions.len() / v;
         let mut tiles = Vec::new();
-        for i in 0..8 {
-            let k = i * (frames - 1) / 7;
+        for (k, at) in self.positions.chunks_exact(v).enumerate() {
             let map = match wrinkles {
                 None => None,
                 Some(w) => {
@@ -364,7 +375,6 @@ impl Sheet<'_> {
                     })
                 }
             };
-            let at = &self.positions[k * v..(k + 1) * v];
             let mut c = render_deformed(
                 self.mesh,
                 self.topo,

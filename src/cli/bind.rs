@@ -73,6 +73,9 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
     for note in &r.notes {
         eprintln!("note: {note}");
     }
+    for left in &r.left_out {
+        eprintln!("warning: {left}");
+    }
     Ok(())
 }
 

@@ -134,12 +134,8 @@ pub fn render_batch(
     shard: Shard,
     preference: EnginePreference,
 ) -> Result<Summary> {
-    let engine = Engine::select(preference)?;
-    let ctx = match &engine {
-        Engine::Gpu(ctx) => Some(ctx),
-        Engine::Cpu => None,
-    };
-    let summary = run_experiment(exp, out, shard, ctx)?;
+    let mut engine = Engine::select(preference)?;
+    let summary = run_experiment(exp, out, shard, &mut engine)?;
     let fps = if summary.seconds > 0.0 {
         summary.frames as f64 / summary.seconds
     } else {

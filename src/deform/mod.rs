@@ -7,6 +7,7 @@ pub mod cpu;
 pub mod engine;
 pub mod frames;
 pub mod partition;
+pub mod stream;
 
 /// s of eq. 8.33 (DESIGN.md: 6).
 pub const COMPRESSION_SCALE: f32 = 6.0;

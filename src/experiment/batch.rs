@@ -2,13 +2,14 @@
 //! and renamed to `OUT/<id>` once complete, so a killed run leaves no half stimulus where a
 //! finished one belongs, and a second run skips what is finished. `manifest.csv` is rebuilt
 //! from the finished stimuli after each one. A stimulus that fails is reported and the batch
-//! goes on; a rerun tries it again.
+//! goes on; a rerun tries it again. A GPU device lost mid-batch fails its stimulus; the batch
+//! opens a new device (or, failing that, goes on on the CPU path) for the rest.
 
 use super::chain::{prepare, Prepared};
 use super::spec::{Experiment, Shard, Stimulus};
 use super::stimulus::{render_stimulus, Job, StimulusRecord};
 use crate::error::{Error, Result};
-use crate::gpu::GpuContext;
+use crate::gpu::{gpu_required, Engine, GpuContext};
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::load_mesh;
 use crate::mesh::morph::{mesh_face_frame, morph, MorphParams};
@@ -30,13 +31,15 @@ pub struct Summary {
     pub seconds: f64,
 }
 
-/// Runs the stimuli of `shard` into `out`, on `ctx` or (None) the CPU path.
+/// Runs the stimuli of `shard` into `out` on `engine`, which is replaced when its device is
+/// lost on the way.
 pub fn run_experiment(
     exp: &Experiment,
     out: &Path,
     shard: Shard,
-    ctx: Option<&GpuContext>,
+    engine: &mut Engine,
 ) -> Result<Summary> {
+    crate::gpu::fault::injected()?;
     let partial = out.join(".partial");
     std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
     let all = exp.stimuli();
@@ -76,7 +79,14 @@ pub fn run_experiment(
         let result = (|| -> Result<StimulusRecord> {
             let key = (s.mesh, s.take, s.method, s.morph.clone());
             if !prepared.contains_key(&key) {
-                prepared.insert(key.clone(), prepare_entry(exp, s)?);
+                let entry = prepare_entry(exp, s)?;
+                for left in &entry.0.binding.report.left_out {
+                    say(
+                        &bars,
+                        &format!("warning: {}: {left}", exp.meshes[s.mesh].name),
+                    );
+                }
+                prepared.insert(key.clone(), entry);
             }
             let (p, set) = &prepared[&key];
             if !regions.contains_key(&key) && s.wrinkles {
@@ -102,6 +112,10 @@ pub fn run_experiment(
                 settings: &exp.render,
                 regions: regions.get(&key).and_then(|r| r.as_ref()),
             };
+            let ctx = match &*engine {
+                Engine::Gpu(ctx) => Some(ctx),
+                Engine::Cpu => None,
+            };
             let record = render_stimulus(&job, ctx, &work, &frames_bar)?;
             let json =
                 serde_json::to_vec_pretty(&record).map_err(|e| Error::Invalid(e.to_string()))?;
@@ -118,8 +132,11 @@ pub fn run_experiment(
             }
             Err(e) => {
                 remove_dir(&work).ok();
-                bars.println(format!("stimulus {} failed: {e}", s.id)).ok();
+                say(&bars, &format!("stimulus {} failed: {e}", s.id));
                 summary.failed.push((s.id.clone(), e.to_string()));
+                if let Some(note) = replace_lost_device(engine) {
+                    say(&bars, &note);
+                }
             }
         }
         write_manifest(out, &all)?;
@@ -129,6 +146,40 @@ pub fn run_experiment(
     frames_bar.finish_and_clear();
     std::fs::remove_dir(&partial).ok();
     Ok(summary)
+}
+
+/// A line above the progress bars, or on stderr when they are hidden (not a terminal).
+fn say(bars: &indicatif::MultiProgress, line: &str) {
+    if bars.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        bars.println(line).ok();
+    }
+}
+
+/// After a failure: when the engine's device is lost (or raised an error no scope caught), a
+/// new device on the adapter, else the
+/// CPU path (unless MARKERSKIN_REQUIRE_GPU=1, where the lost device stays and every later
+/// stimulus fails with its reason). Says what it did.
+fn replace_lost_device(engine: &mut Engine) -> Option<String> {
+    let Engine::Gpu(ctx) = &*engine else {
+        return None;
+    };
+    // wgpu reports the loss from its maintenance pass; let it run once.
+    ctx.device.poll(wgpu::PollType::Poll).ok();
+    let why = ctx.unusable()?;
+    Some(match GpuContext::new() {
+        Ok(fresh) => {
+            let note = format!("GPU {why}; opened '{}' again", fresh.report.name);
+            *engine = Engine::Gpu(fresh);
+            note
+        }
+        Err(e) if gpu_required() => format!("GPU {why}, and {e}"),
+        Err(e) => {
+            *engine = Engine::Cpu;
+            format!("warning: GPU {why}, and {e}; going on on the CPU path")
+        }
+    })
 }
 
 /// The stimulus' mesh prepared for its take, with the marker set its correspondence names.

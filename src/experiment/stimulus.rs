@@ -279,6 +279,7 @@ fn gpu_frames(
         let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
         engine.run(ctx, &part, opts)?;
         for i in 0..part.frames() {
+            crate::gpu::fault::at_frame(ctx, &job.stimulus.id, first + i)?;
             let map = match (&blender, wrinkles) {
                 (Some(b), Some((track, _))) => {
                     b.blend(ctx, &track.weights(keys[first + i]))?;

@@ -196,25 +196,54 @@ pub fn compare(
     amplify: f32,
     head_motion: bool,
 ) -> SkinReport {
-    let v = mesh.vertex_count();
-    let (mut max, mut total, mut n) = (0.0f32, 0.0f64, 0usize);
-    for f in 0..batch.frames() {
-        let ours = skin.skinned(&mesh.positions, batch, f, amplify, head_motion);
-        for (a, b) in ours.iter().zip(&full[f * v..(f + 1) * v]) {
-            let e = Vec3::from(*a).distance(Vec3::from(*b));
-            max = max.max(e);
-            total += e as f64;
-            n += 1;
+    let mut errors = SkinErrors::default();
+    errors.add(skin, mesh, batch, 0, full, amplify, head_motion);
+    errors.report(skin)
+}
+
+/// The skin's error against the full deformation, gathered a pass of frames at a time.
+#[derive(Debug, Default)]
+pub struct SkinErrors {
+    max: f32,
+    total: f64,
+    n: usize,
+}
+
+impl SkinErrors {
+    /// Frames `first..` of `batch`, whose full deformation is `full` (`full[f * V + v]`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn add(
+        &mut self,
+        skin: &Skin,
+        mesh: &Mesh,
+        batch: &FrameBatch,
+        first: usize,
+        full: &[[f32; 3]],
+        amplify: f32,
+        head_motion: bool,
+    ) {
+        let v = mesh.vertex_count();
+        for (i, frame) in full.chunks_exact(v.max(1)).enumerate() {
+            let ours = skin.skinned(&mesh.positions, batch, first + i, amplify, head_motion);
+            for (a, b) in ours.iter().zip(frame) {
+                let e = Vec3::from(*a).distance(Vec3::from(*b));
+                self.max = self.max.max(e);
+                self.total += e as f64;
+                self.n += 1;
+            }
         }
     }
-    let (lo, hi) = skin.bind[2..2 + skin.markers].iter().fold(
-        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
-    SkinReport {
-        max_error: max,
-        mean_error: (total / n.max(1) as f64) as f32,
-        face_size: (hi - lo).length(),
+
+    pub fn report(&self, skin: &Skin) -> SkinReport {
+        let (lo, hi) = skin.bind[2..2 + skin.markers].iter().fold(
+            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        SkinReport {
+            max_error: self.max,
+            mean_error: (self.total / self.n.max(1) as f64) as f32,
+            face_size: (hi - lo).length(),
+        }
     }
 }
 

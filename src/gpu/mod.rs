@@ -3,8 +3,11 @@
 //!
 //! GPU passes live with their stage (`deform::gpu`); this module only owns the device.
 
+pub mod fault;
+
 use crate::error::{Error, Result};
 use serde::Serialize;
+use std::sync::{Arc, Mutex};
 
 /// Set to `1` to make a missing adapter an error instead of a fallback (CI sets it).
 pub const REQUIRE_GPU_ENV: &str = "MARKERSKIN_REQUIRE_GPU";
@@ -45,11 +48,36 @@ impl AdapterReport {
     }
 }
 
+#[derive(Default)]
+struct Health {
+    lost: Option<String>,
+    uncaught: Option<String>,
+}
+
+/// A wgpu error on one line: its description's lines joined.
+fn one_line(e: &wgpu::Error) -> String {
+    let text = match e {
+        wgpu::Error::OutOfMemory { .. } => return "out of memory".into(),
+        wgpu::Error::Validation { description, .. } | wgpu::Error::Internal { description, .. } => {
+            description
+        }
+    };
+    let lines: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    lines.join(": ")
+}
+
 /// A wgpu device and queue, made here or handed in by an embedding application.
 pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub report: AdapterReport,
+    /// Why the device was lost, and the first error raised outside an error scope, once
+    /// wgpu reports them (devices this module opened only).
+    health: Arc<Mutex<Health>>,
 }
 
 fn instance() -> wgpu::Instance {
@@ -118,15 +146,39 @@ impl GpuContext {
                         adapter.get_info().name
                     ))
                 })?;
+            // A lost device fails its later calls silently (wgpu hands back invalid objects,
+            // whose use is an error no scope catches, and wgpu's default is to panic), so the
+            // loss and any uncaught error are recorded here and `checked` returns them.
+            let health: Arc<Mutex<Health>> = Arc::default();
+            let sink = health.clone();
+            device.set_device_lost_callback(move |reason, message| {
+                if let Ok(mut h) = sink.lock() {
+                    let detail = if message.is_empty() {
+                        String::new()
+                    } else {
+                        format!(": {message}")
+                    };
+                    h.lost
+                        .get_or_insert(format!("device lost ({reason:?}){detail}"));
+                }
+            });
+            let sink = health.clone();
+            device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+                if let Ok(mut h) = sink.lock() {
+                    h.uncaught.get_or_insert(one_line(&e));
+                }
+            }));
             Ok(GpuContext {
                 report: AdapterReport::new(&adapter.get_info(), &limits),
                 device,
                 queue,
+                health,
             })
         })
     }
 
-    /// Wraps a device and queue an application already owns (engine embedding).
+    /// Wraps a device and queue an application already owns (engine embedding). The
+    /// application keeps its own device-lost and error handlers, so `unusable` stays None.
     pub fn from_device(
         adapter: &wgpu::Adapter,
         device: wgpu::Device,
@@ -136,12 +188,32 @@ impl GpuContext {
             report: AdapterReport::new(&adapter.get_info(), &device.limits()),
             device,
             queue,
+            health: Arc::default(),
+        }
+    }
+
+    /// Why the device can no longer be trusted: lost, or an error raised outside a scope.
+    pub fn unusable(&self) -> Option<String> {
+        let h = self.health.lock().ok()?;
+        h.lost.clone().or_else(|| h.uncaught.clone())
+    }
+
+    /// An error when the device is lost or raised an error outside a scope: what it made may
+    /// be invalid, so nothing more is done with it.
+    pub fn alive(&self) -> Result<()> {
+        match self.unusable() {
+            Some(why) => Err(Error::Gpu(format!(
+                "GPU device '{}' unusable: {why}",
+                self.report.name
+            ))),
+            None => Ok(()),
         }
     }
 
     /// Runs `f` and turns wgpu validation and out-of-memory errors into `Error::Gpu`
     /// instead of wgpu's default panic.
     pub fn checked<T>(&self, what: &str, f: impl FnOnce() -> T) -> Result<T> {
+        self.alive()?;
         let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let value = f();
@@ -149,7 +221,7 @@ impl GpuContext {
         let o = pollster::block_on(oom.pop());
         match v.or(o) {
             Some(e) => Err(Error::Gpu(format!("{what}: {e}"))),
-            None => Ok(value),
+            None => self.alive().map(|_| value),
         }
     }
 }
@@ -229,6 +301,7 @@ pub fn read_texture(ctx: &GpuContext, texture: &wgpu::Texture, padded_row: u32) 
         .poll(wgpu::PollType::wait_indefinitely())
         .map_err(|e| Error::Gpu(format!("waiting for the GPU: {e}")))?;
     if rx.recv() != Ok(true) {
+        ctx.alive()?;
         return Err(Error::Gpu("mapping a texture readback failed".into()));
     }
     let bytes = staging

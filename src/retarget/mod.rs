@@ -79,6 +79,10 @@ pub struct RetargetedMarker {
     /// The correspondence vertex, or the vertex nearest the snapped position.
     pub vertex: Option<u32>,
     pub placement: Placement,
+    /// Where the network put a marker before it was snapped onto the surface: far from the
+    /// surface means the mesh does not reach that part of the face.
+    #[serde(default)]
+    pub network_position: Option<[f64; 3]>,
     /// Rest position in the take, metres.
     pub rest_in_take: [f64; 3],
     /// Take displacement (metres) → mesh displacement (mesh units), rows of a 3 × 3 matrix.
@@ -237,6 +241,7 @@ pub fn retarget(
     let rest = rest_positions(take, &names, opts.rest_frame)?;
     let mut markers = Vec::with_capacity(names.len());
     for (name, p) in names.iter().zip(&rest) {
+        let mut network_position = None;
         let (position, vertex, placement) = match corr.vertices.get(name) {
             Some(&v) => (
                 DVec3::from(glam::Vec3::from(mesh.positions[v as usize])),
@@ -246,7 +251,10 @@ pub fn retarget(
             None => {
                 let q = mapping.map(*p);
                 match opts.snap.then(|| snap_to_surface(mesh, q)).flatten() {
-                    Some((s, v)) => (s, Some(v), Placement::Network),
+                    Some((s, v)) => {
+                        network_position = Some(q.to_array());
+                        (s, Some(v), Placement::Network)
+                    }
                     None => (q, None, Placement::Network),
                 }
             }
@@ -257,6 +265,7 @@ pub fn retarget(
             position: position.to_array(),
             vertex,
             placement,
+            network_position,
             rest_in_take: p.to_array(),
             motion: [[0.0; 3]; 3],
             motion_area: None,

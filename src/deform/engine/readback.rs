@@ -118,6 +118,7 @@ impl DeformEngine {
             if let Some(out) = r.try_take()? {
                 return Ok(out);
             }
+            ctx.alive()?;
             ctx.device
                 .poll(wgpu::PollType::wait_indefinitely())
                 .map_err(|e| Error::Gpu(format!("waiting for the GPU: {e}")))?;
