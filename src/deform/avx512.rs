@@ -23,8 +23,8 @@ struct Rows([[f32; LANES]; TILE16]);
 /// vertex v at `3 * (v - at)`), exactly as `Job::run` does.
 ///
 /// # Safety
-/// AVX-512F is available; every influence slot of the tile names a marker of `b`; the rows are
-/// long enough for the tile.
+/// AVX-512F is available; the tile's influence slots exist and each names a marker of `b`; the
+/// rows are long enough for the tile.
 #[target_feature(enable = "avx512f")]
 pub unsafe fn tile(job: &Job, b: &Block, v0: usize, at: usize, stride: usize, rows: &mut [f32]) {
     const _: () = assert!(LANES == 16, "one zmm register holds a block's frames");

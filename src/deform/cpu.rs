@@ -105,7 +105,7 @@ pub fn positions(
     head_motion: bool,
     out: &mut [[f32; 3]],
 ) {
-    let kernel = Kernel::detect(batch.markers, influences);
+    let kernel = Kernel::detect();
     positions_with(
         kernel,
         base,
@@ -235,21 +235,17 @@ pub(super) enum Kernel {
 }
 
 impl Kernel {
-    /// The widest kernel available; the unchecked AVX-512 loads need every slot to name a
-    /// marker of the batch (the portable loops check each index as they go).
-    pub(super) fn detect(markers: usize, influences: &Influences) -> Kernel {
+    /// The widest kernel the processor runs.
+    pub(super) fn detect() -> Kernel {
         #[cfg(target_arch = "x86_64")]
         {
-            let named = influences.markers.len() == influences.weights.len()
-                && influences.markers.iter().all(|&m| (m as usize) < markers);
-            if named && super::avx512::available() {
+            if super::avx512::available() {
                 return Kernel::Avx512;
             }
             if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
                 return Kernel::Avx2;
             }
         }
-        let _ = (markers, influences);
         Kernel::Portable
     }
 }
@@ -268,10 +264,20 @@ impl Job<'_> {
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => {
                 use super::avx512::TILE16;
+                let (k, markers) = (self.k, b.dx.len() / LANES);
+                let ws = &self.influences;
                 let mut v = vs.start;
                 while v + TILE16 <= vs.end {
-                    // SAFETY: detect() found AVX-512F and every slot naming a marker of the block;
-                    // the rows hold the chunk.
+                    // The tile loads deltas unchecked, so its slots must exist and name markers
+                    // of the block; if not, the checked loop below takes over (and reports it).
+                    let slots = v * k..(v + TILE16) * k;
+                    let named = slots.end <= ws.weights.len().min(ws.markers.len())
+                        && ws.markers[slots].iter().all(|&m| (m as usize) < markers);
+                    if !named {
+                        break;
+                    }
+                    // SAFETY: detect() found AVX-512F; the slots were just checked; the rows
+                    // hold the chunk.
                     unsafe { super::avx512::tile(self, b, v, at, 3 * CHUNK, rows) };
                     v += TILE16;
                 }
@@ -477,7 +483,7 @@ mod tests {
                 .collect(),
         };
         let kernels: Vec<Kernel> = {
-            let best = Kernel::detect(m, &influences);
+            let best = Kernel::detect();
             let mut all = vec![Kernel::Portable];
             #[cfg(target_arch = "x86_64")]
             if best != Kernel::Portable {
@@ -520,5 +526,34 @@ mod tests {
             }
         }
         eprintln!("kernels compared: {kernels:?}");
+    }
+
+    /// A slot naming a marker the batch lacks is caught by the checked loop (the vector tile
+    /// loads unchecked and must never see it).
+    #[test]
+    #[should_panic(expected = "out of range")]
+    fn a_slot_naming_no_marker_is_caught() {
+        let v = 64;
+        let mut influences = synthetic_influences(v, 2, 3, 1);
+        influences.markers[2 * 40] = 3;
+        let batch = FrameBatch {
+            markers: 3,
+            deltas: vec![[0.0; 3]; 3 * 4],
+            head: vec![HeadPose::IDENTITY; 4],
+        };
+        let rig = HeadRig {
+            pivot: [0.0; 3],
+            weights: vec![0.0; v],
+        };
+        let mut out = vec![[0.0f32; 3]; v * 4];
+        positions(
+            &vec![[0.0; 3]; v],
+            &influences,
+            &rig,
+            &batch,
+            1.0,
+            false,
+            &mut out,
+        );
     }
 }
