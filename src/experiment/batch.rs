@@ -158,9 +158,8 @@ fn say(bars: &indicatif::MultiProgress, line: &str) {
 }
 
 /// After a failure: when the engine's device is lost (or raised an error no scope caught), a
-/// new device on the adapter, else the
-/// CPU path (unless MARKERSKIN_REQUIRE_GPU=1, where the lost device stays and every later
-/// stimulus fails with its reason). Says what it did.
+/// new device on the adapter, else the CPU path (unless MARKERSKIN_REQUIRE_GPU=1, where the
+/// lost device stays and every later stimulus fails with its reason). Says what it did.
 fn replace_lost_device(engine: &mut Engine) -> Option<String> {
     let Engine::Gpu(ctx) = &*engine else {
         return None;
