@@ -271,8 +271,9 @@ impl Job<'_> {
                     // The tile loads deltas unchecked, so its slots must exist and name markers
                     // of the block; if not, the checked loop below takes over (and reports it).
                     let slots = v * k..(v + TILE16) * k;
+                    // A max reduction, not a short-circuiting search: it vectorises.
                     let named = slots.end <= ws.weights.len().min(ws.markers.len())
-                        && ws.markers[slots].iter().all(|&m| (m as usize) < markers);
+                        && (ws.markers[slots].iter().fold(0, |a, &m| a.max(m)) as usize) < markers;
                     if !named {
                         break;
                     }
