@@ -2,7 +2,7 @@
 //! 32-bit indices. Written by hand from the glTF 2.0 spec (a JSON chunk and a BIN chunk): the
 //! gltf crate reads and validates but does not write, and this is all the layout there is.
 
-use super::gltf_doc::{mesh_attributes, write_container, Bin, FLOAT, UNSIGNED_BYTE, UNSIGNED_INT};
+use super::gltf_doc::{mesh_attributes, write_container, Bin, FLOAT, UNSIGNED_BYTE};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use serde_json::json;
@@ -75,13 +75,7 @@ pub fn write_glb_with(
         );
         attributes.insert("COLOR_0".into(), a.into());
     }
-    let indices = bin.add(
-        bytemuck::cast_slice(&mesh.triangles),
-        mesh.triangles.len() * 3,
-        UNSIGNED_INT,
-        "SCALAR",
-        json!({}),
-    );
+    let indices = bin.add_indices(&mesh.triangles);
     let mut primitive = json!({ "attributes": attributes, "indices": indices });
     let mut mesh_json = json!({ "name": mesh.name });
     let mut animations = Vec::new();

@@ -32,6 +32,17 @@ impl Bin {
         self.add_view(bytes, count, component, kind, extra, Some(target))
     }
 
+    /// A triangle list's indices; returns the accessor index.
+    pub fn add_indices(&mut self, triangles: &[[u32; 3]]) -> usize {
+        self.add(
+            bytemuck::cast_slice(triangles),
+            triangles.len() * 3,
+            UNSIGNED_INT,
+            "SCALAR",
+            json!({}),
+        )
+    }
+
     /// An animation's keyframe times (seconds): the sampler input, with its bounds.
     pub fn add_times(&mut self, times_s: &[f32]) -> usize {
         let (t0, t1) = (

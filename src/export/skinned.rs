@@ -10,7 +10,7 @@
 //! vertex keeps its largest `max_influences`, the 4 largest in the first set, renormalised;
 //! `SkinReport` says how far that is from the full binding.
 
-use super::gltf_doc::{mesh_attributes, write_container, Bin, FLOAT, UNSIGNED_BYTE, UNSIGNED_INT};
+use super::gltf_doc::{mesh_attributes, write_container, Bin, FLOAT, UNSIGNED_BYTE};
 use crate::deform::frames::{FrameBatch, HeadPose, HeadRig};
 use crate::deform::Influences;
 use crate::error::{Error, Result};
@@ -308,13 +308,7 @@ pub fn write_skinned_glb(
             skin.joint_count()
         )));
     }
-    let indices = bin.add(
-        bytemuck::cast_slice(&mesh.triangles),
-        mesh.triangles.len() * 3,
-        UNSIGNED_INT,
-        "SCALAR",
-        json!({}),
-    );
+    let indices = bin.add_indices(&mesh.triangles);
     let primitive = json!({ "attributes": attributes, "indices": indices, "material": 0 });
     // Nodes: 0 the mesh, then the joints in skin order (parents first).
     let j0 = 1;
@@ -355,30 +349,31 @@ pub fn write_skinned_glb(
         })
         .collect();
     let (mut samplers, mut channels) = (Vec::new(), Vec::new());
+    // One channel per animated property: its keyframe values as a view, sampled linearly.
+    let mut channel = |bin: &mut Bin, node: usize, path: &str, values: &[u8], kind: &str| {
+        let out = bin.add_view(values, frames, FLOAT, kind, json!({}), None);
+        channels
+            .push(json!({ "sampler": samplers.len(), "target": { "node": node, "path": path } }));
+        samplers.push(json!({ "input": input, "output": out, "interpolation": "LINEAR" }));
+    };
     for j in HEAD..skin.joint_count() {
         let translations: Vec<[f32; 3]> = poses.iter().map(|p| p[j].0.to_array()).collect();
-        let out = bin.add_view(
+        channel(
+            &mut bin,
+            j + j0,
+            "translation",
             bytemuck::cast_slice(&translations),
-            frames,
-            FLOAT,
             "VEC3",
-            json!({}),
-            None,
         );
-        channels.push(json!({ "sampler": samplers.len(), "target": { "node": j + j0, "path": "translation" } }));
-        samplers.push(json!({ "input": input, "output": out, "interpolation": "LINEAR" }));
         if j == HEAD {
             let rotations: Vec<[f32; 4]> = poses.iter().map(|p| p[j].1.to_array()).collect();
-            let out = bin.add_view(
+            channel(
+                &mut bin,
+                j + j0,
+                "rotation",
                 bytemuck::cast_slice(&rotations),
-                frames,
-                FLOAT,
                 "VEC4",
-                json!({}),
-                None,
             );
-            channels.push(json!({ "sampler": samplers.len(), "target": { "node": j + j0, "path": "rotation" } }));
-            samplers.push(json!({ "input": input, "output": out, "interpolation": "LINEAR" }));
         }
     }
     let mut material = json!({
