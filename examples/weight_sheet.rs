@@ -1,4 +1,4 @@
-//! Draws the docs' weight-map sheet: the three binding methods (columns) for a cheek, a lip
+//! Draws the docs' weight-map sheet: the binding methods (columns) for a cheek, a lip
 //! and an upper-eyelid marker (rows) on the embedded head, seen from the front.
 //!
 //! cargo run --release --example weight_sheet -- docs/pictures/weights_methods.png
@@ -50,7 +50,7 @@ fn main() -> anyhow::Result<()> {
             tiles.push(draw_weight_map(&face, &b.weight_map(m), view, 420, &title));
         }
     }
-    contact_sheet(&tiles, 3).save_png(&out)?;
+    contact_sheet(&tiles, Method::ALL.len()).save_png(&out)?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -15,6 +15,7 @@ pub mod error;
 pub mod experiment;
 pub mod export;
 pub mod face_frame;
+pub mod fidelity;
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod gpu;

@@ -181,6 +181,8 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
         "polynomial",
         "--mode",
         "thesis",
+        "--scaling",
+        "regions",
         "--evaluate-holdout",
         "0.2",
         "-o",
@@ -203,7 +205,9 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     assert_eq!(v["markers"].as_array().unwrap().len(), 41);
     assert!(v["markers"][0]["position"].as_array().unwrap().len() == 3);
     assert!(v["global_box"]["factors"].as_array().unwrap().len() == 3);
+    assert_eq!(v["options"]["scaling"], "regions");
     assert_eq!(v["region_boxes"].as_array().unwrap().len(), 3);
+    assert!(v["mesh_hash"].as_str().is_some_and(|h| h.len() == 16));
     assert!(image::open(&pic).unwrap().width() > 0);
 
     // A correspondence naming a marker the take lacks: exit 2, one line naming it.
@@ -527,5 +531,85 @@ fn wrinkle_map_turns_lines_into_normals() {
     assert_eq!(code, 2);
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(stderr.contains("no-such.png"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
+    let dir = std::env::temp_dir().join(format!("markerskin-saved-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    let base = [
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+    ];
+    let (code, _, stderr) =
+        markerskin(&[&["retarget", "-o", &path("R.json")][..], &base[..]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let (code, _, stderr) = markerskin(&[
+        "bind",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--retarget",
+        &path("R.json"),
+        "-o",
+        &path("B.bin"),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let animate = |extra: &[&str], npy: &str| {
+        let out = path(&format!("{npy}.glb"));
+        let positions = path(npy);
+        let args = [
+            &[
+                "animate",
+                "--every",
+                "240",
+                "--no-wrinkles",
+                "--cpu",
+                "--gltf",
+                "morph",
+            ][..],
+            &base[..],
+            &["-o", &out, "--positions", &positions][..],
+            extra,
+        ]
+        .concat();
+        markerskin(&args)
+    };
+    let (code, _, stderr) = animate(&[], "fresh.npy");
+    assert_eq!(code, 0, "{stderr}");
+    let (code, _, stderr) = animate(
+        &["--retarget", &path("R.json"), "--binding", &path("B.bin")],
+        "saved.npy",
+    );
+    assert_eq!(code, 0, "{stderr}");
+    let read = |n: &str| std::fs::read(dir.join(n)).unwrap();
+    assert_eq!(
+        read("fresh.npy"),
+        read("saved.npy"),
+        "saved stages changed the result"
+    );
+
+    // A binding fixes the method.
+    let (code, _, stderr) = animate(&["--binding", &path("B.bin"), "--method", "gauss"], "x.npy");
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("--method") && stderr.contains("--binding"),
+        "{stderr}"
+    );
+
+    // Made for the head, refused on the head subdivided, by name.
+    for (flag, file) in [("--binding", "B.bin"), ("--retarget", "R.json")] {
+        let (code, _, stderr) = animate(&["--subdivide-to", "20000", flag, &path(file)], "y.npy");
+        assert_eq!(code, 2, "{stderr}");
+        let named = stderr.contains(&format!("{flag} {}", path(file)));
+        let why = stderr.contains("another mesh") || stderr.contains("9279 vertices");
+        assert!(named && why, "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -35,8 +35,8 @@ fn render(spec: &Path, out: &Path, fault: Option<&str>) -> Output {
 }
 
 /// The third of the four stimuli, which the faults hit.
-const VICTIM: &str = "lee_brows_natural-neighbour_amp1.50_wrinkles-on_head-on_morph-none";
-const LAST: &str = "lee_brows_natural-neighbour_amp1.50_wrinkles-off_head-on_morph-none";
+const VICTIM: &str = "lee_brows_biharmonic_amp1.50_wrinkles-on_head-on_morph-none";
+const LAST: &str = "lee_brows_biharmonic_amp1.50_wrinkles-off_head-on_morph-none";
 
 fn setup(name: &str) -> (PathBuf, PathBuf) {
     let dir = std::env::temp_dir().join(format!("markerskin-fault-{name}-{}", std::process::id()));

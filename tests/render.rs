@@ -166,7 +166,7 @@ fn experiment_batches_shard_and_resume() {
     assert_eq!(rows.len(), 4, "both shards' stimuli");
     let ids: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
     assert!(
-        ids.contains(&"lee_brows_natural-neighbour_amp1.50_wrinkles-off_head-on_morph-none"),
+        ids.contains(&"lee_brows_biharmonic_amp1.50_wrinkles-off_head-on_morph-none"),
         "{ids:?}"
     );
     assert!(!out.join(".partial").exists());
@@ -180,9 +180,11 @@ fn experiment_batches_shard_and_resume() {
     );
     // Wrinkles on and off differ; the checksums say so too.
     let sheet = |wrinkles: &str| {
-        image::open(out.join(format!("lee_brows_natural-neighbour_amp1.50_wrinkles-{wrinkles}_head-on_morph-none/contact_sheet.png")))
-            .unwrap()
-            .to_rgb8()
+        image::open(out.join(format!(
+            "lee_brows_biharmonic_amp1.50_wrinkles-{wrinkles}_head-on_morph-none/contact_sheet.png"
+        )))
+        .unwrap()
+        .to_rgb8()
     };
     assert_ne!(sheet("on"), sheet("off"));
     let sums: std::collections::HashSet<&str> = rows.iter().map(|r| r[18].as_str()).collect();
@@ -239,7 +241,7 @@ fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let id = "lee_brows_natural-neighbour_amp1.00_wrinkles-on_head-on_morph-none";
+    let id = "lee_brows_biharmonic_amp1.00_wrinkles-on_head-on_morph-none";
     assert!(!out.join(id).exists(), "a killed stimulus is not in place");
     let rows = if out.join("manifest.csv").exists() {
         manifest_rows(&out.join("manifest.csv"))

@@ -192,6 +192,7 @@ fn oriented_boxes_scale_each_area_by_its_own_ratio() {
     };
     let opts = RetargetOptions {
         snap: false,
+        scaling: markerskin::retarget::motion::MotionScaling::Regions,
         ..RetargetOptions::default()
     };
     let r = retarget(&take, &mesh, &corr, Path::new("c.toml"), &set, &opts).unwrap();

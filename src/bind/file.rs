@@ -20,6 +20,8 @@ struct Header {
     mesh: String,
     vertex_count: usize,
     report: BindReport,
+    #[serde(default)]
+    mesh_hash: Option<String>,
 }
 
 impl Binding {
@@ -30,6 +32,7 @@ impl Binding {
             mesh: self.mesh.clone(),
             vertex_count: self.vertex_count(),
             report: self.report.clone(),
+            mesh_hash: self.mesh_hash.clone(),
         })
         .map_err(|e| Error::Invalid(format!("binding: cannot serialise: {e}")))?;
         crate::io::write_atomic_with(path, |w| {
@@ -130,6 +133,7 @@ impl Binding {
             mesh: header.mesh,
             influences,
             report: header.report,
+            mesh_hash: header.mesh_hash,
         })
     }
 }

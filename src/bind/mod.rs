@@ -3,6 +3,7 @@
 //! one of three methods, restricted at the mouth and eyes, and normalised. The result is the
 //! `Binding` artifact (BINDING.bin), which `animate` reuses.
 
+pub mod biharmonic;
 mod file;
 pub mod restrict;
 pub mod voronoi;
@@ -35,7 +36,7 @@ pub struct BindOptions {
 impl Default for BindOptions {
     fn default() -> Self {
         BindOptions {
-            method: Method::NaturalNeighbour,
+            method: Method::default(),
             k: 8,
             sigma_rad: 0.05,
             restrict: true,
@@ -74,11 +75,33 @@ pub struct Binding {
     pub mesh: String,
     pub influences: Influences,
     pub report: BindReport,
+    /// `mesh::content_hash` of the mesh it was made for, so a saved binding is never applied
+    /// to another mesh.
+    pub mesh_hash: Option<String>,
 }
 
 impl Binding {
     pub fn vertex_count(&self) -> usize {
         self.influences.vertex_count()
+    }
+
+    /// Refuses a mesh other than the one this binding was made for.
+    pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
+        if self.vertex_count() != mesh.vertex_count() {
+            return Err(Error::Invalid(format!(
+                "the binding was made for a mesh of {} vertices, '{}' has {}",
+                self.vertex_count(),
+                mesh.name,
+                mesh.vertex_count()
+            )));
+        }
+        match &self.mesh_hash {
+            Some(h) if h != hash => Err(Error::Invalid(format!(
+                "the binding was made for another mesh (content hash {h}, '{}' has {hash})",
+                mesh.name
+            ))),
+            _ => Ok(()),
+        }
     }
 
     /// Σw of vertex `v`; `1 − Σw` is its rigid share.
@@ -229,17 +252,38 @@ pub fn bind(
         .collect::<Result<_>>()?;
     let diagram = MarkerDiagram::new(&names, &marker_2d)?;
     let cell_sigma = weights::cell_sigmas(&diagram);
+    let surface = opts.method == Method::Biharmonic;
     let weighting = weights::Weighting {
-        method: opts.method,
+        // Parts the surface field cannot reach are weighed in the projection.
+        method: if surface {
+            Method::NaturalNeighbour
+        } else {
+            opts.method
+        },
         markers: &marker_2d,
         diagram: &diagram,
         sigma: opts.sigma_rad,
         cell_sigma: &cell_sigma,
     };
+    // The biharmonic field is restricted by its cuts: nothing passes across the mouth or eyes.
     let restriction = opts
         .restrict
         .then(|| Restriction::new(mesh, topo, set, &names, &marker_vertex, &marker_2d));
-
+    let field = if surface {
+        let cut = if opts.restrict {
+            restrict::slit_edges(mesh, topo, set, &names, &marker_vertex)
+        } else {
+            Vec::new()
+        };
+        Some(biharmonic::BiharmonicField::new(
+            mesh,
+            topo,
+            &marker_vertex,
+            &cut,
+        )?)
+    } else {
+        None
+    };
     let n = mesh.vertex_count();
     let k = opts.k;
     let mut markers = vec![0u32; n * k];
@@ -255,14 +299,33 @@ pub fn bind(
             for i in 0..ms.len() / k {
                 let v = c * CHUNK + i;
                 let p = project(frame, glam::Vec3::from(mesh.positions[v]).as_dvec3());
-                if !diagram.inside_ring(p) {
+                let on_field = field.as_ref().filter(|f| !f.is_detached(v));
+                if let Some(f) = on_field {
+                    f.candidates(v, &mut cands);
+                    if cands.is_empty() {
+                        s[1] += 1.0;
+                    }
+                    // What reaches a lip from the other lip around the mouth corners is taken
+                    // off too, and the rest keeps the whole sum (the field does not damp).
+                    if let Some(r) = &restriction {
+                        let sum: f64 = cands.iter().map(|c| c.1).sum();
+                        if r.filter(v, &mut cands) {
+                            s[2] += 1.0;
+                            let kept: f64 = cands.iter().map(|c| c.1).sum();
+                            if kept > 0.0 {
+                                cands.iter_mut().for_each(|c| c.1 *= sum / kept);
+                            }
+                        }
+                    }
+                } else if !diagram.inside_ring(p) {
                     s[1] += 1.0;
                     ms[i * k..(i + 1) * k].fill(0);
                     ws[i * k..(i + 1) * k].fill(0.0);
                     continue;
+                } else {
+                    weighting.candidates(p, &mut cands, &mut scratch);
                 }
-                weighting.candidates(p, &mut cands, &mut scratch);
-                if let Some(r) = &restriction {
+                if let Some(r) = restriction.as_ref().filter(|_| on_field.is_none()) {
                     let e = r.apply(v, p, &mut cands);
                     s[2] += f64::from(u8::from(e.restricted));
                     s[3] += f64::from(u8::from(e.reweighted));
@@ -320,6 +383,7 @@ pub fn bind(
             cell_sigma_rad: cell_sigma,
             notes,
         },
+        mesh_hash: None,
     })
 }
 

@@ -60,27 +60,7 @@ impl Restriction {
         marker_vertex: &[u32],
         marker_2d: &[[f64; 2]],
     ) -> Restriction {
-        let index = |list: &[String]| -> Vec<u32> {
-            list.iter()
-                .filter_map(|n| names.iter().position(|m| m == n).map(|i| i as u32))
-                .collect()
-        };
-        let s = &set.surface;
-        let groups = [
-            ("mouth", index(&s.upper_lip), index(&s.lower_lip), false),
-            (
-                "left eye",
-                index(&s.left_upper_eyelid),
-                index(&s.left_lower_eyelid),
-                true,
-            ),
-            (
-                "right eye",
-                index(&s.right_upper_eyelid),
-                index(&s.right_lower_eyelid),
-                true,
-            ),
-        ];
+        let groups = groups(set, names);
         let mut out = Restriction {
             pairs: Vec::new(),
             group: vec![None; names.len()],
@@ -95,39 +75,8 @@ impl Restriction {
                 ));
                 continue;
             }
-            // Search as far as the pair's own size times five: beyond, no marker of the pair
-            // holds weight worth restricting.
-            let span = upper
-                .iter()
-                .flat_map(|&a| lower.iter().map(move |&b| (a, b)))
-                .map(|(a, b)| at(a).distance(at(b)))
-                .fold(0.0f32, f32::max);
-            let limit = 5.0 * span.max(1e-6);
-            let src = |g: &[u32]| {
-                g.iter()
-                    .map(|&m| marker_vertex[m as usize])
-                    .collect::<Vec<_>>()
-            };
-            let cut = corners(set, names, &upper, &lower, eye, &at).and_then(|(a, b)| {
-                let (va, vb) = (marker_vertex[a as usize], marker_vertex[b as usize]);
-                let path = shortest_path(mesh, topo, va, vb, 3.0 * at(a).distance(at(b)))?;
-                let mut mask = vec![false; mesh.vertex_count()];
-                for v in path {
-                    mask[v as usize] = true;
-                }
-                Some(mask)
-            });
-            let du = surface_distances(mesh, topo, &src(&upper), limit, cut.as_deref());
-            let dl = surface_distances(mesh, topo, &src(&lower), limit, cut.as_deref());
-            let side = du
-                .iter()
-                .zip(&dl)
-                .map(|(u, l)| match (u.is_finite(), l.is_finite()) {
-                    (false, false) => FAR,
-                    _ if u <= l => UPPER,
-                    _ => LOWER,
-                })
-                .collect();
+            let (side, span) =
+                pair_sides(mesh, topo, set, names, marker_vertex, (&upper, &lower, eye));
             out.notes
                 .push(hole_note(mesh, topo, name, &upper, &lower, &at, span));
             let p = out.pairs.len();
@@ -146,9 +95,9 @@ impl Restriction {
         out
     }
 
-    /// Drops candidates from across a hole, then applies the eyelid re-weighting.
-    pub fn apply(&self, v: usize, p: [f64; 2], cands: &mut Vec<(u32, f64)>) -> Effect {
-        let mut effect = Effect::default();
+    /// Drops the candidates of vertex `v` from the other side of the mouth or an eye; true when
+    /// one was dropped.
+    pub fn filter(&self, v: usize, cands: &mut Vec<(u32, f64)>) -> bool {
         let before = cands.len();
         cands.retain(|(m, _)| match self.group[*m as usize] {
             Some((pair, side)) => {
@@ -157,7 +106,15 @@ impl Restriction {
             }
             None => true,
         });
-        effect.restricted = cands.len() != before;
+        cands.len() != before
+    }
+
+    /// Drops candidates from across a hole, then applies the eyelid re-weighting.
+    pub fn apply(&self, v: usize, p: [f64; 2], cands: &mut Vec<(u32, f64)>) -> Effect {
+        let mut effect = Effect {
+            restricted: self.filter(v, cands),
+            ..Effect::default()
+        };
         for e in &self.eyelids {
             if self.pairs[e.pair].side[v] != e.side {
                 continue;
@@ -192,6 +149,124 @@ impl Restriction {
         }
         effect
     }
+}
+
+/// The mouth and both eyes: (name, upper markers, lower markers, is an eye), as indices into
+/// `names`.
+fn groups(set: &MarkerSet, names: &[String]) -> [(&'static str, Vec<u32>, Vec<u32>, bool); 3] {
+    let index = |list: &[String]| -> Vec<u32> {
+        list.iter()
+            .filter_map(|n| names.iter().position(|m| m == n).map(|i| i as u32))
+            .collect()
+    };
+    let s = &set.surface;
+    [
+        ("mouth", index(&s.upper_lip), index(&s.lower_lip), false),
+        (
+            "left eye",
+            index(&s.left_upper_eyelid),
+            index(&s.left_lower_eyelid),
+            true,
+        ),
+        (
+            "right eye",
+            index(&s.right_upper_eyelid),
+            index(&s.right_lower_eyelid),
+            true,
+        ),
+    ]
+}
+
+/// One pair's slit: the shortest surface path between its corners (the lip or lid line), as
+/// a mask of canonical vertices; `None` without two corner markers or a path between them.
+fn slit(
+    mesh: &Mesh,
+    topo: &Topology,
+    set: &MarkerSet,
+    names: &[String],
+    marker_vertex: &[u32],
+    (upper, lower, eye): (&[u32], &[u32], bool),
+) -> Option<Vec<bool>> {
+    let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
+    let (a, b) = corners(set, names, upper, lower, eye, &at)?;
+    let (va, vb) = (marker_vertex[a as usize], marker_vertex[b as usize]);
+    let path = shortest_path(mesh, topo, va, vb, 3.0 * at(a).distance(at(b)))?;
+    let mut mask = vec![false; mesh.vertex_count()];
+    for v in path {
+        mask[v as usize] = true;
+    }
+    Some(mask)
+}
+
+/// Each vertex's side of one pair (UPPER, LOWER or FAR) by which lip (or lid) is nearer along
+/// the surface through the pair's slit, the slit, and the pair's span.
+fn pair_sides(
+    mesh: &Mesh,
+    topo: &Topology,
+    set: &MarkerSet,
+    names: &[String],
+    marker_vertex: &[u32],
+    (upper, lower, eye): (&[u32], &[u32], bool),
+) -> (Vec<i8>, f32) {
+    let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
+    // Search as far as the pair's own size times five: beyond, no marker of the pair holds
+    // weight worth restricting.
+    let span = upper
+        .iter()
+        .flat_map(|&a| lower.iter().map(move |&b| (a, b)))
+        .map(|(a, b)| at(a).distance(at(b)))
+        .fold(0.0f32, f32::max);
+    let limit = 5.0 * span.max(1e-6);
+    let src = |g: &[u32]| {
+        g.iter()
+            .map(|&m| marker_vertex[m as usize])
+            .collect::<Vec<_>>()
+    };
+    let cut = slit(mesh, topo, set, names, marker_vertex, (upper, lower, eye));
+    let du = surface_distances(mesh, topo, &src(upper), limit, cut.as_deref());
+    let dl = surface_distances(mesh, topo, &src(lower), limit, cut.as_deref());
+    let side = du
+        .iter()
+        .zip(&dl)
+        .map(|(u, l)| match (u.is_finite(), l.is_finite()) {
+            (false, false) => FAR,
+            _ if u <= l => UPPER,
+            _ => LOWER,
+        })
+        .collect();
+    (side, span)
+}
+
+/// The edges (canonical vertex pairs) that cross the lip line or a lid line: from a vertex of
+/// the slit to a neighbour on the other side. Dropping them cuts a closed mouth or eye open,
+/// as an open one's hole does, so a field solved on the surface cannot pass across it.
+pub fn slit_edges(
+    mesh: &Mesh,
+    topo: &Topology,
+    set: &MarkerSet,
+    names: &[String],
+    marker_vertex: &[u32],
+) -> Vec<(u32, u32)> {
+    let mut edges = Vec::new();
+    for (_, upper, lower, eye) in groups(set, names) {
+        if upper.is_empty() || lower.is_empty() {
+            continue;
+        }
+        let pair = (upper.as_slice(), lower.as_slice(), eye);
+        let Some(cut) = slit(mesh, topo, set, names, marker_vertex, pair) else {
+            continue;
+        };
+        let (side, _) = pair_sides(mesh, topo, set, names, marker_vertex, pair);
+        for (v, _) in cut.iter().enumerate().filter(|(_, c)| **c) {
+            for &n in topo.neighbours(v as u32) {
+                let (a, b) = (side[v], side[n as usize]);
+                if a != FAR && b != FAR && a != b {
+                    edges.push((v as u32, n));
+                }
+            }
+        }
+    }
+    edges
 }
 
 /// The two markers at the ends of the pair's slit: the mouth's corners (mouth markers in

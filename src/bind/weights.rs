@@ -4,9 +4,15 @@
 use super::voronoi::{dist, MarkerDiagram};
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
+    /// Biharmonic fields on the surface, cut open along the lip and lid lines (not in the
+    /// thesis; bind/biharmonic.rs): exact at the markers, no damping between them.
+    #[default]
+    Biharmonic,
     /// Sibson coordinates over the markers' Voronoi diagram (eq. 8.30).
     NaturalNeighbour,
     /// A Gaussian of the spherical distance to every marker, no clusters (eq. 8.26).
@@ -17,7 +23,8 @@ pub enum Method {
 }
 
 impl Method {
-    pub const ALL: [Method; 3] = [
+    pub const ALL: [Method; 4] = [
+        Method::Biharmonic,
         Method::NaturalNeighbour,
         Method::Gauss,
         Method::GaussVoronoi,
@@ -25,10 +32,16 @@ impl Method {
 
     pub fn name(self) -> &'static str {
         match self {
+            Method::Biharmonic => "biharmonic",
             Method::NaturalNeighbour => "natural-neighbour",
             Method::Gauss => "gauss",
             Method::GaussVoronoi => "gauss-voronoi",
         }
+    }
+
+    /// The default method's name (experiment files, the CLI).
+    pub fn default_name() -> &'static str {
+        Method::default().name()
     }
 
     /// The method `name()` names.
@@ -91,6 +104,8 @@ impl Weighting<'_> {
                     }
                 }
             }
+            // Solved on the surface, not in the projection: `BiharmonicField::candidates`.
+            Method::Biharmonic => {}
             Method::NaturalNeighbour => {
                 // Outside the markers' hull the ring's sites take the rest: that share is left
                 // to the rigid head motion (the documented fallback).

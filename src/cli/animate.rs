@@ -1,6 +1,5 @@
 //! `markerskin animate`: take → head motion split off → retarget → bind → deform → outputs.
 
-use crate::bind::Method;
 use crate::deform::cpu;
 use crate::deform::engine::{MeshSetup, RunOptions};
 use crate::deform::frames::frame_batch_at;
@@ -32,8 +31,8 @@ pub struct AnimateArgs {
     take: PathBuf,
     #[arg(long)]
     correspondence: PathBuf,
-    #[arg(long, value_enum, default_value_t = Method::NaturalNeighbour)]
-    method: Method,
+    #[command(flatten)]
+    chain: super::chain_args::ChainArgs,
     /// Scales the expression (thesis §8.7: normalised skinning damps it; 1.0-2.0 is typical).
     #[arg(long, default_value_t = 1.0)]
     amplify: f32,
@@ -111,7 +110,15 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         }
     });
     let set = MarkerSet::resolve(&set_name)?;
-    let context = || format!("{} on {}", args.take.display(), args.mesh.display());
+    let context = || {
+        let saved = args.chain.context();
+        let saved = if saved.is_empty() {
+            saved
+        } else {
+            format!(" ({saved})")
+        };
+        format!("{} on {}{saved}", args.take.display(), args.mesh.display())
+    };
     let Prepared {
         mesh,
         topo,
@@ -120,8 +127,15 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         retarget: r,
         binding,
         rig,
-    } = prepare(mesh, &raw, &corr, &args.correspondence, &set, args.method)
-        .with_context(context)?;
+    } = prepare(
+        mesh,
+        &raw,
+        &corr,
+        &args.correspondence,
+        &set,
+        &args.chain.options()?,
+    )
+    .with_context(context)?;
     for left in &binding.report.left_out {
         eprintln!("warning: {left}");
     }
@@ -268,7 +282,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     eprintln!(
         "{frames} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {}, wrinkles {})",
         args.output.display(),
-        args.method.name(),
+        binding.options.method.name(),
         args.amplify,
         if head_motion { "on" } else { "off" },
         if wrinkles.is_some() { "on" } else { "off" }

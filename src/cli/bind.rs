@@ -15,7 +15,7 @@ pub struct BindArgs {
     /// RETARGET.json from `markerskin retarget` for this mesh.
     #[arg(long)]
     retarget: PathBuf,
-    #[arg(long, value_enum, default_value_t = Method::NaturalNeighbour)]
+    #[arg(long, value_enum, default_value_t = Method::Biharmonic)]
     method: Method,
     /// Influences kept per vertex.
     #[arg(short, long, default_value_t = 8)]
@@ -51,10 +51,15 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
         sigma_rad: args.sigma,
         restrict: !args.no_restrict,
     };
+    let hash = crate::mesh::content_hash(&mesh);
+    retarget
+        .check_mesh(&mesh, &hash)
+        .with_context(|| format!("--retarget {}", args.retarget.display()))?;
     let topo = Topology::new(&mesh);
     let mut binding = bind(&mesh, &topo, &retarget, &set, &opts)
         .with_context(|| format!("{} with {}", args.mesh.display(), args.retarget.display()))?;
     binding.mesh = args.mesh.display().to_string();
+    binding.mesh_hash = Some(hash);
     binding.save(&args.output)?;
     if let Some(path) = &args.report {
         crate::io::write_atomic(

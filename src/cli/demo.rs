@@ -14,6 +14,10 @@ use crate::mocap::{read_take, write_take};
 use anyhow::{bail, Result};
 use std::path::PathBuf;
 
+/// The amplification with the lowest error on the fidelity benchmark for the default method
+/// (README "Fidelity"): biharmonic weights do not damp, so none is needed.
+const DEMO_AMPLIFY: f64 = 1.0;
+
 #[derive(clap::Args)]
 pub struct DemoArgs {
     /// Seconds of the take to render (from 4 s in, where the cheeks work).
@@ -55,6 +59,8 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
             name: "LeePerrySmith".into(),
             mesh: mesh_path.clone(),
             correspondence: corr_path.clone(),
+            retarget: None,
+            binding: None,
         }],
         takes: vec![TakeEntry {
             name: "CheeksMoCap".into(),
@@ -62,9 +68,10 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
             seconds: Some(span),
         }],
         conditions: Conditions {
-            amplify: vec![1.5],
+            amplify: vec![DEMO_AMPLIFY],
             ..Conditions::default()
         },
+        chain: Default::default(),
         render: RenderSettings {
             width: args.width,
             height: args.height,
@@ -87,7 +94,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         &corr,
         &corr_path,
         &set,
-        crate::bind::Method::NaturalNeighbour,
+        &crate::experiment::chain::ChainOptions::default(),
     )?;
     let keys = key_frames(p.take.rate_hz, p.take.frames(), Some(span), exp.render.fps);
     let batch = p.frame_batch(&keys)?;
@@ -97,7 +104,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         &p.binding.influences,
         &p.rig,
         &batch,
-        1.5,
+        DEMO_AMPLIFY as f32,
         true,
         &mut positions,
     );

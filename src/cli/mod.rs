@@ -4,8 +4,10 @@
 mod animate;
 mod bench;
 mod bind;
+mod chain_args;
 mod clean;
 mod demo;
+mod fidelity;
 mod inspect;
 mod morph;
 mod render;
@@ -51,6 +53,8 @@ enum Command {
     WrinkleMap(wrinkle::WrinkleMapArgs),
     /// Compression rates (eq. 8.33) of the marker set's wrinkle pairs, per frame, as CSV.
     Compression(wrinkle::CompressionArgs),
+    /// How faithfully the chain reproduces a performance with known truth, per method.
+    Fidelity(fidelity::FidelityArgs),
     /// Deformation throughput, CPU and GPU, on the embedded head subdivided to benchmark sizes.
     Bench(bench::BenchArgs),
 }
@@ -113,6 +117,7 @@ pub fn main() -> i32 {
         Command::ProposeCorrespondence(args) => retarget::run_propose(args),
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
+        Command::Fidelity(args) => fidelity::run_fidelity(args),
         Command::Animate(args) => animate::run_animate(args),
         Command::Render(args) => render::run_render(args),
         Command::Morph(args) => morph::run_morph(args),

@@ -6,7 +6,7 @@ use crate::bind::Method;
 use crate::experiment::spec::{Conditions, MeshEntry, RenderSettings, TakeEntry};
 use crate::experiment::{run_experiment, Experiment, Shard, Summary};
 use crate::gpu::{Engine, EnginePreference};
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -20,8 +20,8 @@ pub struct RenderArgs {
     take: Option<PathBuf>,
     #[arg(long)]
     correspondence: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = Method::NaturalNeighbour)]
-    method: Method,
+    #[command(flatten)]
+    chain: super::chain_args::ChainArgs,
     #[arg(long, default_value_t = 1.0)]
     amplify: f64,
     #[arg(long)]
@@ -85,6 +85,8 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
                 name: name_of(mesh),
                 mesh: mesh.clone(),
                 correspondence: corr.clone(),
+                retarget: args.chain.retarget.clone(),
+                binding: args.chain.binding.clone(),
             }],
             takes: vec![TakeEntry {
                 name: name_of(take),
@@ -96,12 +98,22 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
                     .map(|s| [s[0], s[1]]),
             }],
             conditions: Conditions {
-                method: vec![args.method.name().into()],
+                method: vec![match (&args.chain.method, &args.chain.binding) {
+                    (Some(m), _) => m.name().into(),
+                    (None, Some(b)) => crate::bind::Binding::load(b)
+                        .with_context(|| format!("--binding {}", b.display()))?
+                        .options
+                        .method
+                        .name()
+                        .into(),
+                    (None, None) => Method::default_name().into(),
+                }],
                 amplify: vec![args.amplify],
                 wrinkles: vec![!args.no_wrinkles],
                 head_motion: vec![!args.no_head_motion],
                 morph: vec!["none".into()],
             },
+            chain: args.chain.settings(),
             render: RenderSettings {
                 width: args.width,
                 height: args.height,

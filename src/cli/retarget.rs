@@ -42,8 +42,9 @@ pub struct RetargetArgs {
     correspondence: PathBuf,
     #[command(flatten)]
     network: NetworkArgs,
-    /// Motion scaling: the global face box (eq. 8.18) or oriented boxes per area (eq. 8.19-8.24).
-    #[arg(long, value_enum, default_value_t = MotionScaling::Regions)]
+    /// Motion scaling: one similarity fitted to the rigid markers (default), the global face
+    /// box (eq. 8.18) or oriented boxes per area (eq. 8.19-8.24).
+    #[arg(long, value_enum, default_value_t = MotionScaling::Similarity)]
     scaling: MotionScaling,
     /// Keep network-placed markers where the network puts them, off the surface.
     #[arg(long)]
@@ -119,6 +120,7 @@ pub fn run_retarget(args: RetargetArgs) -> Result<()> {
     )
     .with_context(context)?;
     result.mesh = args.mesh.display().to_string();
+    result.mesh_hash = Some(crate::mesh::content_hash(&inputs.mesh));
     result.take = args.take.display().to_string();
     if let Some(fraction) = args.evaluate_holdout {
         let report = evaluate_holdout(

@@ -199,7 +199,38 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
     }
     let raw = read_take(&exp.takes[s.take].take)?;
     Ok((
-        prepare(mesh, &raw, &corr, &m.correspondence, &set, s.method)?,
+        prepare(mesh, &raw, &corr, &m.correspondence, &set, &{
+            let mut o = exp.chain.options(s.method);
+            if let Some(p) = &m.retarget {
+                o.saved_retarget = Some(crate::retarget::Retarget::load(p)?);
+            }
+            if let Some(p) = &m.binding {
+                let b = crate::bind::Binding::load(p)?;
+                if b.options.method != s.method {
+                    return Err(Error::Invalid(format!(
+                        "{}: the binding was made with {}, the stimulus asks for {} \
+                         (conditions.method)",
+                        p.display(),
+                        b.options.method.name(),
+                        s.method.name()
+                    )));
+                }
+                o.saved_binding = Some(b);
+            }
+            o
+        })
+        .map_err(|e| match (&m.retarget, &m.binding) {
+            (None, None) => e,
+            (r, b) => Error::Invalid(format!(
+                "{e} (saved stages of mesh '{}': {})",
+                m.name,
+                [r, b]
+                    .iter()
+                    .filter_map(|p| p.as_ref().map(|p| p.display().to_string()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        })?,
         set,
     ))
 }

@@ -1,12 +1,12 @@
 //! The chain every animation runs before its frames: the rigid head motion split off the take
 //! (thesis §7.3.2), the markers retargeted onto the mesh, the mesh bound to them, the head rig.
-//! One function so `animate`, `render` and `demo` prepare a stimulus the same way.
+//! One function so `animate`, `render`, `demo` and `fidelity` prepare a stimulus the same way.
 
-use crate::bind::{bind, BindOptions, Binding, Method};
+use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
 use crate::clean::rigid_indices;
 use crate::deform::frames::{frame_batch_at, head_rig, FrameBatch, HeadRig};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{topology::Topology, Mesh};
 use crate::mocap::Take;
@@ -24,6 +24,21 @@ pub struct Prepared {
     pub retarget: Retarget,
     pub binding: Binding,
     pub rig: HeadRig,
+}
+
+/// How each stage of the chain runs; a saved stage replaces its computation.
+#[derive(Clone, Debug, Default)]
+pub struct ChainOptions {
+    pub retarget: RetargetOptions,
+    pub bind: BindOptions,
+    /// Take the head's rigid motion off the take from its rigid markers (§7.3.2). Off for a
+    /// take known to hold none: expression moves the rigid markers a little, and a fit to them
+    /// would turn that into a spurious head motion.
+    pub keep_take_as_is: bool,
+    /// A saved RETARGET.json, used instead of retargeting (checked against the mesh).
+    pub saved_retarget: Option<Retarget>,
+    /// A saved BINDING.bin, used instead of binding (checked against the mesh).
+    pub saved_binding: Option<Binding>,
 }
 
 impl Prepared {
@@ -46,25 +61,61 @@ pub fn prepare(
     correspondence: &Correspondence,
     correspondence_path: &Path,
     set: &MarkerSet,
-    method: Method,
+    opts: &ChainOptions,
 ) -> Result<Prepared> {
-    let rigid = rigid_indices(raw, set)?;
-    let head = estimate_head_motion(raw, &rigid, 0)?;
-    let take = stabilise(raw, &head);
-    let retarget = retarget(
-        &take,
-        &mesh,
-        correspondence,
-        correspondence_path,
-        set,
-        &RetargetOptions::default(),
-    )?;
-    let topo = Topology::new(&mesh);
-    let opts = BindOptions {
-        method,
-        ..BindOptions::default()
+    let (take, head) = if opts.keep_take_as_is {
+        let still = HeadTrack {
+            rate_hz: raw.rate_hz,
+            reference_frame: 0,
+            frames: vec![None; raw.frames()],
+            residual_m: vec![None; raw.frames()],
+        };
+        (raw.clone(), still)
+    } else {
+        let rigid = rigid_indices(raw, set)?;
+        let head = estimate_head_motion(raw, &rigid, 0)?;
+        (stabilise(raw, &head), head)
     };
-    let binding = bind(&mesh, &topo, &retarget, set, &opts)?;
+    let mesh_hash = crate::mesh::content_hash(&mesh);
+    let retarget = match &opts.saved_retarget {
+        Some(r) => {
+            r.check_mesh(&mesh, &mesh_hash)?;
+            r.clone()
+        }
+        None => {
+            let mut r = retarget(
+                &take,
+                &mesh,
+                correspondence,
+                correspondence_path,
+                set,
+                &opts.retarget,
+            )?;
+            r.mesh_hash = Some(mesh_hash.clone());
+            r
+        }
+    };
+    let topo = Topology::new(&mesh);
+    let binding = match &opts.saved_binding {
+        Some(b) => {
+            b.check_mesh(&mesh, &mesh_hash)?;
+            if let Some(missing) = b
+                .marker_names
+                .iter()
+                .find(|n| !retarget.markers.iter().any(|m| &m.name == *n))
+            {
+                return Err(Error::Invalid(format!(
+                    "the saved binding's marker '{missing}' is not in the retarget"
+                )));
+            }
+            b.clone()
+        }
+        None => {
+            let mut b = bind(&mesh, &topo, &retarget, set, &opts.bind)?;
+            b.mesh_hash = Some(mesh_hash);
+            b
+        }
+    };
     let rig = head_rig(&mesh, &retarget, set);
     Ok(Prepared {
         mesh,

@@ -8,16 +8,23 @@
 //! name = "lee"
 //! mesh = "../assets/LeePerrySmith.glb"
 //! correspondence = "../assets/correspondences/LeePerrySmith.toml"
+//! # retarget = "RETARGET.json"  # optional saved stages, made for this mesh
+//! # binding = "BINDING.bin"     # (a binding fixes the method: conditions.method must match)
 //! [[takes]]
 //! name = "cheeks"
 //! take = "../assets/takes/CheeksMoCap.trc"
 //! seconds = [2.0, 6.0]          # optional: a part of the take
 //! [conditions]
-//! method = ["natural-neighbour"]
+//! method = ["biharmonic"]
 //! amplify = [1.0, 1.5, 2.0]
 //! wrinkles = [true, false]
 //! head_motion = [true]
 //! morph = ["none"]
+//! [chain]                        # optional: the retargeting and binding knobs
+//! kernel = "polynomial"          # multiquadric (default), gaussian, polynomial
+//! mode = "thesis"                # improved (default) or thesis
+//! scaling = "global"             # similarity (default), global or regions
+//! k = 8
 //! [render]
 //! width = 1280
 //! height = 720
@@ -35,6 +42,43 @@ pub struct MeshEntry {
     pub name: String,
     pub mesh: PathBuf,
     pub correspondence: PathBuf,
+    /// A saved RETARGET.json for this mesh, used instead of retargeting each take.
+    #[serde(default)]
+    pub retarget: Option<PathBuf>,
+    /// A saved BINDING.bin for this mesh, used instead of binding.
+    #[serde(default)]
+    pub binding: Option<PathBuf>,
+}
+
+/// The retargeting and binding knobs (`[chain]`); absent ones keep the library's defaults.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChainSettings {
+    pub kernel: Option<crate::retarget::rbf::Kernel>,
+    pub mode: Option<crate::retarget::Mode>,
+    pub scaling: Option<crate::retarget::motion::MotionScaling>,
+    pub k: Option<usize>,
+}
+
+impl ChainSettings {
+    /// The chain's options for one method.
+    pub fn options(&self, method: Method) -> crate::experiment::chain::ChainOptions {
+        let mut o = crate::experiment::chain::ChainOptions::default();
+        o.bind.method = method;
+        if let Some(k) = self.k {
+            o.bind.k = k;
+        }
+        if let Some(k) = self.kernel {
+            o.retarget.kernel = k;
+        }
+        if let Some(m) = self.mode {
+            o.retarget.mode = m;
+        }
+        if let Some(s) = self.scaling {
+            o.retarget.scaling = s;
+        }
+        o
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -47,7 +91,7 @@ pub struct TakeEntry {
 }
 
 fn default_methods() -> Vec<String> {
-    vec!["natural-neighbour".into()]
+    vec![Method::default_name().into()]
 }
 fn default_amplify() -> Vec<f64> {
     vec![1.0]
@@ -145,6 +189,8 @@ pub struct Experiment {
     #[serde(default)]
     pub conditions: Conditions,
     #[serde(default)]
+    pub chain: ChainSettings,
+    #[serde(default)]
     pub render: RenderSettings,
 }
 
@@ -203,6 +249,8 @@ impl Experiment {
         for m in &mut e.meshes {
             m.mesh = dir.join(&m.mesh);
             m.correspondence = dir.join(&m.correspondence);
+            m.retarget = m.retarget.as_ref().map(|p| dir.join(p));
+            m.binding = m.binding.as_ref().map(|p| dir.join(p));
         }
         for t in &mut e.takes {
             t.take = dir.join(&t.take);
@@ -222,6 +270,17 @@ impl Experiment {
         }
         for (i, m) in self.meshes.iter().enumerate() {
             checked_name(&format!("meshes[{i}].name"), &m.name, file)?;
+            // A retarget holds one take's rest pose: it cannot serve several takes.
+            if m.retarget.is_some() && self.takes.len() > 1 {
+                return Err(Error::format(
+                    file,
+                    format!("meshes[{i}].retarget"),
+                    format!(
+                        "a saved retarget holds one take's rest pose; this experiment has {} takes",
+                        self.takes.len()
+                    ),
+                ));
+            }
         }
         for (i, t) in self.takes.iter().enumerate() {
             checked_name(&format!("takes[{i}].name"), &t.name, file)?;
@@ -274,6 +333,13 @@ impl Experiment {
                 ));
             }
         }
+        if self.chain.k == Some(0) {
+            return Err(Error::format(
+                file,
+                "chain.k",
+                "at least one influence per vertex",
+            ));
+        }
         let r = &self.render;
         if r.width == 0 || r.height == 0 || r.width > 8192 || r.height > 8192 {
             return Err(Error::format(
@@ -303,8 +369,7 @@ impl Experiment {
                         for &wrinkles in &c.wrinkles {
                             for &head_motion in &c.head_motion {
                                 for morph in &c.morph {
-                                    let method =
-                                        Method::parse(method).unwrap_or(Method::NaturalNeighbour);
+                                    let method = Method::parse(method).unwrap_or_default();
                                     let id = format!(
                                         "{}_{}_{}_amp{amplify:.2}_wrinkles-{}_head-{}_morph-{morph}",
                                         m.name,

@@ -22,27 +22,47 @@ pub fn load_gltf(path: &Path, node: Option<&str>) -> Result<Mesh> {
 /// As `load_gltf`, from the file's bytes (`path` names it in errors and locates external
 /// buffers).
 pub fn gltf_from_bytes(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<Mesh> {
-    let (doc, blob) = parse(path, bytes)?;
-    let buffers = gltf::import_buffers(&doc, path.parent(), blob)
-        .map_err(|e| Error::format(path, "buffers", e.to_string()))?;
+    let chosen = select(path, bytes, node)?;
+    let (doc, buffers, parents) = (&chosen.doc, &chosen.buffers, &chosen.parents);
     let reader = Reader {
         file: path,
-        buffers: &buffers,
+        buffers,
     };
-
-    let parents = parents(path, &doc)?;
-    let instances = mesh_instances(&doc, &scene_roots(&doc, &parents));
-    let chosen = match node {
-        Some(name) => pick_named(path, &doc, &parents, &instances, name)?,
-        None => largest(&doc, &instances)
-            .ok_or_else(|| Error::format(path, "nodes", "no node has a mesh"))?,
-    };
-    let chain = ancestry(path, &parents, chosen)?;
+    let chosen = chosen.node;
+    let chain = ancestry(path, parents, chosen)?;
     let nodes: Vec<Node> = doc.nodes().collect();
     let world = chain.iter().rev().fold(Mat4::IDENTITY, |m, &n| {
         m * Mat4::from_cols_array_2d(&nodes[n].transform().matrix())
     });
     reader.mesh(&nodes[chosen], world, display_name(&nodes, &chain))
+}
+
+/// A parsed file with its buffers and the mesh instance `load_gltf` picks.
+pub(super) struct Selected {
+    pub(super) doc: Document,
+    pub(super) buffers: Vec<gltf::buffer::Data>,
+    pub(super) parents: Vec<Option<usize>>,
+    pub(super) node: usize,
+}
+
+/// Parses the file and picks the instance as `load_gltf` documents.
+pub(super) fn select(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<Selected> {
+    let (doc, blob) = parse(path, bytes)?;
+    let buffers = gltf::import_buffers(&doc, path.parent(), blob)
+        .map_err(|e| Error::format(path, "buffers", e.to_string()))?;
+    let parents = parents(path, &doc)?;
+    let instances = mesh_instances(&doc, &scene_roots(&doc, &parents));
+    let node = match node {
+        Some(name) => pick_named(path, &doc, &parents, &instances, name)?,
+        None => largest(&doc, &instances)
+            .ok_or_else(|| Error::format(path, "nodes", "no node has a mesh"))?,
+    };
+    Ok(Selected {
+        doc,
+        buffers,
+        parents,
+        node,
+    })
 }
 
 /// Parses without validation first so a required extension is reported as such (validation

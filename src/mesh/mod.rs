@@ -3,6 +3,7 @@
 pub mod geodesic;
 pub mod gltf;
 mod gltf_accessor;
+pub mod gltf_animation;
 mod model;
 pub mod morph;
 pub mod obj;
@@ -13,6 +14,20 @@ pub use model::{Mesh, MorphTarget};
 
 use crate::error::{Error, Result};
 use std::path::Path;
+
+/// A short SHA-256 of the mesh's positions and triangles: saved stages (RETARGET.json,
+/// BINDING.bin) record it so they are never applied to another mesh.
+pub fn content_hash(mesh: &Mesh) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    h.update((mesh.vertex_count() as u64).to_le_bytes());
+    h.update(bytemuck::cast_slice::<[f32; 3], u8>(&mesh.positions));
+    h.update(bytemuck::cast_slice::<[u32; 3], u8>(&mesh.triangles));
+    h.finalize()[..8]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
 
 /// Loads a mesh by extension (.glb, .gltf, .obj). For glTF, `node` picks the mesh of a named
 /// node; by default the mesh with the most vertices is taken.

@@ -54,7 +54,7 @@ impl Default for RetargetOptions {
             mode: Mode::Improved,
             length_unit_m: 0.1,
             rest_frame: 0,
-            scaling: MotionScaling::Regions,
+            scaling: MotionScaling::Similarity,
             snap: true,
         }
     }
@@ -108,6 +108,10 @@ pub struct Retarget {
     pub global_box: Option<GlobalBox>,
     pub region_boxes: Vec<RegionBox>,
     pub markers: Vec<RetargetedMarker>,
+    /// `mesh::content_hash` of the mesh it was made for, so a saved retarget is never applied
+    /// to another mesh.
+    #[serde(default)]
+    pub mesh_hash: Option<String>,
 }
 
 /// A network ready to map take positions (metres) onto the mesh.
@@ -291,9 +295,35 @@ pub fn retarget(
         MotionScaling::Regions => {
             motion::region_boxes(&pairs, set, &take_frame, &mesh_frame, &global_factors)
         }
-        MotionScaling::Global => Vec::new(),
+        MotionScaling::Global | MotionScaling::Similarity => Vec::new(),
     };
-    let global = motion::global_map(&global_factors, &take_frame, &mesh_frame);
+    let global = match opts.scaling {
+        MotionScaling::Similarity => {
+            // The rigid markers (forehead, nose bridge, inner eye corners) when 3 are placed:
+            // expression does not move them, so the rest frame's expression cannot bias the fit.
+            let placed = |rigid_only: bool| -> (Vec<DVec3>, Vec<DVec3>) {
+                markers
+                    .iter()
+                    .zip(&rest)
+                    .filter(|(m, _)| m.placement == Placement::Correspondence)
+                    .filter(|(m, _)| !rigid_only || set.get(&m.name).is_some_and(|d| d.rigid))
+                    .map(|(m, p)| (*p, DVec3::from(m.position)))
+                    .unzip()
+            };
+            let (from, to) = match placed(true) {
+                (f, t) if f.len() >= 3 => (f, t),
+                _ => placed(false),
+            };
+            let fit = Similarity::fit(&from, &to).ok_or_else(|| {
+                Error::Invalid(
+                    "retarget: similarity scaling needs 3 correspondence markers not on a line"
+                        .into(),
+                )
+            })?;
+            DMat3::from_quat(fit.rotation) * fit.scale
+        }
+        _ => motion::global_map(&global_factors, &take_frame, &mesh_frame),
+    };
     for m in &mut markers {
         let area =
             motion::area_of(set, &m.name).and_then(|a| region_boxes.iter().find(|b| b.area == a));
@@ -314,6 +344,7 @@ pub fn retarget(
         global_box,
         region_boxes,
         markers,
+        mesh_hash: None,
     })
 }
 
@@ -350,6 +381,30 @@ impl Retarget {
                 rest + m.motion_matrix() * (p - DVec3::from(m.rest_in_take))
             })
             .collect()
+    }
+
+    /// Refuses a mesh other than the one this retarget was made for.
+    pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
+        if let Some(m) = self
+            .markers
+            .iter()
+            .find(|m| m.vertex.is_some_and(|v| v as usize >= mesh.vertex_count()))
+        {
+            return Err(Error::Invalid(format!(
+                "the retarget puts marker '{}' at vertex {}, '{}' has {} vertices",
+                m.name,
+                m.vertex.unwrap_or_default(),
+                mesh.name,
+                mesh.vertex_count()
+            )));
+        }
+        match &self.mesh_hash {
+            Some(h) if h != hash => Err(Error::Invalid(format!(
+                "the retarget was made for another mesh (content hash {h}, '{}' has {hash})",
+                mesh.name
+            ))),
+            _ => Ok(()),
+        }
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {

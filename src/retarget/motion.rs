@@ -17,6 +17,12 @@ pub enum MotionScaling {
     /// Oriented boxes (eq. 8.19–8.24) for the mouth, eye and forehead areas, the global box
     /// for the rest.
     Regions,
+    /// One least-squares similarity (rotation and uniform scale, Umeyama) of the rest markers
+    /// of the take onto the mesh for every marker. Not in the thesis: a box is measured from a
+    /// few extreme markers, so an expression in the take's rest frame (a parted lip, a raised
+    /// brow) changes its gain; a fit to every marker averages that out, and a take sampled
+    /// from the mesh itself moves each marker vertex as the marker moved.
+    Similarity,
 }
 
 /// The global box (eq. 8.18): extents before (take, metres) and after (mesh units) along the

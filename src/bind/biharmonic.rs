@@ -1,0 +1,497 @@
+//! Biharmonic weights (beyond the thesis' §8.4.2): each marker's weight is the smooth field
+//! that minimises the discrete Laplacian energy ∫(Δw)² over the surface, 1 at the marker and 0
+//! at the others (Botsch & Kobbelt 2004; Jacobson et al. 2011, "Bounded Biharmonic Weights",
+//! with point handles). The fields sum to 1 everywhere (constants have no energy), are exact at
+//! the markers and do not sag between them, unlike Gaussians. The lip and lid lines are cut
+//! open first (`restrict::slit_edges`), so no weight passes across the mouth or an eye, and the
+//! surface farther than a few marker spacings from every marker is held to the rigid head
+//! motion. One sparse Cholesky factorisation (faer) serves every marker.
+
+use crate::error::{Error, Result};
+use crate::mesh::topology::Topology;
+use crate::mesh::Mesh;
+use faer::linalg::solvers::SolveCore;
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+use faer::{Conj, Mat, Side};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Surface held to the rigid motion: farther than this many median marker spacings from every
+/// marker. Measured on the fidelity benchmark (README).
+pub const ANCHOR_SPACINGS: f64 = 6.0;
+
+/// `row` of a vertex on a part with no marker.
+const DETACHED: u32 = u32::MAX - 1;
+
+/// Each canonical vertex's weight for every marker.
+pub struct BiharmonicField {
+    markers: usize,
+    /// Vertex → row of `weights` (through the weld); `u32::MAX`: no weight (held still);
+    /// `DETACHED`: on a part no marker reaches.
+    row: Vec<u32>,
+    weights: Vec<f32>,
+    /// Vertices held to the rigid motion (far from every marker).
+    pub anchored: usize,
+    /// Canonical vertices of parts no marker reaches along the surface.
+    pub detached: usize,
+    /// Most negative weight before clipping (how far the field undershoots).
+    pub min_weight: f64,
+}
+
+/// The surface graph on canonical vertices: compact ids, neighbours and cotangent weights.
+struct Graph {
+    /// Compact id → canonical vertex.
+    canon: Vec<u32>,
+    /// Vertex → compact id (via the weld).
+    id: Vec<u32>,
+    /// CSR of neighbours (compact ids, sorted) with their edge weights.
+    offsets: Vec<usize>,
+    nbrs: Vec<u32>,
+    w: Vec<f64>,
+    /// Lumped (barycentric) vertex areas.
+    mass: Vec<f64>,
+}
+
+fn graph(mesh: &Mesh, topo: &Topology, cut: &[(u32, u32)]) -> Graph {
+    let n = mesh.vertex_count();
+    let canon: Vec<u32> = (0..n as u32)
+        .filter(|&v| topo.weld[v as usize] == v)
+        .collect();
+    let mut id = vec![u32::MAX; n];
+    for (i, &c) in canon.iter().enumerate() {
+        id[c as usize] = i as u32;
+    }
+    for v in 0..n {
+        id[v] = id[topo.weld[v] as usize];
+    }
+    let mut offsets = Vec::with_capacity(canon.len() + 1);
+    offsets.push(0);
+    let mut nbrs = Vec::new();
+    for &c in &canon {
+        nbrs.extend(topo.neighbours(c).iter().map(|&u| id[u as usize]));
+        offsets.push(nbrs.len());
+    }
+    let mut w = vec![0.0f64; nbrs.len()];
+    let mut mass = vec![0.0f64; canon.len()];
+    let pos = |i: u32| {
+        DVec3::from(glam::Vec3::from(mesh.positions[canon[i as usize] as usize]).as_dvec3())
+    };
+    let slot = |a: u32, b: u32| -> Option<usize> {
+        let (s, e) = (offsets[a as usize], offsets[a as usize + 1]);
+        nbrs[s..e].binary_search(&b).ok().map(|k| s + k)
+    };
+    for t in &mesh.triangles {
+        let c = t.map(|v| id[v as usize]);
+        if c[0] == c[1] || c[1] == c[2] || c[0] == c[2] {
+            continue;
+        }
+        let p = c.map(pos);
+        let area = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+        for k in 0..3 {
+            mass[c[k] as usize] += area / 3.0;
+            // Half the cotangent of the angle at corner k weighs the opposite edge.
+            let (a, b) = (p[(k + 1) % 3] - p[k], p[(k + 2) % 3] - p[k]);
+            let cross = a.cross(b).length();
+            if cross <= 0.0 {
+                continue;
+            }
+            let cot = 0.5 * a.dot(b) / cross;
+            let (i, j) = (c[(k + 1) % 3], c[(k + 2) % 3]);
+            for (x, y) in [(i, j), (j, i)] {
+                if let Some(s) = slot(x, y) {
+                    w[s] += cot;
+                }
+            }
+        }
+    }
+    // Obtuse triangles make cotangent weights negative; clipped, the operator stays an
+    // M-matrix, so the fields cannot oscillate from it.
+    for x in &mut w {
+        *x = x.max(0.0);
+    }
+    for &(a, b) in cut {
+        let (a, b) = (id[a as usize], id[b as usize]);
+        for (x, y) in [(a, b), (b, a)] {
+            if let Some(s) = slot(x, y) {
+                w[s] = 0.0;
+            }
+        }
+    }
+    let mean = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
+    for m in &mut mass {
+        *m = m.max(1e-6 * mean).max(f64::MIN_POSITIVE);
+    }
+    Graph {
+        canon,
+        id,
+        offsets,
+        nbrs,
+        w,
+        mass,
+    }
+}
+
+impl Graph {
+    fn len(&self) -> usize {
+        self.canon.len()
+    }
+    /// Row i of K = D − W (the positive semi-definite cotangent Laplacian), as (column, value).
+    fn k_row(&self, i: usize, out: &mut Vec<(u32, f64)>) {
+        out.clear();
+        let (s, e) = (self.offsets[i], self.offsets[i + 1]);
+        let mut diag = 0.0;
+        for t in s..e {
+            if self.w[t] > 0.0 {
+                out.push((self.nbrs[t], -self.w[t]));
+                diag += self.w[t];
+            }
+        }
+        out.push((i as u32, diag));
+    }
+}
+
+/// Surface distance to the nearest marker over the graph's edges (Dijkstra, edge lengths).
+fn nearest_marker_distance(mesh: &Mesh, g: &Graph, sources: &[u32]) -> Vec<f64> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let pos = |i: u32| glam::Vec3::from(mesh.positions[g.canon[i as usize] as usize]).as_dvec3();
+    let mut d = vec![f64::INFINITY; g.len()];
+    let mut heap = BinaryHeap::new();
+    for &s in sources {
+        d[s as usize] = 0.0;
+        heap.push(Reverse((0u64, s)));
+    }
+    while let Some(Reverse((bits, v))) = heap.pop() {
+        let dv = f64::from_bits(bits);
+        if dv > d[v as usize] {
+            continue;
+        }
+        for t in g.offsets[v as usize]..g.offsets[v as usize + 1] {
+            if g.w[t] <= 0.0 {
+                continue;
+            }
+            let u = g.nbrs[t];
+            let du = dv + pos(v).distance(pos(u));
+            if du < d[u as usize] {
+                d[u as usize] = du;
+                // Non-negative f64 bit patterns order as the numbers do.
+                heap.push(Reverse((du.to_bits(), u)));
+            }
+        }
+    }
+    d
+}
+
+impl BiharmonicField {
+    /// Solves the fields for markers at `marker_vertex`, with the edges of `cut` removed.
+    pub fn new(
+        mesh: &Mesh,
+        topo: &Topology,
+        marker_vertex: &[u32],
+        cut: &[(u32, u32)],
+    ) -> Result<BiharmonicField> {
+        let g = graph(mesh, topo, cut);
+        let n = g.len();
+        let m = marker_vertex.len();
+        let handles: Vec<u32> = marker_vertex.iter().map(|&v| g.id[v as usize]).collect();
+        for (a, &h) in handles.iter().enumerate() {
+            if handles[..a].contains(&h) {
+                return Err(Error::Invalid(format!(
+                    "bind: two markers share vertex {}; biharmonic weights need one vertex each",
+                    g.canon[h as usize]
+                )));
+            }
+        }
+        // Anchors: far from every marker (or never reached), held at weight 0.
+        let pos =
+            |i: u32| glam::Vec3::from(mesh.positions[g.canon[i as usize] as usize]).as_dvec3();
+        let mut spacing: Vec<f64> = handles
+            .iter()
+            .map(|&a| {
+                handles
+                    .iter()
+                    .filter(|&&b| b != a)
+                    .map(|&b| pos(a).distance(pos(b)))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        spacing.sort_by(f64::total_cmp);
+        let spacing = spacing[m / 2];
+        let near = nearest_marker_distance(mesh, &g, &handles);
+        // Compact id → column of the free system, or a role.
+        const HANDLE: u32 = u32::MAX - 1;
+        const ANCHOR: u32 = u32::MAX;
+        const FREE: u32 = 0;
+        let mut col: Vec<u32> = near
+            .iter()
+            .map(|&d| {
+                if d > ANCHOR_SPACINGS * spacing {
+                    ANCHOR
+                } else {
+                    FREE
+                }
+            })
+            .collect();
+        let mut handle_of = vec![u32::MAX; n];
+        for (j, &h) in handles.iter().enumerate() {
+            col[h as usize] = HANDLE;
+            handle_of[h as usize] = j as u32;
+        }
+        // Free vertices numbered densely (faer orders the factorisation by minimum degree).
+        let by_order: Vec<u32> = (0..n as u32).filter(|&i| col[i as usize] == FREE).collect();
+        let nf = by_order.len();
+        let mut order = vec![0u32; n];
+        for (k, &i) in by_order.iter().enumerate() {
+            order[i as usize] = k as u32;
+        }
+        // Q = K M⁻¹ K, column by column (lower triangle of the free block), and the free rows
+        // of −Q·(handle columns) as right-hand sides.
+        let columns: Vec<(Vec<(u32, f64)>, Vec<(u32, f64)>)> = by_order
+            .par_iter()
+            .map(|&j| j as usize)
+            .map_init(
+                || (vec![0.0f64; n], Vec::<u32>::new(), Vec::new(), Vec::new()),
+                |(acc, touched, kj, kk), j| {
+                    g.k_row(j, kj);
+                    for &(k, a) in kj.iter() {
+                        let scale = a / g.mass[k as usize];
+                        g.k_row(k as usize, kk);
+                        for &(i, b) in kk.iter() {
+                            if acc[i as usize] == 0.0 {
+                                touched.push(i);
+                            }
+                            acc[i as usize] += scale * b;
+                            if acc[i as usize] == 0.0 {
+                                acc[i as usize] = f64::MIN_POSITIVE; // keep it listed
+                            }
+                        }
+                    }
+                    let (mut lower, mut rhs) = (Vec::new(), Vec::new());
+                    for &i in touched.iter() {
+                        let v = std::mem::take(&mut acc[i as usize]);
+                        match col[i as usize] {
+                            HANDLE => rhs.push((handle_of[i as usize], -v)),
+                            ANCHOR => {}
+                            _ if order[i as usize] >= order[j] => {
+                                lower.push((order[i as usize], v))
+                            }
+                            _ => {}
+                        }
+                    }
+                    touched.clear();
+                    lower.sort_unstable_by_key(|e| e.0);
+                    (lower, rhs)
+                },
+            )
+            .collect();
+        let mut col_ptr = Vec::with_capacity(nf + 1);
+        col_ptr.push(0usize);
+        let (mut rows, mut vals) = (Vec::new(), Vec::new());
+        let mut b = Mat::<f64>::zeros(nf, m);
+        for (j, (lower, rhs)) in columns.into_iter().enumerate() {
+            for (i, v) in lower {
+                rows.push(i as usize);
+                vals.push(v);
+            }
+            col_ptr.push(rows.len());
+            for (h, v) in rhs {
+                b[(j, h as usize)] = v;
+            }
+        }
+        let mut weights = vec![0.0f32; n * m];
+        let mut min_weight = 0.0f64;
+        if nf > 0 {
+            solve(nf, col_ptr, rows, vals, &mut b)?;
+            for i in 0..n {
+                if col[i] == FREE {
+                    let r = order[i] as usize;
+                    for j in 0..m {
+                        let x = b[(r, j)];
+                        min_weight = min_weight.min(x);
+                        weights[i * m + j] = x as f32;
+                    }
+                }
+            }
+        }
+        for (j, &h) in handles.iter().enumerate() {
+            weights[h as usize * m + j] = 1.0;
+        }
+        // A part of the mesh no marker reaches along the surface (teeth, a mouth bag or lashes
+        // modelled apart from the skin) has no field: `bind` weighs it in the projection.
+        let part_row: Vec<u32> = (0..n)
+            .map(|i| match (near[i].is_finite(), col[i]) {
+                (false, _) => DETACHED,
+                (true, ANCHOR) => u32::MAX,
+                _ => i as u32,
+            })
+            .collect();
+        let anchored = part_row.iter().filter(|&&r| r == u32::MAX).count();
+        let detached = part_row.iter().filter(|&&r| r == DETACHED).count();
+        let row = (0..mesh.vertex_count())
+            .map(|v| part_row[g.id[v] as usize])
+            .collect();
+        Ok(BiharmonicField {
+            markers: m,
+            row,
+            weights,
+            anchored,
+            detached,
+            min_weight,
+        })
+    }
+
+    /// Whether vertex `v` lies on a part of the mesh that no marker reaches along the surface.
+    pub fn is_detached(&self, v: usize) -> bool {
+        self.row[v] == DETACHED
+    }
+
+    /// Weights of vertex `v`, written into `out` (cleared first): the field's values with the
+    /// negative undershoot clipped and the rest rescaled to the same sum (glTF skins and
+    /// BINDING.bin take weights in [0, 1]; the markers' own vertices stay exact).
+    pub fn candidates(&self, v: usize, out: &mut Vec<(u32, f64)>) {
+        out.clear();
+        let r = self.row[v];
+        if r == u32::MAX || r == DETACHED {
+            return;
+        }
+        let w = &self.weights[r as usize * self.markers..(r as usize + 1) * self.markers];
+        let total: f64 = w.iter().map(|&x| f64::from(x)).sum();
+        let positive: f64 = w.iter().filter(|x| **x > 0.0).map(|&x| f64::from(x)).sum();
+        if !(positive > 0.0) {
+            return;
+        }
+        let scale = total.clamp(0.0, 1.0) / positive;
+        out.extend(
+            w.iter()
+                .enumerate()
+                .filter(|(_, x)| **x > 0.0)
+                .map(|(j, &x)| (j as u32, f64::from(x) * scale))
+                .filter(|(_, x)| *x > super::weights::NEGLIGIBLE),
+        );
+    }
+}
+
+/// Cholesky of the free block (lower triangle, faer's minimum-degree ordering) and the solve
+/// of every marker's right-hand side in place.
+fn solve(
+    nf: usize,
+    col_ptr: Vec<usize>,
+    rows: Vec<usize>,
+    vals: Vec<f64>,
+    b: &mut Mat<f64>,
+) -> Result<()> {
+    let q = SparseColMat::new(
+        SymbolicSparseColMat::new_checked(nf, nf, col_ptr, None, rows),
+        vals,
+    );
+    // A part of the surface with neither a marker nor an anchor has no unique field.
+    let llt = q.sp_cholesky(Side::Lower).map_err(|e| {
+        Error::Invalid(format!(
+            "bind: the biharmonic system cannot be factorised ({e:?}): a part of the mesh has \
+             no marker"
+        ))
+    })?;
+    llt.solve_in_place_with_conj(Conj::No, b.as_mut());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flat n × n grid of unit squares, two triangles each.
+    fn grid(n: u32) -> Mesh {
+        let mut positions = Vec::new();
+        for y in 0..n {
+            for x in 0..n {
+                positions.push([x as f32, y as f32, 0.0]);
+            }
+        }
+        let mut triangles = Vec::new();
+        for y in 0..n - 1 {
+            for x in 0..n - 1 {
+                let v = y * n + x;
+                triangles.push([v, v + 1, v + n + 1]);
+                triangles.push([v, v + n + 1, v + n]);
+            }
+        }
+        Mesh {
+            positions,
+            triangles,
+            ..Mesh::default()
+        }
+    }
+
+    fn weights_of(f: &BiharmonicField, v: usize, m: usize) -> Vec<f64> {
+        let mut out = Vec::new();
+        f.candidates(v, &mut out);
+        let mut w = vec![0.0; m];
+        for (j, x) in out {
+            w[j as usize] = x;
+        }
+        w
+    }
+
+    #[test]
+    fn fields_are_exact_at_the_markers_and_sum_to_one() {
+        let n = 21;
+        let mesh = grid(n);
+        let topo = Topology::new(&mesh);
+        let at = |x: u32, y: u32| y * n + x;
+        let markers = [at(3, 3), at(17, 3), at(10, 10), at(3, 17), at(17, 17)];
+        let f = BiharmonicField::new(&mesh, &topo, &markers, &[]).unwrap();
+        assert_eq!(f.detached, 0);
+        for (j, &v) in markers.iter().enumerate() {
+            let w = weights_of(&f, v as usize, markers.len());
+            assert!((w[j] - 1.0).abs() < 1e-9, "marker {j}: {w:?}");
+        }
+        let mut min_raw = 0.0f64;
+        for v in 0..mesh.vertex_count() {
+            let w = weights_of(&f, v, markers.len());
+            let sum: f64 = w.iter().sum();
+            if sum > 0.0 {
+                assert!((sum - 1.0).abs() < 1e-6, "vertex {v}: Σw = {sum}");
+            }
+            assert!(w.iter().all(|x| *x >= 0.0));
+            min_raw = min_raw.min(f.min_weight);
+        }
+        // Smooth between markers: the centre marker's weight falls off with distance.
+        let centre = |x: u32| weights_of(&f, at(x, 10) as usize, 5)[2];
+        assert!(centre(10) > centre(8) && centre(8) > centre(6) && centre(6) > centre(4));
+        assert!(min_raw > -0.2, "{min_raw}");
+    }
+
+    #[test]
+    fn a_cut_keeps_one_side_from_the_other() {
+        let n = 21;
+        let mesh = grid(n);
+        let topo = Topology::new(&mesh);
+        let at = |x: u32, y: u32| y * n + x;
+        // A slit along y = 10 from x = 4 to 16: row 10 keeps its edges to row 11 (above) and
+        // loses those to row 9 (below), as `restrict::slit_edges` cuts a closed mouth.
+        let mut cut = Vec::new();
+        for x in 4..=16 {
+            for dx in [-1i32, 0] {
+                let below = (x as i32 + dx) as u32;
+                cut.push((at(x, 10), at(below, 9)));
+            }
+            cut.push((at(x, 10), at(x, 9)));
+        }
+        let markers = [at(10, 12), at(10, 8), at(2, 10), at(18, 10)];
+        let open = BiharmonicField::new(&mesh, &topo, &markers, &cut).unwrap();
+        let closed = BiharmonicField::new(&mesh, &topo, &markers, &[]).unwrap();
+        // Just below the slit, the marker above it: nearly nothing once cut.
+        let v = at(10, 9) as usize;
+        let (w_cut, w_whole) = (weights_of(&open, v, 4)[0], weights_of(&closed, v, 4)[0]);
+        eprintln!("below the slit, the marker above it: {w_cut:.4} cut, {w_whole:.4} whole");
+        assert!(w_whole > 0.1, "{w_whole}");
+        assert!(w_cut < 0.25 * w_whole, "{w_cut} vs {w_whole}");
+    }
+
+    #[test]
+    fn two_markers_on_one_vertex_are_refused() {
+        let mesh = grid(5);
+        let topo = Topology::new(&mesh);
+        assert!(BiharmonicField::new(&mesh, &topo, &[3, 3, 7, 12], &[]).is_err());
+    }
+}

@@ -1,0 +1,183 @@
+//! `markerskin fidelity`: how faithfully the chain reproduces a performance with known truth.
+
+use crate::bind::Method;
+use crate::fidelity::score::{error_map, evaluate, FidelityOptions, FidelityReport};
+use crate::fidelity::synthetic::{performance, Motion};
+use crate::fidelity::Performance;
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::gltf_animation::load_morph_animation;
+use crate::mesh::load_mesh;
+use crate::picture::{draw_weight_map, View};
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct FidelityArgs {
+    /// A mesh with a morph-target animation (its own performance is the truth); default: the
+    /// embedded head with a synthetic performance.
+    #[arg(long, requires = "correspondence")]
+    mesh: Option<PathBuf>,
+    #[arg(long)]
+    correspondence: Option<PathBuf>,
+    /// A synthetic performance (jaw-brows-smile or asymmetric) instead of the mesh's animation.
+    #[arg(long)]
+    synthetic: Option<String>,
+    /// Weighting methods to score (default: every one).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    methods: Vec<Method>,
+    /// Amplifications to score each method at; the first is the headline figure.
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0f32])]
+    amplify: Vec<f32>,
+    #[command(flatten)]
+    chain: super::chain_args::ChainArgs,
+    /// Skip the run with the head motion estimated from the rigid markers and put back.
+    #[arg(long)]
+    no_head_motion_run: bool,
+    /// The per-vertex error of each method on the face, one tile each: relative RMS error over
+    /// the frames, blue 0, red at or above the face's RMS motion.
+    #[arg(long)]
+    picture: Option<PathBuf>,
+    /// The first method's per-vertex error as float32 .npy of shape [vertices], with the rest
+    /// positions ([vertices, 3]) in a second file beside it (`…_rest.npy`), for analysis.
+    #[arg(long)]
+    vertex_errors: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
+    if args.chain.binding.is_some() || args.chain.method.is_some() {
+        bail!("fidelity binds every method itself: use --methods, not --method or --binding");
+    }
+    if args.amplify.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
+        bail!("--amplify takes non-negative numbers");
+    }
+    let (mesh_path, corr_path) = match (&args.mesh, &args.correspondence) {
+        (Some(m), Some(c)) => (m.clone(), c.clone()),
+        (None, None) => (
+            crate::defaults::asset("assets/LeePerrySmith.glb"),
+            crate::defaults::asset("assets/correspondences/LeePerrySmith.toml"),
+        ),
+        _ => bail!("--mesh and --correspondence go together"),
+    };
+    let corr = Correspondence::load(&corr_path)?;
+    let set = MarkerSet::resolve(if corr.markerset.is_empty() {
+        "animface41"
+    } else {
+        &corr.markerset
+    })?;
+    let mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref())?;
+    corr.validate(&corr_path, mesh.vertex_count(), Some(&set))?;
+    let synthetic = match (&args.synthetic, &args.mesh) {
+        (Some(s), _) => Some(s.clone()),
+        (None, None) => Some(Motion::JAW_BROWS_SMILE.name.to_string()),
+        (None, Some(_)) => None,
+    };
+    let perf = match synthetic {
+        Some(name) => {
+            let motion = Motion::named(&name).with_context(|| {
+                format!("--synthetic '{name}': expected jaw-brows-smile or asymmetric")
+            })?;
+            performance(&mesh, &corr, &set, &motion)?
+        }
+        None => {
+            let anim = load_morph_animation(&mesh_path, corr.mesh_node.as_deref())?;
+            Performance::from_morph_animation(mesh, &anim)
+                .with_context(|| mesh_path.display().to_string())?
+        }
+    };
+    let chain = args.chain.options()?;
+    let methods = if args.methods.is_empty() {
+        Method::ALL.to_vec()
+    } else {
+        args.methods.clone()
+    };
+    let opts = FidelityOptions {
+        methods: methods.clone(),
+        amplify: args.amplify.clone(),
+        chain: chain.clone(),
+        with_head_motion: !args.no_head_motion_run,
+    };
+    let report = evaluate(&perf, &corr, &corr_path, &set, &opts)?;
+    if let Some(path) = &args.vertex_errors {
+        let mut c = chain.clone();
+        c.bind.method = methods[0];
+        let (_, map) = error_map(&perf, &corr, &corr_path, &set, &c, args.amplify[0])?;
+        use crate::export::npy::write_npy_f32;
+        write_npy_f32(path, &[map.len()], &map)?;
+        let rest = path.with_file_name(format!(
+            "{}_rest.npy",
+            path.file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("errors")
+        ));
+        let flat: Vec<f32> = perf.mesh.positions.iter().flatten().copied().collect();
+        write_npy_f32(&rest, &[map.len(), 3], &flat)?;
+    }
+    if let Some(path) = &args.picture {
+        // One tile per method, the face from the front.
+        let frame = crate::mesh::morph::mesh_face_frame(&perf.mesh, &corr, &set)?;
+        let points = corr
+            .vertices
+            .values()
+            .filter_map(|&v| perf.mesh.positions.get(v as usize))
+            .map(|p| glam::Vec3::from(*p));
+        let face = crate::picture::crop_around(&perf.mesh, points, 0.4);
+        let tiles = methods
+            .iter()
+            .map(|&m| {
+                let mut c = chain.clone();
+                c.bind.method = m;
+                let (score, map) = error_map(&perf, &corr, &corr_path, &set, &c, args.amplify[0])?;
+                let title = format!("{}: {:.3}", m.name(), score.overall);
+                Ok(draw_weight_map(
+                    &face,
+                    &map,
+                    View::facing(&frame),
+                    480,
+                    &title,
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        crate::picture::contact_sheet(&tiles, tiles.len().min(4)).save_png(path)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_table(&report);
+    }
+    Ok(())
+}
+
+fn print_table(r: &FidelityReport) {
+    println!(
+        "{}: {} vertices, {} frames, {} markers (take at {:.4} m per mesh unit)",
+        r.performance, r.vertices, r.frames, r.markers, r.metres_per_unit
+    );
+    println!(
+        "{:<18} {:>7} {:>5} {:>8} {:>6} {:>8} {:>9} {:>10}  worst region",
+        "method", "amplify", "head", "overall", "skin", "markers", "amplitude", "lips open"
+    );
+    for run in &r.runs {
+        let s = &run.score;
+        let worst = s
+            .regions
+            .iter()
+            .max_by(|a, b| a.1.error.total_cmp(&b.1.error))
+            .map_or(String::new(), |(n, g)| format!("{n} {:.3}", g.error));
+        println!(
+            "{:<18} {:>7.2} {:>5} {:>8.3} {:>6.3} {:>8.3} {:>9.3} {:>10}  {worst}",
+            run.method,
+            run.amplify,
+            if run.head_motion { "on" } else { "off" },
+            s.overall,
+            s.skin,
+            s.at_markers,
+            s.amplitude,
+            s.lips_open.map_or("-".into(), |l| format!("{l:.3}")),
+        );
+    }
+    for (m, a) in &r.best_amplify {
+        println!("lowest error for {m}: amplify {a}");
+    }
+}

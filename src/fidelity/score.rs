@@ -1,0 +1,395 @@
+//! Scoring a projection against the truth: the RMS of (predicted − true) displacement from
+//! each side's frame 0, over the RMS of the true displacement (standing still scores 1.0),
+//! overall, at the marker vertices, per facial region and where the lips part.
+
+use super::{sample_take, take_scale, Performance};
+use crate::bind::Method;
+use crate::error::{Error, Result};
+use crate::experiment::chain::{prepare, ChainOptions, Prepared};
+use crate::markerset::{Correspondence, MarkerSet};
+use glam::{DVec3, Vec3};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct FidelityOptions {
+    pub methods: Vec<Method>,
+    /// Amplifications tried with each method (the first is the headline figure).
+    pub amplify: Vec<f32>,
+    /// Retargeting and binding options (the method is set per run).
+    pub chain: ChainOptions,
+    /// Also run the chain with the head motion estimated and put back, as `animate` does for
+    /// a take with head motion.
+    pub with_head_motion: bool,
+}
+
+/// One region's share of the error.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RegionScore {
+    pub vertices: usize,
+    /// Relative RMS error within the region.
+    pub error: f64,
+    /// The region's share of the whole error and of the whole true motion (sums of squares).
+    pub share_of_error: f64,
+    pub share_of_motion: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Score {
+    /// Relative RMS error over every vertex and frame.
+    pub overall: f64,
+    /// The same over the skin alone: the mesh parts a marker sits on (not teeth, a mouth bag or
+    /// lashes modelled as separate parts).
+    pub skin: f64,
+    /// The same at the marker vertices alone.
+    pub at_markers: f64,
+    /// RMS predicted displacement over RMS true displacement (1 = full amplitude).
+    pub amplitude: f64,
+    /// By the region of each vertex's nearest marker.
+    pub regions: BTreeMap<String, RegionScore>,
+    /// At the frame where the lower lip is lowest: RMS error of the upper-lip vertices over
+    /// the lower lip's true displacement there (None without lip markers).
+    pub lips_open: Option<f64>,
+    pub lips_open_frame: Option<usize>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Run {
+    pub method: String,
+    pub amplify: f32,
+    pub head_motion: bool,
+    pub score: Score,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct FidelityReport {
+    pub performance: String,
+    pub vertices: usize,
+    pub frames: usize,
+    pub markers: usize,
+    pub metres_per_unit: f64,
+    pub runs: Vec<Run>,
+    /// The amplification with the lowest overall error, per method (no head motion).
+    pub best_amplify: BTreeMap<String, f32>,
+}
+
+/// Which vertices belong where, from the rest mesh.
+struct Groups {
+    /// Region name of each vertex's nearest marker ("detached parts" off the skin).
+    region: Vec<String>,
+    /// Whether each vertex lies on a part of the mesh that a marker sits on.
+    skin: Vec<bool>,
+    marker_vertices: Vec<usize>,
+    upper_lip: Vec<usize>,
+    lower_lip_markers: Vec<usize>,
+    up: DVec3,
+}
+
+fn groups(perf: &Performance, corr: &Correspondence, set: &MarkerSet) -> Result<Groups> {
+    let mesh = &perf.mesh;
+    let markers: Vec<(&String, usize)> = corr
+        .vertices
+        .iter()
+        .map(|(n, &v)| (n, v as usize))
+        .filter(|(_, v)| *v < mesh.vertex_count())
+        .collect();
+    if markers.is_empty() {
+        return Err(Error::Invalid(
+            "fidelity: the correspondence has no marker".into(),
+        ));
+    }
+    let region_of = |name: &str| {
+        set.get(name).map_or("unassigned".to_string(), |d| {
+            serde_json::to_value(d.region)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default()
+        })
+    };
+    let nearest: Vec<usize> = mesh
+        .positions
+        .iter()
+        .map(|p| {
+            let p = Vec3::from(*p);
+            (0..markers.len())
+                .min_by(|&a, &b| {
+                    let d = |i: usize| p.distance_squared(Vec3::from(mesh.positions[markers[i].1]));
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap_or(0)
+        })
+        .collect();
+    let upper: Vec<usize> = (0..markers.len())
+        .filter(|&i| set.surface.upper_lip.contains(markers[i].0))
+        .collect();
+    let frame = crate::mesh::morph::mesh_face_frame(mesh, corr, set)?;
+    let part = parts(mesh);
+    let marked: std::collections::HashSet<usize> = markers.iter().map(|m| part[m.1]).collect();
+    let skin: Vec<bool> = part.iter().map(|p| marked.contains(p)).collect();
+    let upper_lip = (0..mesh.vertex_count())
+        .filter(|&v| skin[v] && upper.contains(&nearest[v]))
+        .collect();
+    Ok(Groups {
+        upper_lip,
+        region: nearest
+            .iter()
+            .zip(&skin)
+            .map(|(&i, &on)| {
+                if on {
+                    region_of(markers[i].0)
+                } else {
+                    "detached parts".into()
+                }
+            })
+            .collect(),
+        skin,
+        marker_vertices: markers.iter().map(|m| m.1).collect(),
+        lower_lip_markers: markers
+            .iter()
+            .filter(|m| set.surface.lower_lip.contains(m.0))
+            .map(|m| m.1)
+            .collect(),
+        up: frame.up,
+    })
+}
+
+/// The connected part of each vertex (triangles joined through welded positions).
+fn parts(mesh: &crate::mesh::Mesh) -> Vec<usize> {
+    let weld = crate::mesh::topology::weld_map(&mesh.positions);
+    let mut parent: Vec<usize> = (0..mesh.vertex_count()).collect();
+    fn root(p: &mut [usize], mut x: usize) -> usize {
+        while p[x] != x {
+            p[x] = p[p[x]];
+            x = p[x];
+        }
+        x
+    }
+    let join = |p: &mut Vec<usize>, a: usize, b: usize| {
+        let (ra, rb) = (root(p, a), root(p, b));
+        p[ra.max(rb)] = ra.min(rb);
+    };
+    for (v, &w) in weld.iter().enumerate() {
+        join(&mut parent, v, w as usize);
+    }
+    for t in &mesh.triangles {
+        join(&mut parent, t[0] as usize, t[1] as usize);
+        join(&mut parent, t[0] as usize, t[2] as usize);
+    }
+    (0..mesh.vertex_count())
+        .map(|v| root(&mut parent, v))
+        .collect()
+}
+
+/// Projects `perf` back onto its own mesh through the chain and scores every method.
+pub fn evaluate(
+    perf: &Performance,
+    corr: &Correspondence,
+    corr_path: &Path,
+    set: &MarkerSet,
+    opts: &FidelityOptions,
+) -> Result<FidelityReport> {
+    if perf.frame_count() < 2 {
+        return Err(Error::Invalid(
+            "fidelity: the performance needs 2 frames or more".into(),
+        ));
+    }
+    let scale = take_scale(&perf.mesh, corr);
+    let take = sample_take(perf, corr, set, scale)?;
+    let groups = groups(perf, corr, set)?;
+    let mut runs = Vec::new();
+    let mut best_amplify = BTreeMap::new();
+    for &method in &opts.methods {
+        let mut chain = opts.chain.clone();
+        chain.bind.method = method;
+        chain.keep_take_as_is = true;
+        let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
+        let mut best = (f64::INFINITY, 1.0);
+        for &a in &opts.amplify {
+            let (score, _) = score_prepared(perf, &p, a, false, &groups)?;
+            if score.overall < best.0 {
+                best = (score.overall, a);
+            }
+            runs.push(Run {
+                method: method.name().into(),
+                amplify: a,
+                head_motion: false,
+                score,
+            });
+        }
+        best_amplify.insert(method.name().to_string(), best.1);
+        if opts.with_head_motion {
+            chain.keep_take_as_is = false;
+            let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
+            let a = opts.amplify.first().copied().unwrap_or(1.0);
+            let (score, _) = score_prepared(perf, &p, a, true, &groups)?;
+            runs.push(Run {
+                method: method.name().into(),
+                amplify: a,
+                head_motion: true,
+                score,
+            });
+        }
+    }
+    Ok(FidelityReport {
+        performance: perf.name.clone(),
+        vertices: perf.mesh.vertex_count(),
+        frames: perf.frame_count(),
+        markers: take.markers(),
+        metres_per_unit: scale,
+        runs,
+        best_amplify,
+    })
+}
+
+/// The per-vertex relative RMS error of one method (for the picture): each vertex's RMS error
+/// over the frames, over the RMS true displacement of the whole face.
+pub fn error_map(
+    perf: &Performance,
+    corr: &Correspondence,
+    corr_path: &Path,
+    set: &MarkerSet,
+    chain: &ChainOptions,
+    amplify: f32,
+) -> Result<(Score, Vec<f32>)> {
+    let scale = take_scale(&perf.mesh, corr);
+    let take = sample_take(perf, corr, set, scale)?;
+    let groups = groups(perf, corr, set)?;
+    let mut chain = chain.clone();
+    chain.keep_take_as_is = true;
+    let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
+    score_prepared(perf, &p, amplify, false, &groups)
+}
+
+/// Deforms every frame on the CPU reference path and scores it.
+fn score_prepared(
+    perf: &Performance,
+    p: &Prepared,
+    amplify: f32,
+    head_motion: bool,
+    g: &Groups,
+) -> Result<(Score, Vec<f32>)> {
+    let frames = perf.frame_count();
+    let v = perf.mesh.vertex_count();
+    let keys: Vec<usize> = (0..frames).collect();
+    let batch = p.frame_batch(&keys)?;
+    let mut out = vec![[0.0f32; 3]; frames * v];
+    crate::deform::cpu::positions(
+        &p.mesh.positions,
+        &p.binding.influences,
+        &p.rig,
+        &batch,
+        amplify,
+        head_motion,
+        &mut out,
+    );
+    let d =
+        |a: [f32; 3], b: [f32; 3]| DVec3::from(Vec3::from(a).as_dvec3() - Vec3::from(b).as_dvec3());
+    // Per vertex: Σ|error|², Σ|true|², Σ|predicted|² over frames.
+    let mut err = vec![0.0f64; v];
+    let mut truth = vec![0.0f64; v];
+    let mut pred = vec![0.0f64; v];
+    let (t0, p0) = (&perf.frames[0], &out[..v]);
+    for f in 0..frames {
+        let (tf, pf) = (&perf.frames[f], &out[f * v..(f + 1) * v]);
+        for i in 0..v {
+            let dt = d(tf[i], t0[i]);
+            let dp = d(pf[i], p0[i]);
+            err[i] += (dp - dt).length_squared();
+            truth[i] += dt.length_squared();
+            pred[i] += dp.length_squared();
+        }
+    }
+    let sum = |x: &[f64], ids: &mut dyn Iterator<Item = usize>| ids.map(|i| x[i]).sum::<f64>();
+    let (e_all, t_all) = (
+        err.iter().sum::<f64>(),
+        truth.iter().sum::<f64>().max(1e-30),
+    );
+    let ratio = |e: f64, t: f64| (e / t.max(1e-30)).sqrt();
+    let mut regions: BTreeMap<String, (usize, f64, f64)> = BTreeMap::new();
+    for i in 0..v {
+        let r = regions.entry(g.region[i].clone()).or_default();
+        r.0 += 1;
+        r.1 += err[i];
+        r.2 += truth[i];
+    }
+    let mv = &g.marker_vertices;
+    let lips = lips_open(perf, &out, g);
+    let n = frames as f64;
+    let rms_true = (t_all / (n * v as f64)).sqrt().max(1e-30);
+    let map = err
+        .iter()
+        .map(|e| ((e / n).sqrt() / rms_true) as f32)
+        .collect();
+    Ok((
+        Score {
+            overall: ratio(e_all, t_all),
+            skin: {
+                let on = |x: &[f64]| (0..v).filter(|&i| g.skin[i]).map(|i| x[i]).sum::<f64>();
+                ratio(on(&err), on(&truth))
+            },
+            at_markers: ratio(
+                sum(&err, &mut mv.iter().copied()),
+                sum(&truth, &mut mv.iter().copied()),
+            ),
+            amplitude: ratio(pred.iter().sum(), t_all),
+            regions: regions
+                .into_iter()
+                .map(|(name, (count, e, t))| {
+                    (
+                        name,
+                        RegionScore {
+                            vertices: count,
+                            error: ratio(e, t),
+                            share_of_error: e / e_all.max(1e-30),
+                            share_of_motion: t / t_all,
+                        },
+                    )
+                })
+                .collect(),
+            lips_open: lips.map(|l| l.1),
+            lips_open_frame: lips.map(|l| l.0),
+        },
+        map,
+    ))
+}
+
+/// (frame, error) of the lips-open measure: at the frame where the lower-lip markers are
+/// lowest along the face's up axis, the upper-lip vertices' RMS error over the lower lip's
+/// mean true displacement there.
+fn lips_open(perf: &Performance, out: &[[f32; 3]], g: &Groups) -> Option<(usize, f64)> {
+    if g.lower_lip_markers.is_empty() || g.upper_lip.is_empty() {
+        return None;
+    }
+    let v = perf.mesh.vertex_count();
+    let disp = |f: usize, i: usize| {
+        Vec3::from(perf.frames[f][i]).as_dvec3() - Vec3::from(perf.frames[0][i]).as_dvec3()
+    };
+    let height = |f: usize| {
+        g.lower_lip_markers
+            .iter()
+            .map(|&i| disp(f, i).dot(g.up))
+            .sum::<f64>()
+    };
+    let f = (0..perf.frame_count()).min_by(|&a, &b| height(a).total_cmp(&height(b)))?;
+    let lower = g
+        .lower_lip_markers
+        .iter()
+        .map(|&i| disp(f, i).length())
+        .sum::<f64>()
+        / g.lower_lip_markers.len() as f64;
+    if !(lower > 0.0) {
+        return None;
+    }
+    let e2 = g
+        .upper_lip
+        .iter()
+        .map(|&i| {
+            let pred = Vec3::from(out[f * v + i]).as_dvec3() - Vec3::from(out[i]).as_dvec3();
+            (pred - disp(f, i)).length_squared()
+        })
+        .sum::<f64>()
+        / g.upper_lip.len() as f64;
+    Some((f, e2.sqrt() / lower))
+}

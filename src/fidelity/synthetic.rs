@@ -1,0 +1,201 @@
+//! A performance with a known truth on any head with a correspondence: a jaw that opens about
+//! a hinge with the lower lip (the lips part along the lip line, closed mouth or not), brows
+//! that rise and mouth corners that pull, each a smooth field of the face frame with its own
+//! timing. Lets the fidelity benchmark run on the repository's own head where no recorded
+//! blendshape performance exists.
+
+use super::Performance;
+use crate::error::{Error, Result};
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::geodesic::surface_distances;
+use crate::mesh::Mesh;
+use glam::{DMat3, DVec3};
+
+/// Amplitudes and timings of the field. `face height` is forehead top to chin.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Motion {
+    pub name: &'static str,
+    pub frames: usize,
+    pub rate_hz: f64,
+    /// Peak jaw opening, degrees, and its period, seconds.
+    pub jaw_deg: f64,
+    pub jaw_period_s: f64,
+    /// Peak brow raise, share of the face height, per side (left, right), and the period.
+    pub brow: [f64; 2],
+    pub brow_period_s: f64,
+    /// Peak pull of each mouth corner (left, right), share of the face height, and the period.
+    pub smile: [f64; 2],
+    pub smile_period_s: f64,
+    /// Peak raise of the upper lip on the left (a sneer), share of the face height.
+    pub sneer: f64,
+}
+
+impl Motion {
+    /// The case the benchmark is developed on.
+    pub const JAW_BROWS_SMILE: Motion = Motion {
+        name: "jaw-brows-smile",
+        frames: 90,
+        rate_hz: 30.0,
+        jaw_deg: 12.0,
+        jaw_period_s: 2.0,
+        brow: [0.04, 0.04],
+        brow_period_s: 1.3,
+        smile: [0.03, 0.03],
+        smile_period_s: 1.7,
+        sneer: 0.0,
+    };
+    /// Kept aside: asymmetric brows and smile, a sneer, other timings.
+    pub const ASYMMETRIC: Motion = Motion {
+        name: "asymmetric",
+        frames: 120,
+        rate_hz: 30.0,
+        jaw_deg: 8.0,
+        jaw_period_s: 3.1,
+        brow: [0.05, 0.01],
+        brow_period_s: 2.3,
+        smile: [0.0, 0.04],
+        smile_period_s: 1.1,
+        sneer: 0.02,
+    };
+    pub const ALL: [Motion; 2] = [Motion::JAW_BROWS_SMILE, Motion::ASYMMETRIC];
+
+    pub fn named(name: &str) -> Option<Motion> {
+        Motion::ALL.into_iter().find(|m| m.name == name)
+    }
+}
+
+fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+fn gauss(d: DVec3, sigma: f64) -> f64 {
+    (-d.length_squared() / (2.0 * sigma * sigma)).exp()
+}
+
+/// The performance of `motion` on `mesh` (frame 0 is the rest pose).
+pub fn performance(
+    mesh: &Mesh,
+    corr: &Correspondence,
+    set: &MarkerSet,
+    motion: &Motion,
+) -> Result<Performance> {
+    let frame = crate::mesh::morph::mesh_face_frame(mesh, corr, set)?;
+    let at = |name: &str| -> Result<DVec3> {
+        let v = corr.vertices.get(name).ok_or_else(|| {
+            Error::Invalid(format!(
+                "synthetic performance: the correspondence lacks '{name}'"
+            ))
+        })?;
+        Ok(frame.to_local(glam::Vec3::from(mesh.positions[*v as usize]).as_dvec3()))
+    };
+    let (up_lip, lend, rend) = (at("Mouth_Up")?, at("Mouth_Lend")?, at("Mouth_Rend")?);
+    let (chin, forehead, nose) = (at("Chin")?, at("ForeHead_M")?, at("NoseHead")?);
+    let brows = [at("Leyebrow_M")?, at("Reyebrow_M")?];
+    let h = (forehead.y - chin.y).abs().max(1e-9);
+    let mouth_x = 0.5 * (lend.x + rend.x);
+    let front = up_lip.z;
+    let hinge = DVec3::new(0.0, nose.y, front - 0.45 * h);
+    let to_world = DMat3::from_cols(frame.left(), frame.up, frame.forward);
+    let locals: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|p| frame.to_local(glam::Vec3::from(*p).as_dvec3()))
+        .collect();
+    // Per vertex: the jaw's share. A vertex belongs to the jaw by how much nearer it lies,
+    // along the surface, to the lower lip markers than to the upper ones, with the lip line
+    // (the shortest path between the corners) cut open: sharp across the lips, gradual on the
+    // cheeks beyond the corners.
+    let topo = crate::mesh::topology::Topology::new(mesh);
+    let vertex = |n: &str| corr.vertices[n];
+    let slit = crate::mesh::geodesic::shortest_path(
+        mesh,
+        &topo,
+        vertex("Mouth_Lend"),
+        vertex("Mouth_Rend"),
+        f32::INFINITY,
+    )
+    .map(|path| {
+        let mut cut = vec![false; mesh.vertex_count()];
+        for v in path {
+            cut[v as usize] = true;
+        }
+        cut
+    });
+    let lips = |names: &[String]| -> Vec<u32> {
+        names
+            .iter()
+            .filter_map(|n| corr.vertices.get(n).copied())
+            .collect()
+    };
+    let (upper, lower) = (lips(&set.surface.upper_lip), lips(&set.surface.lower_lip));
+    if upper.is_empty() || lower.is_empty() {
+        return Err(Error::Invalid(
+            "synthetic performance: the marker set names no lip markers".into(),
+        ));
+    }
+    let du = surface_distances(mesh, &topo, &upper, f32::INFINITY, slit.as_deref());
+    let dl = surface_distances(mesh, &topo, &lower, f32::INFINITY, slit.as_deref());
+    let jaw: Vec<f64> = locals
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            let lean = if du[i].is_finite() && dl[i].is_finite() {
+                f64::from(du[i] - dl[i])
+            } else {
+                0.0
+            };
+            let back = front - l.z;
+            smoothstep(-0.04 * h, 0.04 * h, lean)
+                * (1.0 - smoothstep(0.35 * h, 0.6 * h, back))
+                * (1.0 - smoothstep(0.2 * h, 0.5 * h, chin.y - l.y))
+        })
+        .collect();
+    let mask: Vec<f64> = locals
+        .iter()
+        .map(|l| 1.0 - smoothstep(0.25 * h, 0.5 * h, front - l.z))
+        .collect();
+    let wave =
+        |period: f64, t: f64, phase: f64| (std::f64::consts::PI * t / period + phase).sin().powi(2);
+    let frames = (0..motion.frames)
+        .map(|f| {
+            let t = f as f64 / motion.rate_hz;
+            let theta = motion.jaw_deg.to_radians() * wave(motion.jaw_period_s, t, 0.0);
+            let (b, s) = (
+                wave(motion.brow_period_s, t, 0.0),
+                wave(motion.smile_period_s, t, 0.0),
+            );
+            let rot = DMat3::from_rotation_x(theta);
+            locals
+                .iter()
+                .zip(&mesh.positions)
+                .enumerate()
+                .map(|(i, (l, p))| {
+                    let mut d = jaw[i] * (hinge + rot * (*l - hinge) - *l);
+                    for (side, c) in brows.iter().enumerate() {
+                        let g = gauss(DVec3::new((l.x - c.x) / 1.2, l.y - c.y, 0.0), 0.1 * h);
+                        d.y += motion.brow[side] * h * b * g * mask[i];
+                    }
+                    for (side, (c, out)) in [(lend, 1.0), (rend, -1.0)].into_iter().enumerate() {
+                        let g = gauss(*l - c, 0.08 * h) * mask[i];
+                        let pull = motion.smile[side] * h * s * g;
+                        d += DVec3::new(out * pull, 0.6 * pull, -0.3 * pull);
+                    }
+                    if motion.sneer > 0.0 {
+                        let c = DVec3::new(0.5 * (lend.x + mouth_x), up_lip.y, up_lip.z);
+                        let g = gauss(*l - c, 0.07 * h) * mask[i] * (1.0 - jaw[i]);
+                        d.y += motion.sneer * h * s * g;
+                    }
+                    let w = glam::Vec3::from(*p).as_dvec3() + to_world * d;
+                    w.as_vec3().to_array()
+                })
+                .collect()
+        })
+        .collect();
+    Ok(Performance {
+        name: format!("synthetic {} on {}", motion.name, mesh.name),
+        mesh: mesh.clone(),
+        rate_hz: motion.rate_hz,
+        frames,
+    })
+}

@@ -1,0 +1,201 @@
+//! Fidelity (issue 17): a performance with known truth, sampled at the correspondence vertices
+//! and projected back onto the same mesh through the chain, must come back as it went in.
+//! CI's case is the embedded head with a synthetic jaw/brow/smile performance; the facecap
+//! head's own recorded blendshape performance runs when `../shared/data` is beside the checkout.
+
+use markerskin::bind::Method;
+use markerskin::experiment::chain::ChainOptions;
+use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport, Run};
+use markerskin::fidelity::synthetic::{performance, Motion};
+use markerskin::fidelity::Performance;
+use markerskin::markerset::{Correspondence, MarkerSet};
+use markerskin::mesh::gltf_animation::load_morph_animation;
+use markerskin::mesh::load_mesh;
+use markerskin::retarget::motion::MotionScaling;
+use std::path::{Path, PathBuf};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+struct Case {
+    perf: Performance,
+    corr: Correspondence,
+    corr_path: PathBuf,
+    set: MarkerSet,
+}
+
+fn lee(motion: &Motion) -> Case {
+    let corr_path = root().join("assets/correspondences/LeePerrySmith.toml");
+    let corr = Correspondence::load(&corr_path).unwrap();
+    let set = MarkerSet::resolve("animface41").unwrap();
+    let mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let perf = performance(&mesh, &corr, &set, motion).unwrap();
+    Case {
+        perf,
+        corr,
+        corr_path,
+        set,
+    }
+}
+
+fn facecap() -> Option<Case> {
+    let mesh_path = root().join("../shared/data/meshes/facecap/facecap_decoded.glb");
+    if !mesh_path.exists() {
+        eprintln!(
+            "skipped: {} is not there (the facecap case needs ../shared/data)",
+            mesh_path.display()
+        );
+        return None;
+    }
+    let corr_path = root().join("assets/correspondences/facecap_head.toml");
+    let corr = Correspondence::load(&corr_path).unwrap();
+    let set = MarkerSet::resolve("animface41").unwrap();
+    let mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref()).unwrap();
+    let anim = load_morph_animation(&mesh_path, corr.mesh_node.as_deref()).unwrap();
+    let perf = Performance::from_morph_animation(mesh, &anim).unwrap();
+    Some(Case {
+        perf,
+        corr,
+        corr_path,
+        set,
+    })
+}
+
+fn score(case: &Case, methods: &[Method], chain: ChainOptions) -> FidelityReport {
+    let opts = FidelityOptions {
+        methods: methods.to_vec(),
+        amplify: vec![1.0],
+        chain,
+        with_head_motion: false,
+    };
+    evaluate(&case.perf, &case.corr, &case.corr_path, &case.set, &opts).unwrap()
+}
+
+fn run<'a>(r: &'a FidelityReport, method: Method) -> &'a Run {
+    r.runs.iter().find(|x| x.method == method.name()).unwrap()
+}
+
+fn print(r: &FidelityReport) {
+    for x in &r.runs {
+        let s = &x.score;
+        eprintln!(
+            "{:<18} overall {:.3} skin {:.3} markers {:.4} amplitude {:.3} lips {:?}",
+            x.method, s.overall, s.skin, s.at_markers, s.amplitude, s.lips_open
+        );
+    }
+}
+
+#[test]
+fn the_default_chain_reproduces_the_synthetic_performance_on_the_embedded_head() {
+    let case = lee(&Motion::JAW_BROWS_SMILE);
+    let r = score(&case, &Method::ALL, ChainOptions::default());
+    print(&r);
+    let default = run(&r, Method::Biharmonic);
+    let s = &default.score;
+    // Identity: a take sampled from the mesh moves every marker vertex as the marker moved.
+    assert!(s.at_markers <= 0.01, "at the markers {}", s.at_markers);
+    // The lips part: the upper lip stays while the jaw opens.
+    assert!(s.lips_open.unwrap() <= 0.1, "lips open {:?}", s.lips_open);
+    assert!(s.overall <= 0.5, "overall {}", s.overall);
+    for m in [
+        Method::NaturalNeighbour,
+        Method::Gauss,
+        Method::GaussVoronoi,
+    ] {
+        let other = &run(&r, m).score;
+        assert!(
+            s.overall < other.overall,
+            "biharmonic {} is not better than {} {}",
+            s.overall,
+            m.name(),
+            other.overall
+        );
+    }
+}
+
+#[test]
+fn similarity_scaling_keeps_identity_when_the_rest_frame_holds_an_expression() {
+    // Start the take mid-expression (jaw half open, brows up): the rest frame is not the bind
+    // pose, as in facecap's performance.
+    let mut case = lee(&Motion::JAW_BROWS_SMILE);
+    case.perf.frames.drain(..12);
+    let mut chain = ChainOptions::default();
+    let similarity = score(&case, &[Method::Biharmonic], chain.clone());
+    chain.retarget.scaling = MotionScaling::Regions;
+    let regions = score(&case, &[Method::Biharmonic], chain);
+    let (s, g) = (
+        similarity.runs[0].score.at_markers,
+        regions.runs[0].score.at_markers,
+    );
+    eprintln!("at the markers: similarity {s:.4}, region boxes {g:.4}");
+    assert!(s <= 0.01, "similarity {s}");
+    assert!(
+        s < g,
+        "similarity {s} is not better than the region boxes {g}"
+    );
+}
+
+#[test]
+fn the_facecap_performance_comes_back_on_its_own_head() {
+    let Some(case) = facecap() else { return };
+    let r = score(
+        &case,
+        &[Method::Biharmonic, Method::NaturalNeighbour],
+        ChainOptions::default(),
+    );
+    print(&r);
+    let s = &run(&r, Method::Biharmonic).score;
+    assert!(s.at_markers <= 0.01, "at the markers {}", s.at_markers);
+    assert!(s.skin <= 0.25, "on the skin {}", s.skin);
+    assert!(s.lips_open.unwrap() <= 0.1, "lips open {:?}", s.lips_open);
+    let nn = &run(&r, Method::NaturalNeighbour).score;
+    assert!(s.overall < nn.overall, "{} vs {}", s.overall, nn.overall);
+    for region in ["mouth", "chin", "cheeks", "nose"] {
+        assert!(
+            s.regions[region].error <= 0.5,
+            "{region} {:?}",
+            s.regions[region]
+        );
+    }
+}
+
+#[test]
+fn a_morph_target_glb_written_by_the_exporter_reads_back_as_its_animation() {
+    let mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let v = mesh.vertex_count();
+    let keys = 3;
+    let positions: Vec<[f32; 3]> = (0..keys)
+        .flat_map(|k| {
+            mesh.positions
+                .iter()
+                .map(move |p| [p[0], p[1] + 0.01 * k as f32, p[2]])
+        })
+        .collect();
+    let dir = tempdir();
+    let path = dir.join("morph.glb");
+    markerskin::export::glb::write_animated_glb(&path, &mesh, &positions, &[0.0, 0.5, 1.0])
+        .unwrap();
+    let loaded = load_mesh(&path, None).unwrap();
+    let anim = load_morph_animation(&path, None).unwrap();
+    assert_eq!(anim.frames(), keys);
+    assert!((anim.rate_hz() - 2.0).abs() < 1e-6);
+    for k in 0..keys {
+        let got = anim.positions(&loaded, k);
+        let worst = got
+            .iter()
+            .zip(&positions[k * v..(k + 1) * v])
+            .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "key {k}: {worst}");
+    }
+    // A mesh with no morph-weight animation is refused by name.
+    let err = load_morph_animation(&root().join("assets/LeePerrySmith.glb"), None).unwrap_err();
+    assert!(err.to_string().contains("LeePerrySmith.glb"), "{err}");
+}
+
+fn tempdir() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("markerskin-fidelity-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
