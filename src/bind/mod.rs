@@ -95,13 +95,7 @@ impl Binding {
                 mesh.vertex_count()
             )));
         }
-        match &self.mesh_hash {
-            Some(h) if h != hash => Err(Error::Invalid(format!(
-                "the binding was made for another mesh (content hash {h}, '{}' has {hash})",
-                mesh.name
-            ))),
-            _ => Ok(()),
-        }
+        crate::mesh::check_recorded_hash("the binding", self.mesh_hash.as_deref(), mesh, hash)
     }
 
     /// Σw of vertex `v`; `1 − Σw` is its rigid share.

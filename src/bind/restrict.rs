@@ -75,7 +75,7 @@ impl Restriction {
                 ));
                 continue;
             }
-            let (side, span) =
+            let (side, span, _) =
                 pair_sides(mesh, topo, set, names, marker_vertex, (&upper, &lower, eye));
             out.notes
                 .push(hole_note(mesh, topo, name, &upper, &lower, &at, span));
@@ -199,7 +199,7 @@ fn slit(
 }
 
 /// Each vertex's side of one pair (UPPER, LOWER or FAR) by which lip (or lid) is nearer along
-/// the surface through the pair's slit, the slit, and the pair's span.
+/// the surface through the pair's slit, the pair's span, and the slit.
 fn pair_sides(
     mesh: &Mesh,
     topo: &Topology,
@@ -207,7 +207,7 @@ fn pair_sides(
     names: &[String],
     marker_vertex: &[u32],
     (upper, lower, eye): (&[u32], &[u32], bool),
-) -> (Vec<i8>, f32) {
+) -> (Vec<i8>, f32, Option<Vec<bool>>) {
     let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
     // Search as far as the pair's own size times five: beyond, no marker of the pair holds
     // weight worth restricting.
@@ -234,7 +234,7 @@ fn pair_sides(
             _ => LOWER,
         })
         .collect();
-    (side, span)
+    (side, span, cut)
 }
 
 /// The edges (canonical vertex pairs) that cross the lip line or a lid line: from a vertex of
@@ -253,10 +253,9 @@ pub fn slit_edges(
             continue;
         }
         let pair = (upper.as_slice(), lower.as_slice(), eye);
-        let Some(cut) = slit(mesh, topo, set, names, marker_vertex, pair) else {
+        let (side, _, Some(cut)) = pair_sides(mesh, topo, set, names, marker_vertex, pair) else {
             continue;
         };
-        let (side, _) = pair_sides(mesh, topo, set, names, marker_vertex, pair);
         for (v, _) in cut.iter().enumerate().filter(|(_, c)| **c) {
             for &n in topo.neighbours(v as u32) {
                 let (a, b) = (side[v], side[n as usize]);

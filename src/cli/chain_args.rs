@@ -2,6 +2,7 @@
 //! `fidelity`: the thesis' experiment configuration or any saved stage reproduces without code.
 
 use crate::bind::{Binding, Method};
+
 use crate::experiment::chain::ChainOptions;
 use crate::retarget::motion::MotionScaling;
 use crate::retarget::rbf::Kernel;
@@ -37,22 +38,7 @@ pub struct ChainArgs {
 impl ChainArgs {
     /// The chain's options, with saved stages loaded.
     pub fn options(&self) -> Result<ChainOptions> {
-        let mut o = ChainOptions::default();
-        if let Some(m) = self.method {
-            o.bind.method = m;
-        }
-        if let Some(k) = self.k {
-            o.bind.k = k;
-        }
-        if let Some(k) = self.kernel {
-            o.retarget.kernel = k;
-        }
-        if let Some(m) = self.mode {
-            o.retarget.mode = m;
-        }
-        if let Some(s) = self.scaling {
-            o.retarget.scaling = s;
-        }
+        let mut o = self.settings().options(self.method.unwrap_or_default());
         if let Some(p) = &self.retarget {
             o.saved_retarget =
                 Some(Retarget::load(p).with_context(|| format!("--retarget {}", p.display()))?);

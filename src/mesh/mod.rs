@@ -29,6 +29,23 @@ pub fn content_hash(mesh: &Mesh) -> String {
         .collect()
 }
 
+/// Refuses `mesh` when a saved stage (`what`: "the retarget", "the binding") recorded another
+/// mesh's content hash.
+pub fn check_recorded_hash(
+    what: &str,
+    recorded: Option<&str>,
+    mesh: &Mesh,
+    hash: &str,
+) -> Result<()> {
+    match recorded {
+        Some(h) if h != hash => Err(Error::Invalid(format!(
+            "{what} was made for another mesh (content hash {h}, '{}' has {hash})",
+            mesh.name
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Loads a mesh by extension (.glb, .gltf, .obj). For glTF, `node` picks the mesh of a named
 /// node; by default the mesh with the most vertices is taken.
 pub fn load_mesh(path: &Path, node: Option<&str>) -> Result<Mesh> {

@@ -398,13 +398,7 @@ impl Retarget {
                 mesh.vertex_count()
             )));
         }
-        match &self.mesh_hash {
-            Some(h) if h != hash => Err(Error::Invalid(format!(
-                "the retarget was made for another mesh (content hash {h}, '{}' has {hash})",
-                mesh.name
-            ))),
-            _ => Ok(()),
-        }
+        crate::mesh::check_recorded_hash("the retarget", self.mesh_hash.as_deref(), mesh, hash)
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
