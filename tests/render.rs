@@ -334,3 +334,107 @@ fn the_shipped_experiment_expands_to_its_design() {
     assert_eq!(shard, vec![1, 5, 9, 13, 17, 21, 25, 29]);
     assert!("0/4".parse::<markerskin::experiment::Shard>().is_err());
 }
+
+#[test]
+fn an_experiment_carries_the_chain_knobs_and_saved_stages() {
+    use markerskin::bind::Method;
+    use markerskin::experiment::Experiment;
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = temp("chain");
+    let spec = |extra_mesh: &str, takes: usize, chain: &str| {
+        let mut text = format!(
+            "name = \"chain\"\n[[meshes]]\nname = \"lee\"\nmesh = \"{root}/assets/LeePerrySmith.glb\"\n\
+             correspondence = \"{root}/assets/correspondences/LeePerrySmith.toml\"\n{extra_mesh}\n"
+        );
+        for t in 0..takes {
+            text += &format!(
+                "[[takes]]\nname = \"t{t}\"\ntake = \"{root}/assets/takes/EyebrowsMoCap.trc\"\n\
+                 seconds = [10.0, 10.1]\n"
+            );
+        }
+        text += &format!("{chain}\n[render]\nwidth = 48\nheight = 32\nvideo = false\n");
+        text
+    };
+    // The knobs parse into the chain's options.
+    let path = dir.join("spec.toml");
+    let chain = "[chain]\nkernel = \"polynomial\"\nmode = \"thesis\"\nscaling = \"global\"\nk = 4";
+    let e = Experiment::from_toml(&spec("", 1, chain), &path).unwrap();
+    let o = e.chain.options(Method::Gauss);
+    assert_eq!(o.bind.method, Method::Gauss);
+    assert_eq!(o.bind.k, 4);
+    assert_eq!(o.retarget.kernel.name(), "polynomial");
+    assert_eq!(
+        o.retarget.scaling,
+        markerskin::retarget::motion::MotionScaling::Global
+    );
+    assert_eq!(e.stimuli()[0].method, Method::default());
+    // Unknown knobs, and a retarget asked to serve two takes, are refused by field.
+    let err = Experiment::from_toml(&spec("", 1, "[chain]\nsigma = 1"), &path).unwrap_err();
+    assert!(err.to_string().contains("sigma"), "{err}");
+    let err = Experiment::from_toml(&spec("retarget = \"R.json\"", 2, ""), &path).unwrap_err();
+    assert!(err.to_string().contains("meshes[0].retarget"), "{err}");
+
+    // A saved natural-neighbour binding: refused for the default method, used when asked for.
+    let bin = dir.join("B.bin");
+    let r = dir.join("R.json");
+    let run = |args: &[&str]| markerskin(args, &[("XDG_RUNTIME_DIR", Some("/tmp"))]);
+    let o = run(&[
+        "retarget",
+        "--take",
+        "assets/takes/EyebrowsMoCap.trc",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "-o",
+        r.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&[
+        "bind",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--retarget",
+        r.to_str().unwrap(),
+        "--method",
+        "natural-neighbour",
+        "-o",
+        bin.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let saved = format!("binding = \"{}\"", bin.display());
+    std::fs::write(&path, spec(&saved, 1, "")).unwrap();
+    let out = dir.join("out");
+    let o = run(&[
+        "render",
+        "--experiment",
+        path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--cpu",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("natural-neighbour") && err.contains("conditions.method"),
+        "{err}"
+    );
+    std::fs::write(
+        &path,
+        spec(&saved, 1, "[conditions]\nmethod = [\"natural-neighbour\"]"),
+    )
+    .unwrap();
+    let o = run(&[
+        "render",
+        "--experiment",
+        path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--cpu",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = manifest_rows(&out.join("manifest.csv"));
+    assert_eq!(rows.len(), 1);
+    assert!(rows[0][0].contains("natural-neighbour"), "{:?}", rows[0]);
+    std::fs::remove_dir_all(&dir).ok();
+}
