@@ -72,7 +72,7 @@ fn score(case: &Case, methods: &[Method], chain: ChainOptions) -> FidelityReport
     evaluate(&case.perf, &case.corr, &case.corr_path, &case.set, &opts).unwrap()
 }
 
-fn run<'a>(r: &'a FidelityReport, method: Method) -> &'a Run {
+fn run(r: &FidelityReport, method: Method) -> &Run {
     r.runs.iter().find(|x| x.method == method.name()).unwrap()
 }
 

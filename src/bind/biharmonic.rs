@@ -13,7 +13,6 @@ use crate::mesh::Mesh;
 use faer::linalg::solvers::SolveCore;
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, Mat, Side};
-use glam::DVec3;
 use rayon::prelude::*;
 
 /// Surface held to the rigid motion: farther than this many median marker spacings from every
@@ -73,9 +72,7 @@ fn graph(mesh: &Mesh, topo: &Topology, cut: &[(u32, u32)]) -> Graph {
     }
     let mut w = vec![0.0f64; nbrs.len()];
     let mut mass = vec![0.0f64; canon.len()];
-    let pos = |i: u32| {
-        DVec3::from(glam::Vec3::from(mesh.positions[canon[i as usize] as usize]).as_dvec3())
-    };
+    let pos = |i: u32| glam::Vec3::from(mesh.positions[canon[i as usize] as usize]).as_dvec3();
     let slot = |a: u32, b: u32| -> Option<usize> {
         let (s, e) = (offsets[a as usize], offsets[a as usize + 1]);
         nbrs[s..e].binary_search(&b).ok().map(|k| s + k)

@@ -284,8 +284,7 @@ fn score_prepared(
         head_motion,
         &mut out,
     );
-    let d =
-        |a: [f32; 3], b: [f32; 3]| DVec3::from(Vec3::from(a).as_dvec3() - Vec3::from(b).as_dvec3());
+    let d = |a: [f32; 3], b: [f32; 3]| Vec3::from(a).as_dvec3() - Vec3::from(b).as_dvec3();
     // Per vertex: Σ|error|², Σ|true|², Σ|predicted|² over frames.
     let mut err = vec![0.0f64; v];
     let mut truth = vec![0.0f64; v];
