@@ -19,6 +19,9 @@ use rayon::prelude::*;
 /// marker. Measured on the fidelity benchmark (README).
 pub const ANCHOR_SPACINGS: f64 = 6.0;
 
+/// An undershoot worth counting in the binding's notes.
+pub const UNDERSHOOT: f64 = 0.05;
+
 /// `row` of a vertex on a part with no marker.
 const DETACHED: u32 = u32::MAX - 1;
 
@@ -35,6 +38,8 @@ pub struct BiharmonicField {
     pub detached: usize,
     /// Most negative weight before clipping (how far the field undershoots).
     pub min_weight: f64,
+    /// Canonical vertices with a weight below −`UNDERSHOOT` before clipping.
+    pub undershooting: usize,
 }
 
 /// The surface graph on canonical vertices: compact ids, neighbours and cotangent weights.
@@ -296,17 +301,20 @@ impl BiharmonicField {
             }
         }
         let mut weights = vec![0.0f32; n * m];
-        let mut min_weight = 0.0f64;
+        let (mut min_weight, mut undershooting) = (0.0f64, 0usize);
         if nf > 0 {
             solve(nf, col_ptr, rows, vals, &mut b)?;
             for i in 0..n {
                 if col[i] == FREE {
                     let r = order[i] as usize;
+                    let mut low = 0.0f64;
                     for j in 0..m {
                         let x = b[(r, j)];
-                        min_weight = min_weight.min(x);
+                        low = low.min(x);
                         weights[i * m + j] = x as f32;
                     }
+                    min_weight = min_weight.min(low);
+                    undershooting += usize::from(low < -UNDERSHOOT);
                 }
             }
         }
@@ -334,6 +342,7 @@ impl BiharmonicField {
             anchored,
             detached,
             min_weight,
+            undershooting,
         })
     }
 

@@ -346,6 +346,19 @@ pub fn bind(
     let mut notes = restriction.map(|r| r.notes).unwrap_or_else(|| {
         vec!["surface restriction off: lips and eyelids may pull across the mouth and eyes".into()]
     });
+    if let Some(f) = &field {
+        notes.push(format!(
+            "biharmonic: {} surface vertices beyond {} marker spacings held to the rigid head \
+             motion; {} on parts no marker reaches along the surface weighed in the projection; \
+             {} vertices' fields undershoot below −{} before clipping (to {:.3} at worst)",
+            f.anchored,
+            biharmonic::ANCHOR_SPACINGS,
+            f.detached,
+            f.undershooting,
+            biharmonic::UNDERSHOOT,
+            f.min_weight
+        ));
+    }
     if opts.method == Method::NaturalNeighbour {
         notes.push(
             "natural-neighbour: outside the markers' hull, the share of the bounding ring's \
