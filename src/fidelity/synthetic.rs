@@ -87,7 +87,13 @@ pub fn performance(
                 "synthetic performance: the correspondence lacks '{name}'"
             ))
         })?;
-        Ok(frame.to_local(glam::Vec3::from(mesh.positions[*v as usize]).as_dvec3()))
+        let p = mesh.positions.get(*v as usize).ok_or_else(|| {
+            Error::Invalid(format!(
+                "synthetic performance: '{name}' names vertex {v} of {}",
+                mesh.vertex_count()
+            ))
+        })?;
+        Ok(frame.to_local(glam::Vec3::from(*p).as_dvec3()))
     };
     let (up_lip, lend, rend) = (at("Mouth_Up")?, at("Mouth_Lend")?, at("Mouth_Rend")?);
     let (chin, forehead, nose) = (at("Chin")?, at("ForeHead_M")?, at("NoseHead")?);
