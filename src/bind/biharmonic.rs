@@ -3,7 +3,7 @@
 //! at the others (Botsch & Kobbelt 2004; Jacobson et al. 2011, "Bounded Biharmonic Weights",
 //! with point handles). The fields sum to 1 everywhere (constants have no energy), are exact at
 //! the markers and do not sag between them, unlike Gaussians. The lip and lid lines are cut
-//! open first (`restrict::slit_edges`), so no weight passes across the mouth or an eye, and the
+//! open first (`Restriction::slit_edges`), so no weight passes across the mouth or an eye, and the
 //! surface farther than a few marker spacings from every marker is held to the rigid head
 //! motion. One sparse Cholesky factorisation (faer) serves every marker.
 
@@ -153,6 +153,8 @@ impl Graph {
 }
 
 /// Surface distance to the nearest marker over the graph's edges (Dijkstra, edge lengths).
+/// Not `mesh::geodesic`: what counts as reached must follow the edges the solve keeps (cut and
+/// zero-weight edges dropped), or a part joined only through them would make Q singular.
 fn nearest_marker_distance(mesh: &Mesh, g: &Graph, sources: &[u32]) -> Vec<f64> {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
@@ -474,7 +476,7 @@ mod tests {
         let topo = Topology::new(&mesh);
         let at = |x: u32, y: u32| y * n + x;
         // A slit along y = 10 from x = 4 to 16: row 10 keeps its edges to row 11 (above) and
-        // loses those to row 9 (below), as `restrict::slit_edges` cuts a closed mouth.
+        // loses those to row 9 (below), as `Restriction::slit_edges` cuts a closed mouth.
         let mut cut = Vec::new();
         for x in 4..=16 {
             for dx in [-1i32, 0] {

@@ -264,11 +264,10 @@ pub fn bind(
         .restrict
         .then(|| Restriction::new(mesh, topo, set, &names, &marker_vertex, &marker_2d));
     let field = if surface {
-        let cut = if opts.restrict {
-            restrict::slit_edges(mesh, topo, set, &names, &marker_vertex)
-        } else {
-            Vec::new()
-        };
+        let cut = restriction
+            .as_ref()
+            .map(|r| r.slit_edges(topo))
+            .unwrap_or_default();
         Some(biharmonic::BiharmonicField::new(
             mesh,
             topo,

@@ -20,6 +20,8 @@ const FAR: i8 = 0;
 struct Pair {
     /// Per vertex: UPPER, LOWER or FAR (beyond the search, unrestricted).
     side: Vec<i8>,
+    /// The slit's canonical vertices (the corner-to-corner path), empty when there is none.
+    slit: Vec<u32>,
 }
 
 /// The elliptical re-weighting of one eyelid marker (eq. 8.31), in the projection.
@@ -75,12 +77,12 @@ impl Restriction {
                 ));
                 continue;
             }
-            let (side, span, _) =
+            let (side, span, slit) =
                 pair_sides(mesh, topo, set, names, marker_vertex, (&upper, &lower, eye));
             out.notes
                 .push(hole_note(mesh, topo, name, &upper, &lower, &at, span));
             let p = out.pairs.len();
-            out.pairs.push(Pair { side });
+            out.pairs.push(Pair { side, slit });
             for &m in &upper {
                 out.group[m as usize] = Some((p, UPPER));
             }
@@ -93,6 +95,24 @@ impl Restriction {
             }
         }
         out
+    }
+
+    /// The edges (canonical vertex pairs) that cross the lip line or a lid line: from a vertex
+    /// of a slit to a neighbour on the other side. Dropping them cuts a closed mouth or eye
+    /// open, as an open one's hole does, so a field solved on the surface cannot pass across.
+    pub fn slit_edges(&self, topo: &Topology) -> Vec<(u32, u32)> {
+        let mut edges = Vec::new();
+        for pair in &self.pairs {
+            for &v in &pair.slit {
+                for &n in topo.neighbours(v) {
+                    let (a, b) = (pair.side[v as usize], pair.side[n as usize]);
+                    if a != FAR && b != FAR && a != b {
+                        edges.push((v, n));
+                    }
+                }
+            }
+        }
+        edges
     }
 
     /// Drops the candidates of vertex `v` from the other side of the mouth or an eye; true when
@@ -178,7 +198,7 @@ fn groups(set: &MarkerSet, names: &[String]) -> [(&'static str, Vec<u32>, Vec<u3
 }
 
 /// One pair's slit: the shortest surface path between its corners (the lip or lid line), as
-/// a mask of canonical vertices; `None` without two corner markers or a path between them.
+/// canonical vertices; empty without two corner markers or a path between them.
 fn slit(
     mesh: &Mesh,
     topo: &Topology,
@@ -186,16 +206,14 @@ fn slit(
     names: &[String],
     marker_vertex: &[u32],
     (upper, lower, eye): (&[u32], &[u32], bool),
-) -> Option<Vec<bool>> {
+) -> Vec<u32> {
     let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
-    let (a, b) = corners(set, names, upper, lower, eye, &at)?;
-    let (va, vb) = (marker_vertex[a as usize], marker_vertex[b as usize]);
-    let path = shortest_path(mesh, topo, va, vb, 3.0 * at(a).distance(at(b)))?;
-    let mut mask = vec![false; mesh.vertex_count()];
-    for v in path {
-        mask[v as usize] = true;
-    }
-    Some(mask)
+    corners(set, names, upper, lower, eye, &at)
+        .and_then(|(a, b)| {
+            let (va, vb) = (marker_vertex[a as usize], marker_vertex[b as usize]);
+            shortest_path(mesh, topo, va, vb, 3.0 * at(a).distance(at(b)))
+        })
+        .unwrap_or_default()
 }
 
 /// Each vertex's side of one pair (UPPER, LOWER or FAR) by which lip (or lid) is nearer along
@@ -206,8 +224,9 @@ fn pair_sides(
     set: &MarkerSet,
     names: &[String],
     marker_vertex: &[u32],
-    (upper, lower, eye): (&[u32], &[u32], bool),
-) -> (Vec<i8>, f32, Option<Vec<bool>>) {
+    pair: (&[u32], &[u32], bool),
+) -> (Vec<i8>, f32, Vec<u32>) {
+    let (upper, lower, _) = pair;
     let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
     // Search as far as the pair's own size times five: beyond, no marker of the pair holds
     // weight worth restricting.
@@ -222,7 +241,14 @@ fn pair_sides(
             .map(|&m| marker_vertex[m as usize])
             .collect::<Vec<_>>()
     };
-    let cut = slit(mesh, topo, set, names, marker_vertex, (upper, lower, eye));
+    let slit = slit(mesh, topo, set, names, marker_vertex, pair);
+    let cut = (!slit.is_empty()).then(|| {
+        let mut mask = vec![false; mesh.vertex_count()];
+        for &v in &slit {
+            mask[v as usize] = true;
+        }
+        mask
+    });
     let du = surface_distances(mesh, topo, &src(upper), limit, cut.as_deref());
     let dl = surface_distances(mesh, topo, &src(lower), limit, cut.as_deref());
     let side = du
@@ -234,38 +260,7 @@ fn pair_sides(
             _ => LOWER,
         })
         .collect();
-    (side, span, cut)
-}
-
-/// The edges (canonical vertex pairs) that cross the lip line or a lid line: from a vertex of
-/// the slit to a neighbour on the other side. Dropping them cuts a closed mouth or eye open,
-/// as an open one's hole does, so a field solved on the surface cannot pass across it.
-pub fn slit_edges(
-    mesh: &Mesh,
-    topo: &Topology,
-    set: &MarkerSet,
-    names: &[String],
-    marker_vertex: &[u32],
-) -> Vec<(u32, u32)> {
-    let mut edges = Vec::new();
-    for (_, upper, lower, eye) in groups(set, names) {
-        if upper.is_empty() || lower.is_empty() {
-            continue;
-        }
-        let pair = (upper.as_slice(), lower.as_slice(), eye);
-        let (side, _, Some(cut)) = pair_sides(mesh, topo, set, names, marker_vertex, pair) else {
-            continue;
-        };
-        for (v, _) in cut.iter().enumerate().filter(|(_, c)| **c) {
-            for &n in topo.neighbours(v as u32) {
-                let (a, b) = (side[v], side[n as usize]);
-                if a != FAR && b != FAR && a != b {
-                    edges.push((v as u32, n));
-                }
-            }
-        }
-    }
-    edges
+    (side, span, slit)
 }
 
 /// The two markers at the ends of the pair's slit: the mouth's corners (mouth markers in

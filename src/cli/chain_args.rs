@@ -2,7 +2,6 @@
 //! `fidelity`: the thesis' experiment configuration or any saved stage reproduces without code.
 
 use crate::bind::{Binding, Method};
-
 use crate::experiment::chain::ChainOptions;
 use crate::retarget::motion::MotionScaling;
 use crate::retarget::rbf::Kernel;
@@ -12,7 +11,7 @@ use std::path::PathBuf;
 
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct ChainArgs {
-    /// Weighting method (default: geodesic).
+    /// Weighting method (default: biharmonic).
     #[arg(long, value_enum)]
     pub method: Option<Method>,
     /// RBF kernel of the retargeting network (default: multiquadric).

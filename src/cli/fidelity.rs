@@ -1,7 +1,7 @@
 //! `markerskin fidelity`: how faithfully the chain reproduces a performance with known truth.
 
 use crate::bind::Method;
-use crate::fidelity::score::{error_map, evaluate, FidelityOptions, FidelityReport};
+use crate::fidelity::score::{evaluate, FidelityOptions, FidelityReport};
 use crate::fidelity::synthetic::{performance, Motion};
 use crate::fidelity::Performance;
 use crate::markerset::{Correspondence, MarkerSet};
@@ -95,16 +95,15 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
     let opts = FidelityOptions {
         methods: methods.clone(),
         amplify: args.amplify.clone(),
-        chain: chain.clone(),
+        chain,
         with_head_motion: !args.no_head_motion_run,
     };
     let report = evaluate(&perf, &corr, &corr_path, &set, &opts)?;
+    let errors_of = |m: Method| &report.vertex_errors[m.name()];
     if let Some(path) = &args.vertex_errors {
-        let mut c = chain.clone();
-        c.bind.method = methods[0];
-        let (_, map) = error_map(&perf, &corr, &corr_path, &set, &c, args.amplify[0])?;
+        let map = errors_of(methods[0]);
         use crate::export::npy::write_npy_f32;
-        write_npy_f32(path, &[map.len()], &map)?;
+        write_npy_f32(path, &[map.len()], map)?;
         let rest = path.with_file_name(format!(
             "{}_rest.npy",
             path.file_stem()
@@ -123,22 +122,18 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
             .filter_map(|&v| perf.mesh.positions.get(v as usize))
             .map(|p| glam::Vec3::from(*p));
         let face = crate::picture::crop_around(&perf.mesh, points, 0.4);
-        let tiles = methods
+        let tiles: Vec<_> = methods
             .iter()
             .map(|&m| {
-                let mut c = chain.clone();
-                c.bind.method = m;
-                let (score, map) = error_map(&perf, &corr, &corr_path, &set, &c, args.amplify[0])?;
-                let title = format!("{}: {:.3}", m.name(), score.overall);
-                Ok(draw_weight_map(
-                    &face,
-                    &map,
-                    View::facing(&frame),
-                    480,
-                    &title,
-                ))
+                let overall = report
+                    .runs
+                    .iter()
+                    .find(|r| r.method == m.name() && !r.head_motion)
+                    .map_or(f64::NAN, |r| r.score.overall);
+                let title = format!("{}: {overall:.3}", m.name());
+                draw_weight_map(&face, errors_of(m), View::facing(&frame), 480, &title)
             })
-            .collect::<Result<Vec<_>>>()?;
+            .collect();
         crate::picture::contact_sheet(&tiles, tiles.len().min(4)).save_png(path)?;
     }
     if args.json {

@@ -181,6 +181,38 @@ fn replace_lost_device(engine: &mut Engine) -> Option<String> {
     })
 }
 
+/// The chain's options for a stimulus: the experiment's `[chain]`, the stimulus' method and
+/// its mesh entry's saved stages (a saved binding must have been made with that method).
+fn chain_options(exp: &Experiment, s: &Stimulus) -> Result<crate::experiment::chain::ChainOptions> {
+    let m = &exp.meshes[s.mesh];
+    let mut o = exp.chain.options(s.method);
+    if let Some(p) = &m.retarget {
+        o.saved_retarget = Some(crate::retarget::Retarget::load(p)?);
+    }
+    if let Some(p) = &m.binding {
+        let b = crate::bind::Binding::load(p)?;
+        if b.options.method != s.method {
+            return Err(Error::Invalid(format!(
+                "{}: the binding was made with {}, the stimulus asks for {} (conditions.method)",
+                p.display(),
+                b.options.method.name(),
+                s.method.name()
+            )));
+        }
+        o.saved_binding = Some(b);
+    }
+    Ok(o)
+}
+
+/// The saved stage files of a mesh entry, for messages ("" when none).
+fn saved_stages(m: &crate::experiment::spec::MeshEntry) -> String {
+    [&m.retarget, &m.binding]
+        .iter()
+        .filter_map(|p| p.as_ref().map(|p| p.display().to_string()))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// The stimulus' mesh prepared for its take, with the marker set its correspondence names.
 fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)> {
     let m = &exp.meshes[s.mesh];
@@ -199,37 +231,17 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
     }
     let raw = read_take(&exp.takes[s.take].take)?;
     Ok((
-        prepare(mesh, &raw, &corr, &m.correspondence, &set, &{
-            let mut o = exp.chain.options(s.method);
-            if let Some(p) = &m.retarget {
-                o.saved_retarget = Some(crate::retarget::Retarget::load(p)?);
-            }
-            if let Some(p) = &m.binding {
-                let b = crate::bind::Binding::load(p)?;
-                if b.options.method != s.method {
-                    return Err(Error::Invalid(format!(
-                        "{}: the binding was made with {}, the stimulus asks for {} \
-                         (conditions.method)",
-                        p.display(),
-                        b.options.method.name(),
-                        s.method.name()
-                    )));
-                }
-                o.saved_binding = Some(b);
-            }
-            o
-        })
-        .map_err(|e| match (&m.retarget, &m.binding) {
-            (None, None) => e,
-            (r, b) => Error::Invalid(format!(
-                "{e} (saved stages of mesh '{}': {})",
-                m.name,
-                [r, b]
-                    .iter()
-                    .filter_map(|p| p.as_ref().map(|p| p.display().to_string()))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )),
+        prepare(
+            mesh,
+            &raw,
+            &corr,
+            &m.correspondence,
+            &set,
+            &chain_options(exp, s)?,
+        )
+        .map_err(|e| match saved_stages(m) {
+            saved if saved.is_empty() => e,
+            saved => Error::Invalid(format!("{e} (saved stages of mesh '{}': {saved})", m.name)),
         })?,
         set,
     ))

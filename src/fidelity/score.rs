@@ -73,6 +73,10 @@ pub struct FidelityReport {
     pub runs: Vec<Run>,
     /// The amplification with the lowest overall error, per method (no head motion).
     pub best_amplify: BTreeMap<String, f32>,
+    /// Per method, at the first amplification without head motion: each vertex's RMS error
+    /// over the frames, over the RMS true displacement of the whole face (for pictures).
+    #[serde(skip)]
+    pub vertex_errors: BTreeMap<String, Vec<f32>>,
 }
 
 /// Which vertices belong where, from the rest mesh.
@@ -199,15 +203,18 @@ pub fn evaluate(
     let take = sample_take(perf, corr, set, scale)?;
     let groups = groups(perf, corr, set)?;
     let mut runs = Vec::new();
-    let mut best_amplify = BTreeMap::new();
+    let (mut best_amplify, mut vertex_errors) = (BTreeMap::new(), BTreeMap::new());
     for &method in &opts.methods {
         let mut chain = opts.chain.clone();
         chain.bind.method = method;
         chain.keep_take_as_is = true;
         let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
         let mut best = (f64::INFINITY, 1.0);
-        for &a in &opts.amplify {
-            let (score, _) = score_prepared(perf, &p, a, false, &groups)?;
+        for (i, &a) in opts.amplify.iter().enumerate() {
+            let (score, map) = score_prepared(perf, &p, a, false, &groups)?;
+            if i == 0 {
+                vertex_errors.insert(method.name().to_string(), map);
+            }
             if score.overall < best.0 {
                 best = (score.overall, a);
             }
@@ -220,7 +227,10 @@ pub fn evaluate(
         }
         best_amplify.insert(method.name().to_string(), best.1);
         if opts.with_head_motion {
+            // Stabilising leaves the rest frame as it is, so the retarget and binding hold.
             chain.keep_take_as_is = false;
+            chain.saved_retarget = Some(p.retarget.clone());
+            chain.saved_binding = Some(p.binding.clone());
             let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
             let a = opts.amplify.first().copied().unwrap_or(1.0);
             let (score, _) = score_prepared(perf, &p, a, true, &groups)?;
@@ -240,26 +250,8 @@ pub fn evaluate(
         metres_per_unit: scale,
         runs,
         best_amplify,
+        vertex_errors,
     })
-}
-
-/// The per-vertex relative RMS error of one method (for the picture): each vertex's RMS error
-/// over the frames, over the RMS true displacement of the whole face.
-pub fn error_map(
-    perf: &Performance,
-    corr: &Correspondence,
-    corr_path: &Path,
-    set: &MarkerSet,
-    chain: &ChainOptions,
-    amplify: f32,
-) -> Result<(Score, Vec<f32>)> {
-    let scale = take_scale(&perf.mesh, corr);
-    let take = sample_take(perf, corr, set, scale)?;
-    let groups = groups(perf, corr, set)?;
-    let mut chain = chain.clone();
-    chain.keep_take_as_is = true;
-    let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
-    score_prepared(perf, &p, amplify, false, &groups)
 }
 
 /// Deforms every frame on the CPU reference path and scores it.
