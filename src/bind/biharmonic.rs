@@ -380,7 +380,7 @@ impl BiharmonicField {
 }
 
 /// Cholesky of the free block (lower triangle, faer's minimum-degree ordering) and the solve
-/// of every marker's right-hand side in place.
+/// of every marker's right-hand side in place, blocks of them in parallel.
 fn solve(
     nf: usize,
     col_ptr: Vec<usize>,
@@ -399,7 +399,20 @@ fn solve(
              no marker"
         ))
     })?;
-    llt.solve_in_place_with_conj(Conj::No, b.as_mut());
+    // One block of right-hand sides per thread: faer's solve of all 41 at once runs 3.6 times
+    // slower than two halves side by side at 1 M vertices (README).
+    let per_thread = b.ncols().div_ceil(rayon::current_num_threads()).max(1);
+    let mut blocks = Vec::new();
+    let mut rest = b.as_mut();
+    while rest.ncols() > 0 {
+        let take = per_thread.min(rest.ncols());
+        let (block, tail) = rest.split_at_col_mut(take);
+        blocks.push(block);
+        rest = tail;
+    }
+    blocks
+        .into_par_iter()
+        .for_each(|block| llt.solve_in_place_with_conj(Conj::No, block));
     Ok(())
 }
 
