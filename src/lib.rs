@@ -24,6 +24,7 @@ pub mod markerset;
 pub mod mesh;
 pub mod mocap;
 pub mod picture;
+pub mod register;
 pub mod render;
 pub mod retarget;
 pub mod shaders;

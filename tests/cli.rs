@@ -247,6 +247,8 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     let proposed = dir.join("proposed.toml");
     let (code, _, stderr) = markerskin(&[
         "propose-correspondence",
+        "--method",
+        "rbf",
         "--take",
         "assets/takes/NoseMoCap.trc",
         "--mesh",
@@ -260,6 +262,46 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
     assert_eq!(c.vertices.len(), 41);
     assert_eq!(c.vertices["Chin"], 7338);
+    // The default: the embedded head as the template, with a confidence report; a take is
+    // refused there.
+    let report = dir.join("report.json");
+    let (code, _, stderr) = markerskin(&[
+        "propose-correspondence",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--landmarks",
+        landmarks.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+        "-o",
+        proposed.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
+    let hand = markerskin::markerset::Correspondence::load(std::path::Path::new(
+        "assets/correspondences/LeePerrySmith.toml",
+    ))
+    .unwrap();
+    assert_eq!(
+        c.vertices, hand.vertices,
+        "onto itself, the template's own picks"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["markers"].as_array().unwrap().len(), 41);
+    let (code, _, stderr) = markerskin(&[
+        "propose-correspondence",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--landmarks",
+        landmarks.to_str().unwrap(),
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "-o",
+        proposed.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--method rbf"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

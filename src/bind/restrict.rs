@@ -173,7 +173,10 @@ impl Restriction {
 
 /// The mouth and both eyes: (name, upper markers, lower markers, is an eye), as indices into
 /// `names`.
-fn groups(set: &MarkerSet, names: &[String]) -> [(&'static str, Vec<u32>, Vec<u32>, bool); 3] {
+pub(crate) fn groups(
+    set: &MarkerSet,
+    names: &[String],
+) -> [(&'static str, Vec<u32>, Vec<u32>, bool); 3] {
     let index = |list: &[String]| -> Vec<u32> {
         list.iter()
             .filter_map(|n| names.iter().position(|m| m == n).map(|i| i as u32))
@@ -199,7 +202,7 @@ fn groups(set: &MarkerSet, names: &[String]) -> [(&'static str, Vec<u32>, Vec<u3
 
 /// One pair's slit: the shortest surface path between its corners (the lip or lid line), as
 /// canonical vertices; empty without two corner markers or a path between them.
-fn slit(
+pub(crate) fn slit(
     mesh: &Mesh,
     topo: &Topology,
     set: &MarkerSet,

@@ -2,7 +2,7 @@
 
 use crate::mesh::{load_mesh, topology::Topology};
 use crate::mocap::read_take;
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -43,6 +43,75 @@ pub struct InspectArgs {
     /// Picture size in pixels.
     #[arg(long, default_value_t = 900)]
     size: u32,
+    /// Draw a mesh with a grid of vertex indices to read landmarks from (with --window to zoom).
+    #[arg(long, value_name = "OUT.png")]
+    grid_picture: Option<PathBuf>,
+    /// Grid spacing of --grid-picture in pixels.
+    #[arg(long, default_value_t = 40)]
+    grid_step: u32,
+    /// Print the mesh vertex nearest to this point.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    nearest: Option<String>,
+}
+
+fn numbers(text: &str, n: usize, flag: &str) -> Result<Vec<f32>> {
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f32>())
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("{flag} '{text}'"))?;
+    if v.len() != n {
+        bail!("{flag} needs {n} comma-separated numbers, got '{text}'");
+    }
+    Ok(v)
+}
+
+/// The mesh of `file`, cropped to --window when given.
+fn windowed_mesh(args: &InspectArgs, file: &std::path::Path) -> Result<crate::mesh::Mesh> {
+    let mut mesh = load_mesh(file, args.mesh_node.as_deref())?;
+    if let Some(w) = &args.window {
+        let v = numbers(w, 6, "--window")?;
+        mesh = crate::picture::crop(
+            &mesh,
+            glam::Vec3::new(v[0], v[2], v[4]),
+            glam::Vec3::new(v[1], v[3], v[5]),
+        );
+        if mesh.triangles.is_empty() {
+            bail!("{}: no triangle lies inside --window {w}", file.display());
+        }
+    }
+    Ok(mesh)
+}
+
+fn view(args: &InspectArgs) -> Result<crate::picture::View> {
+    let view = crate::picture::View {
+        forward: axis(&args.forward)?,
+        up: axis(&args.up)?,
+    };
+    if view.forward.cross(view.up).length() < 0.5 {
+        bail!("--forward and --up must be different axes");
+    }
+    Ok(view)
+}
+
+/// The vertex nearest to --nearest X,Y,Z.
+fn nearest(file: &std::path::Path, node: Option<&str>, text: &str) -> Result<serde_json::Value> {
+    let p = glam::Vec3::from_slice(&numbers(text, 3, "--nearest")?);
+    let mesh = load_mesh(file, node)?;
+    let (v, d) = mesh
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, q)| (i, glam::Vec3::from(*q).distance(p)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .ok_or_else(|| anyhow::anyhow!("{}: the mesh has no vertices", file.display()))?;
+    Ok(json!({
+        "kind": "nearest vertex",
+        "point": p.to_array(),
+        "vertex": v,
+        "position": mesh.positions[v],
+        "distance": d,
+    }))
 }
 
 fn axis(text: &str) -> Result<glam::Vec3> {
@@ -58,13 +127,7 @@ fn axis(text: &str) -> Result<glam::Vec3> {
 }
 
 fn draw(args: &InspectArgs, file: &std::path::Path, out: &std::path::Path) -> Result<()> {
-    let view = crate::picture::View {
-        forward: axis(&args.forward)?,
-        up: axis(&args.up)?,
-    };
-    if view.forward.cross(view.up).length() < 0.5 {
-        bail!("--forward and --up must be different axes");
-    }
+    let view = view(args)?;
     let set = crate::markerset::MarkerSet::resolve(&args.markerset)?;
     let canvas = match crate::mocap::extension(file).as_str() {
         "c3d" | "trc" | "csv" => {
@@ -80,24 +143,7 @@ fn draw(args: &InspectArgs, file: &std::path::Path, out: &std::path::Path) -> Re
             crate::picture::draw_take_frame(&take, args.frame, Some(&set), view, args.size)
         }
         _ => {
-            let mut mesh = load_mesh(file, args.mesh_node.as_deref())?;
-            if let Some(w) = &args.window {
-                let v: Vec<f32> = w
-                    .split(',')
-                    .map(|s| s.trim().parse::<f32>())
-                    .collect::<std::result::Result<_, _>>()?;
-                if v.len() != 6 {
-                    bail!("--window needs six numbers x0,x1,y0,y1,z0,z1, got '{w}'");
-                }
-                mesh = crate::picture::crop(
-                    &mesh,
-                    glam::Vec3::new(v[0], v[2], v[4]),
-                    glam::Vec3::new(v[1], v[3], v[5]),
-                );
-                if mesh.triangles.is_empty() {
-                    bail!("{}: no triangle lies inside --window {w}", file.display());
-                }
-            }
+            let mesh = windowed_mesh(args, file)?;
             match &args.correspondence {
                 Some(c) => {
                     let corr = crate::markerset::Correspondence::load(c)?;
@@ -127,6 +173,14 @@ pub fn run(args: InspectArgs) -> Result<()> {
         reports.push(describe(file, args.mesh_node.as_deref())?);
         if let Some(out) = &args.picture {
             draw(&args, file, out)?;
+        }
+        if let Some(out) = &args.grid_picture {
+            let mesh = windowed_mesh(&args, file)?;
+            crate::picture::draw_vertex_grid(&mesh, view(&args)?, args.size, args.grid_step)
+                .save_png(out)?;
+        }
+        if let Some(p) = &args.nearest {
+            reports.push(nearest(file, args.mesh_node.as_deref(), p)?);
         }
     } else if !args.gpu {
         bail!("inspect needs a FILE (or --gpu)");

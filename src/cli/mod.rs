@@ -10,6 +10,7 @@ mod demo;
 mod fidelity;
 mod inspect;
 mod morph;
+mod propose;
 mod render;
 mod retarget;
 mod wrinkle;
@@ -39,8 +40,9 @@ enum Command {
     Corrupt(clean::CorruptArgs),
     /// Place a take's markers on a mesh (RBF network) and scale their motion to it.
     Retarget(retarget::RetargetArgs),
-    /// Propose a whole correspondence file from a few landmark pairs.
-    ProposeCorrespondence(retarget::ProposeArgs),
+    /// Propose a whole correspondence from a few landmarks: a template head fitted onto the
+    /// mesh (non-rigid ICP), or the RBF network from a take.
+    ProposeCorrespondence(propose::ProposeArgs),
     /// Bind a mesh to retargeted markers: Voronoi clusters, weights, surface restriction.
     Bind(bind::BindArgs),
     /// Animate a mesh with a take: retarget, bind, deform every frame; glTF and .npy out.
@@ -114,7 +116,7 @@ pub fn main() -> i32 {
         Command::Clean(args) => clean::run_clean(args),
         Command::Corrupt(args) => clean::run_corrupt(args),
         Command::Retarget(args) => retarget::run_retarget(args),
-        Command::ProposeCorrespondence(args) => retarget::run_propose(args),
+        Command::ProposeCorrespondence(args) => propose::run(args),
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Fidelity(args) => fidelity::run_fidelity(args),

@@ -1,4 +1,4 @@
-//! `markerskin retarget` and `markerskin propose-correspondence`.
+//! `markerskin retarget`.
 
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, Mesh};
@@ -15,19 +15,19 @@ use std::path::{Path, PathBuf};
 pub struct NetworkArgs {
     /// Radial function (thesis eq. 8.11, 8.12, 8.17).
     #[arg(long, value_enum, default_value_t = Kernel::Multiquadric)]
-    kernel: Kernel,
+    pub(super) kernel: Kernel,
     /// thesis: the kernel sum as written; improved: similarity pre-alignment + affine term.
     #[arg(long, value_enum, default_value_t = Mode::Improved)]
-    mode: Mode,
+    pub(super) mode: Mode,
     /// Length unit L in metres of the take.
     #[arg(long, default_value_t = 0.1)]
-    length_unit: f64,
+    pub(super) length_unit: f64,
     /// Take frame used as the rest pose.
     #[arg(long, default_value_t = 0)]
-    rest_frame: usize,
+    pub(super) rest_frame: usize,
     /// Marker set (preset name or TOML); default: the one the correspondence names.
     #[arg(long)]
-    markerset: Option<String>,
+    pub(super) markerset: Option<String>,
 }
 
 #[derive(clap::Args)]
@@ -68,14 +68,19 @@ pub struct RetargetArgs {
     output: PathBuf,
 }
 
-struct Inputs {
-    take: crate::mocap::Take,
-    mesh: Mesh,
-    corr: Correspondence,
-    set: MarkerSet,
+pub(super) struct Inputs {
+    pub(super) take: crate::mocap::Take,
+    pub(super) mesh: Mesh,
+    pub(super) corr: Correspondence,
+    pub(super) set: MarkerSet,
 }
 
-fn load_inputs(take: &Path, mesh: &Path, corr: &Path, set: Option<&str>) -> Result<Inputs> {
+pub(super) fn load_inputs(
+    take: &Path,
+    mesh: &Path,
+    corr: &Path,
+    set: Option<&str>,
+) -> Result<Inputs> {
     let corr_file = Correspondence::load(corr)?;
     let take = read_take(take)?;
     let mesh = load_mesh(mesh, corr_file.mesh_node.as_deref())?;
@@ -186,81 +191,6 @@ pub fn draw_retarget(
 }
 
 /// The mesh cropped to the markers' box grown by half its size, so the face fills the picture.
-fn around(mesh: &Mesh, points: &[SurfacePoint]) -> Mesh {
+pub(super) fn around(mesh: &Mesh, points: &[SurfacePoint]) -> Mesh {
     crate::picture::crop_around(mesh, points.iter().map(|p| p.position), 0.5)
-}
-
-#[derive(clap::Args)]
-pub struct ProposeArgs {
-    /// A take with the marker set's names (its rest frame gives the marker layout).
-    #[arg(long)]
-    take: PathBuf,
-    #[arg(long)]
-    mesh: PathBuf,
-    /// A correspondence file with at least 6 hand-picked landmark pairs.
-    #[arg(long)]
-    landmarks: PathBuf,
-    #[command(flatten)]
-    network: NetworkArgs,
-    /// A picture of the proposal on the mesh (ringed: proposed, plain: landmarks).
-    #[arg(long)]
-    picture: Option<PathBuf>,
-    /// The proposed correspondence TOML.
-    #[arg(short, long)]
-    output: PathBuf,
-}
-
-pub fn run_propose(args: ProposeArgs) -> Result<()> {
-    let n = &args.network;
-    let inputs = load_inputs(
-        &args.take,
-        &args.mesh,
-        &args.landmarks,
-        n.markerset.as_deref(),
-    )?;
-    let proposal = crate::retarget::propose::propose_correspondence(
-        &inputs.take,
-        n.rest_frame,
-        &inputs.mesh,
-        &inputs.corr,
-        &args.landmarks,
-        &inputs.set,
-        n.kernel,
-        n.mode,
-        n.length_unit,
-    )
-    .with_context(|| format!("{} onto {}", args.take.display(), args.mesh.display()))?;
-    crate::io::write_atomic(&args.output, proposal.to_toml().as_bytes())?;
-    if let Some(path) = &args.picture {
-        let names: Vec<String> = proposal.vertices.keys().cloned().collect();
-        let points: Vec<[f64; 3]> = proposal
-            .vertices
-            .values()
-            .map(|&v| {
-                glam::Vec3::from(inputs.mesh.positions[v as usize])
-                    .as_dvec3()
-                    .to_array()
-            })
-            .collect();
-        let frame = crate::face_frame::FaceFrame::from_markers(&names, &points, &inputs.set)?;
-        let marks: Vec<SurfacePoint> = names
-            .iter()
-            .zip(&points)
-            .map(|(name, p)| SurfacePoint {
-                name,
-                position: glam::DVec3::from(*p).as_vec3(),
-                region: inputs.set.get(name).map(|d| d.region),
-                ringed: !inputs.corr.vertices.contains_key(name),
-            })
-            .collect();
-        let view = View::facing(&frame);
-        draw_points_on_mesh(&around(&inputs.mesh, &marks), &marks, view, 900).save_png(path)?;
-    }
-    eprintln!(
-        "{} markers: {} landmarks, {} proposed",
-        proposal.vertices.len(),
-        inputs.corr.vertices.len(),
-        proposal.vertices.len() - inputs.corr.vertices.len()
-    );
-    Ok(())
 }

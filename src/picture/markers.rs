@@ -183,3 +183,39 @@ pub fn draw_points_on_mesh(mesh: &Mesh, points: &[SurfacePoint], view: View, siz
     draw_marks(&mut canvas, &marks);
     canvas
 }
+
+/// The mesh from `view` with a grid every `step` pixels, each grid point labelled with the
+/// index of the vertex nearest to it on screen among the triangle there: what a person reads
+/// landmark vertices from (`inspect --grid-picture`).
+pub fn draw_vertex_grid(mesh: &Mesh, view: View, size: u32, step: u32) -> Canvas {
+    let picture = MeshPicture::render(mesh, view, size, size);
+    let mut canvas = picture.canvas.clone();
+    let step = step.max(8);
+    for y in (step / 2..size).step_by(step as usize) {
+        for x in (step / 2..size).step_by(step as usize) {
+            let Some(t) = picture.triangle_at(x, y) else {
+                continue;
+            };
+            let nearest = mesh.triangles[t as usize].into_iter().min_by(|&a, &b| {
+                let d = |v: u32| {
+                    let (px, py, _) = picture.project(Vec3::from(mesh.positions[v as usize]));
+                    (px - x as f32).powi(2) + (py - y as f32).powi(2)
+                };
+                d(a).total_cmp(&d(b))
+            });
+            if let Some(v) = nearest {
+                let (px, py, _) = picture.project(Vec3::from(mesh.positions[v as usize]));
+                canvas.dot(px, py, 2.0, [200, 0, 0]);
+                canvas.text(
+                    px as i32 + 3,
+                    py as i32 - 4,
+                    &v.to_string(),
+                    1,
+                    [140, 0, 0],
+                    [255, 255, 255],
+                );
+            }
+        }
+    }
+    canvas
+}

@@ -10,7 +10,8 @@ mod weights;
 
 pub use canvas::Canvas;
 pub use markers::{
-    draw_correspondence, draw_points_on_mesh, draw_take_frame, region_colour, SurfacePoint,
+    draw_correspondence, draw_points_on_mesh, draw_take_frame, draw_vertex_grid, region_colour,
+    SurfacePoint,
 };
 pub use raster::{crop, crop_around, MeshPicture, View};
 pub use trajectory::{draw_trajectories, Series};

@@ -53,7 +53,7 @@ impl Similarity {
 
 /// The closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection §5.1.5:
 /// Voronoi regions of the vertices, edges and face).
-fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+pub(crate) fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
     let (ab, ac, ap) = (b - a, c - a, p - a);
     let (d1, d2) = (ab.dot(ap), ac.dot(ap));
     if d1 <= 0.0 && d2 <= 0.0 {

@@ -1,0 +1,193 @@
+//! `markerskin propose-correspondence`: the whole correspondence from a few landmarks, by
+//! registering a template head (the default) or by the RBF network from a take.
+
+use super::retarget::{around, load_inputs, NetworkArgs};
+use crate::defaults::asset;
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::topology::Topology;
+use crate::mesh::{load_mesh, Mesh};
+use crate::picture::{draw_points_on_mesh, SurfacePoint, View};
+use crate::register::{register, RegisterOptions, Template};
+use anyhow::{bail, Context, Result};
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProposeMethod {
+    /// Fit a template head with a full correspondence onto the mesh (non-rigid ICP).
+    Template,
+    /// Place the take's rest markers with the RBF network trained on the landmarks.
+    Rbf,
+}
+
+#[derive(clap::Args)]
+pub struct ProposeArgs {
+    /// The new head.
+    #[arg(long)]
+    mesh: PathBuf,
+    /// A correspondence file with at least 6 hand-picked landmark pairs on the new head.
+    #[arg(long)]
+    landmarks: PathBuf,
+    #[arg(long, value_enum, default_value_t = ProposeMethod::Template)]
+    method: ProposeMethod,
+    /// Template head (default: the embedded LeePerrySmith head).
+    #[arg(long, requires = "template_correspondence")]
+    template: Option<PathBuf>,
+    /// The template's full correspondence (default: the embedded head's).
+    #[arg(long)]
+    template_correspondence: Option<PathBuf>,
+    /// For --method rbf: a take with the marker set's names (its rest frame gives the layout).
+    #[arg(long)]
+    take: Option<PathBuf>,
+    #[command(flatten)]
+    network: NetworkArgs,
+    /// A picture of the proposal on the mesh (ringed: doubtful for the template method,
+    /// proposed for rbf).
+    #[arg(long)]
+    picture: Option<PathBuf>,
+    /// Each marker's confidence as JSON (template method).
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// The proposed correspondence TOML.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+pub fn run(args: ProposeArgs) -> Result<()> {
+    let (proposal, mesh, set, ringed) = match args.method {
+        ProposeMethod::Template => by_template(&args)?,
+        ProposeMethod::Rbf => by_network(&args)?,
+    };
+    crate::io::write_atomic(&args.output, proposal.to_toml().as_bytes())?;
+    if let Some(path) = &args.picture {
+        let names: Vec<String> = proposal.vertices.keys().cloned().collect();
+        let points: Vec<[f64; 3]> = proposal
+            .vertices
+            .values()
+            .map(|&v| {
+                glam::Vec3::from(mesh.positions[v as usize])
+                    .as_dvec3()
+                    .to_array()
+            })
+            .collect();
+        let frame = crate::face_frame::FaceFrame::from_markers(&names, &points, &set)?;
+        let marks: Vec<SurfacePoint> = names
+            .iter()
+            .zip(&points)
+            .map(|(name, p)| SurfacePoint {
+                name,
+                position: glam::DVec3::from(*p).as_vec3(),
+                region: set.get(name).map(|d| d.region),
+                ringed: ringed.contains(name),
+            })
+            .collect();
+        draw_points_on_mesh(&around(&mesh, &marks), &marks, View::facing(&frame), 900)
+            .save_png(path)?;
+    }
+    Ok(())
+}
+
+fn marker_set(args: &ProposeArgs, landmarks: &Correspondence) -> Result<MarkerSet> {
+    let name = match &args.network.markerset {
+        Some(s) => s.clone(),
+        None if !landmarks.markerset.is_empty() => landmarks.markerset.clone(),
+        None => "animface41".into(),
+    };
+    Ok(MarkerSet::resolve(&name)?)
+}
+
+type Proposed = (Correspondence, Mesh, MarkerSet, BTreeSet<String>);
+
+fn by_template(args: &ProposeArgs) -> Result<Proposed> {
+    if args.take.is_some() {
+        bail!("--take is for --method rbf; the template method needs no take");
+    }
+    let landmarks = Correspondence::load(&args.landmarks)?;
+    let mesh = load_mesh(&args.mesh, landmarks.mesh_node.as_deref())?;
+    let set = marker_set(args, &landmarks)?;
+    let corr_path = args
+        .template_correspondence
+        .clone()
+        .unwrap_or_else(|| asset("assets/correspondences/LeePerrySmith.toml"));
+    let template_corr = Correspondence::load(&corr_path)?;
+    let template_path = args
+        .template
+        .clone()
+        .unwrap_or_else(|| asset("assets/LeePerrySmith.glb"));
+    let template_mesh = load_mesh(&template_path, template_corr.mesh_node.as_deref())?;
+    let (topo, template_topo) = (Topology::new(&mesh), Topology::new(&template_mesh));
+    let template = Template {
+        mesh: &template_mesh,
+        topo: &template_topo,
+        correspondence: &template_corr,
+        correspondence_path: &corr_path,
+    };
+    let proposal = register(
+        &template,
+        &mesh,
+        &topo,
+        &landmarks,
+        &args.landmarks,
+        &set,
+        &RegisterOptions::default(),
+    )
+    .with_context(|| format!("{} onto {}", template_path.display(), args.mesh.display()))?;
+    if let Some(path) = &args.report {
+        let json = serde_json::to_string_pretty(&proposal)?;
+        crate::io::write_atomic(path, json.as_bytes())?;
+    }
+    let mut doubtful = BTreeSet::new();
+    for m in proposal.markers.iter().filter(|m| !m.warnings.is_empty()) {
+        eprintln!("warning: {}: {}", m.name, m.warnings.join("; "));
+        doubtful.insert(m.name.clone());
+    }
+    eprintln!(
+        "{} markers: {} landmarks, {} carried from {} ({} ICP rounds, {:.0} % of the template \
+         matched, {:.1} s); {} doubtful",
+        proposal.markers.len(),
+        proposal.markers.iter().filter(|m| m.landmark).count(),
+        proposal.markers.iter().filter(|m| !m.landmark).count(),
+        template_path.display(),
+        proposal.icp_rounds,
+        100.0 * proposal.matched,
+        proposal.seconds,
+        doubtful.len()
+    );
+    Ok((proposal.correspondence, mesh, set, doubtful))
+}
+
+fn by_network(args: &ProposeArgs) -> Result<Proposed> {
+    let Some(take) = &args.take else {
+        bail!("--method rbf needs --take (its rest frame gives the marker layout)");
+    };
+    if args.template.is_some() || args.report.is_some() {
+        bail!("--template and --report are for --method template");
+    }
+    let n = &args.network;
+    let inputs = load_inputs(take, &args.mesh, &args.landmarks, n.markerset.as_deref())?;
+    let proposal = crate::retarget::propose::propose_correspondence(
+        &inputs.take,
+        n.rest_frame,
+        &inputs.mesh,
+        &inputs.corr,
+        &args.landmarks,
+        &inputs.set,
+        n.kernel,
+        n.mode,
+        n.length_unit,
+    )
+    .with_context(|| format!("{} onto {}", take.display(), args.mesh.display()))?;
+    let proposed: BTreeSet<String> = proposal
+        .vertices
+        .keys()
+        .filter(|k| !inputs.corr.vertices.contains_key(*k))
+        .cloned()
+        .collect();
+    eprintln!(
+        "{} markers: {} landmarks, {} proposed",
+        proposal.vertices.len(),
+        inputs.corr.vertices.len(),
+        proposed.len()
+    );
+    Ok((proposal, inputs.mesh, inputs.set, proposed))
+}
