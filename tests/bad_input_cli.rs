@@ -42,7 +42,13 @@ impl Case {
             "{args:?}: exit {code} (a panic is 101): {err}"
         );
         if code == 2 {
-            assert_eq!(err.trim().lines().count(), 1, "{args:?}: one line: {err}");
+            // Warnings about what a reader read past may come first; the error is one line.
+            let error_lines = err
+                .trim()
+                .lines()
+                .filter(|l| !l.starts_with("warning: "))
+                .count();
+            assert_eq!(error_lines, 1, "{args:?}: one error line: {err}");
             assert!(
                 err.contains(names),
                 "{args:?}: the error names {names}: {err}"

@@ -406,7 +406,7 @@ fn bad_input_names_what_is_wrong() {
         &path,
         &set,
         &RetargetOptions {
-            rest_frame: 3,
+            rest_frame: Some(3),
             ..opts
         },
     )

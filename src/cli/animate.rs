@@ -11,7 +11,6 @@ use crate::export::skinned::{write_skinned_glb, Skin, SkinErrors, SkinnedAnimati
 use crate::gpu::Engine;
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, topology::Topology};
-use crate::mocap::read_take;
 use crate::wrinkle::blend::blend;
 use crate::wrinkle::gpu::WrinkleBlender;
 use crate::wrinkle::picture::render_deformed;
@@ -29,6 +28,9 @@ pub struct AnimateArgs {
     /// A labelled take (clean, or at least named with the marker set's names).
     #[arg(long)]
     take: PathBuf,
+    /// Keep exact 0 0 0 samples of a TRC or CSV take as positions.
+    #[arg(long)]
+    keep_zeros: bool,
     #[arg(long)]
     correspondence: PathBuf,
     #[command(flatten)]
@@ -101,7 +103,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     if let Some(n) = args.subdivide_to {
         mesh = crate::mesh::subdivide::subdivide_to(&mesh, n as usize);
     }
-    let raw = read_take(&args.take)?;
+    let raw = super::read_take(&args.take, args.keep_zeros)?;
     let set_name = args.markerset.clone().unwrap_or_else(|| {
         if corr.markerset.is_empty() {
             "animface41".into()
@@ -127,6 +129,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         retarget: r,
         binding,
         rig,
+        notes,
     } = prepare(
         mesh,
         &raw,
@@ -136,7 +139,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         &args.chain.options()?,
     )
     .with_context(context)?;
-    for left in &binding.report.left_out {
+    for left in binding.report.left_out.iter().chain(&notes) {
         eprintln!("warning: {left}");
     }
     let wrinkles = wrinkle_stage(&args, &mesh, &take, &set, &r)?;
@@ -310,7 +313,7 @@ fn wrinkle_stage(
         return Ok(None);
     }
     let opts = CompressionOptions {
-        reference_frame: r.options.rest_frame,
+        reference_frame: r.rest_frame(),
         scale: args.compression_scale,
         amplify: args.amplify as f64,
     };

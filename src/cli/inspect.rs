@@ -1,7 +1,6 @@
 //! `markerskin inspect FILE [--json]` and `markerskin inspect --gpu`.
 
 use crate::mesh::{load_mesh, topology::Topology};
-use crate::mocap::read_take;
 use anyhow::{bail, Context, Result};
 use serde_json::json;
 use std::path::PathBuf;
@@ -49,6 +48,9 @@ pub struct InspectArgs {
     /// Grid spacing of --grid-picture in pixels.
     #[arg(long, default_value_t = 40)]
     grid_step: u32,
+    /// Keep exact 0 0 0 samples of a TRC or CSV take as positions (by default they are missing).
+    #[arg(long)]
+    keep_zeros: bool,
     /// Print the mesh vertex nearest to this point.
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     nearest: Option<String>,
@@ -131,7 +133,7 @@ fn draw(args: &InspectArgs, file: &std::path::Path, out: &std::path::Path) -> Re
     let set = crate::markerset::MarkerSet::resolve(&args.markerset)?;
     let canvas = match crate::mocap::extension(file).as_str() {
         "c3d" | "trc" | "csv" => {
-            let take = read_take(file)?;
+            let take = super::read_take(file, args.keep_zeros)?;
             if args.frame >= take.frames() {
                 bail!(
                     "{}: --frame {} but the take has {} frames",
@@ -170,7 +172,7 @@ pub fn run(args: InspectArgs) -> Result<()> {
         reports.push(json!({ "kind": "gpu", "adapters": adapters }));
     }
     if let Some(file) = &args.file {
-        reports.push(describe(file, args.mesh_node.as_deref())?);
+        reports.push(describe(file, args.mesh_node.as_deref(), args.keep_zeros)?);
         if let Some(out) = &args.picture {
             draw(&args, file, out)?;
         }
@@ -195,11 +197,16 @@ pub fn run(args: InspectArgs) -> Result<()> {
     Ok(())
 }
 
-fn describe(file: &std::path::Path, mesh_node: Option<&str>) -> Result<serde_json::Value> {
+fn describe(
+    file: &std::path::Path,
+    mesh_node: Option<&str>,
+    keep_zeros: bool,
+) -> Result<serde_json::Value> {
     let ext = crate::mocap::extension(file);
     Ok(match ext.as_str() {
         "c3d" | "trc" | "csv" => {
-            let take = read_take(file)?;
+            let take =
+                crate::mocap::read_take_with(file, &crate::mocap::ReadOptions { keep_zeros })?;
             json!({
                 "kind": "take",
                 "file": file.display().to_string(),
@@ -210,6 +217,7 @@ fn describe(file: &std::path::Path, mesh_node: Option<&str>) -> Result<serde_jso
                 "units": take.source_units.symbol(),
                 "missing_fraction": take.missing_fraction(),
                 "labels": take.labels,
+                "warnings": take.warnings,
             })
         }
         _ => {

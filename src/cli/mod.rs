@@ -135,3 +135,16 @@ pub fn main() -> i32 {
         }
     }
 }
+
+/// Reads a take and says on stderr, one line each, what the reader read past.
+pub(crate) fn read_take(
+    path: &std::path::Path,
+    keep_zeros: bool,
+) -> anyhow::Result<crate::mocap::Take> {
+    let opts = crate::mocap::ReadOptions { keep_zeros };
+    let take = crate::mocap::read_take_with(path, &opts)?;
+    for w in &take.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(take)
+}

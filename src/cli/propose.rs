@@ -167,7 +167,7 @@ fn by_network(args: &ProposeArgs) -> Result<Proposed> {
     let inputs = load_inputs(take, &args.mesh, &args.landmarks, n.markerset.as_deref())?;
     let proposal = crate::retarget::propose::propose_correspondence(
         &inputs.take,
-        n.rest_frame,
+        crate::retarget::rest_frame(&inputs.take, n.rest_frame)?,
         &inputs.mesh,
         &inputs.corr,
         &args.landmarks,

@@ -2,7 +2,6 @@
 
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{load_mesh, Mesh};
-use crate::mocap::read_take;
 use crate::picture::{draw_points_on_mesh, SurfacePoint, View};
 use crate::retarget::holdout::{evaluate_holdout, HoldoutOptions};
 use crate::retarget::motion::MotionScaling;
@@ -22,9 +21,10 @@ pub struct NetworkArgs {
     /// Length unit L in metres of the take.
     #[arg(long, default_value_t = 0.1)]
     pub(super) length_unit: f64,
-    /// Take frame used as the rest pose.
-    #[arg(long, default_value_t = 0)]
-    pub(super) rest_frame: usize,
+    /// Take frame used as the rest pose (default: the first frame where every marker is
+    /// present).
+    #[arg(long)]
+    pub(super) rest_frame: Option<usize>,
     /// Marker set (preset name or TOML); default: the one the correspondence names.
     #[arg(long)]
     pub(super) markerset: Option<String>,
@@ -82,7 +82,7 @@ pub(super) fn load_inputs(
     set: Option<&str>,
 ) -> Result<Inputs> {
     let corr_file = Correspondence::load(corr)?;
-    let take = read_take(take)?;
+    let take = super::read_take(take, false)?;
     let mesh = load_mesh(mesh, corr_file.mesh_node.as_deref())?;
     let set_name = match set {
         Some(s) => s.to_string(),
@@ -140,7 +140,7 @@ pub fn run_retarget(args: RetargetArgs) -> Result<()> {
                 kernels: Kernel::ALL.to_vec(),
                 mode: opts.mode,
                 length_unit_m: opts.length_unit_m,
-                rest_frame: opts.rest_frame,
+                rest_frame: crate::retarget::rest_frame(&inputs.take, opts.rest_frame)?,
                 snap: opts.snap,
             },
         )

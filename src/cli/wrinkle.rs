@@ -4,7 +4,6 @@
 use crate::clean::rigid::{estimate_head_motion, stabilise};
 use crate::clean::rigid_indices;
 use crate::markerset::MarkerSet;
-use crate::mocap::read_take;
 use crate::wrinkle::{compression_track, CompressionOptions, LineOptions, NormalMap};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -76,7 +75,7 @@ pub struct CompressionArgs {
 
 pub fn run_compression(args: CompressionArgs) -> Result<()> {
     let set = MarkerSet::resolve(&args.markerset)?;
-    let raw = read_take(&args.take)?;
+    let raw = super::read_take(&args.take, false)?;
     let context = || args.take.display().to_string();
     let rigid = rigid_indices(&raw, &set).with_context(context)?;
     let head = estimate_head_motion(&raw, &rigid, args.reference_frame).with_context(context)?;

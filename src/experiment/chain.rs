@@ -3,6 +3,7 @@
 //! One function so `animate`, `render`, `demo` and `fidelity` prepare a stimulus the same way.
 
 use crate::bind::{bind, BindOptions, Binding};
+use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
 use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
 use crate::clean::rigid_indices;
 use crate::deform::frames::{frame_batch_at, head_rig, FrameBatch, HeadRig};
@@ -10,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{topology::Topology, Mesh};
 use crate::mocap::Take;
-use crate::retarget::{retarget, Retarget, RetargetOptions};
+use crate::retarget::{rest_frame, retarget, Retarget, RetargetOptions};
 use std::path::Path;
 
 /// A mesh ready to be animated by a take.
@@ -24,6 +25,8 @@ pub struct Prepared {
     pub retarget: Retarget,
     pub binding: Binding,
     pub rig: HeadRig,
+    /// What the chain had to make up, for the caller to show (markers missing in some frames).
+    pub notes: Vec<String>,
 }
 
 /// How each stage of the chain runs; a saved stage replaces its computation.
@@ -63,19 +66,24 @@ pub fn prepare(
     set: &MarkerSet,
     opts: &ChainOptions,
 ) -> Result<Prepared> {
-    let (take, head) = if opts.keep_take_as_is {
+    let rest = match &opts.saved_retarget {
+        Some(r) => r.rest_frame(),
+        None => rest_frame(raw, opts.retarget.rest_frame)?,
+    };
+    let (mut take, head) = if opts.keep_take_as_is {
         let still = HeadTrack {
             rate_hz: raw.rate_hz,
-            reference_frame: 0,
+            reference_frame: rest,
             frames: vec![None; raw.frames()],
             residual_m: vec![None; raw.frames()],
         };
         (raw.clone(), still)
     } else {
         let rigid = rigid_indices(raw, set)?;
-        let head = estimate_head_motion(raw, &rigid, 0)?;
+        let head = estimate_head_motion(raw, &rigid, rest)?;
         (stabilise(raw, &head), head)
     };
+    let notes = follow_neighbours(&mut take);
     let mesh_hash = crate::mesh::content_hash(&mesh);
     let retarget = match &opts.saved_retarget {
         Some(r) => {
@@ -125,5 +133,38 @@ pub fn prepare(
         retarget,
         binding,
         rig,
+        notes,
     })
+}
+
+/// A marker missing in some frames moves there with its neighbours' rigid motion (the gap fill
+/// of cleaning, with no length limit); one note per marker names it and the frames.
+fn follow_neighbours(take: &mut Take) -> Vec<String> {
+    let opts = FillOptions {
+        max_gap_s: f64::INFINITY,
+        ..FillOptions::default()
+    };
+    let report = fill_gaps(take, &opts);
+    let mut notes = Vec::new();
+    for label in &take.labels {
+        let fills: Vec<&Fill> = report.fills.iter().filter(|f| &f.marker == label).collect();
+        if fills.is_empty() {
+            continue;
+        }
+        let spans: Vec<String> = fills
+            .iter()
+            .map(|f| format!("{}–{} ({})", f.first_frame, f.last_frame, f.method))
+            .collect();
+        notes.push(format!(
+            "marker '{label}' is missing in frames {}: it follows its neighbours there",
+            spans.join(", ")
+        ));
+    }
+    for gap in &report.unresolved {
+        notes.push(format!(
+            "marker '{}' stays missing in frames {}–{}: {}",
+            gap.marker, gap.first_frame, gap.last_frame, gap.reason
+        ));
+    }
+    notes
 }

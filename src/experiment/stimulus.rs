@@ -136,7 +136,7 @@ pub fn render_stimulus(
     let wrinkles = match (s.wrinkles, job.regions) {
         (true, Some(regions)) => {
             let opts = CompressionOptions {
-                reference_frame: p.retarget.options.rest_frame,
+                reference_frame: p.retarget.rest_frame(),
                 amplify: s.amplify,
                 ..CompressionOptions::default()
             };

@@ -298,6 +298,16 @@ impl Reader<'_> {
                 .get(&Semantic::Positions)
                 .ok_or_else(|| self.err(&at, "primitive has no POSITION attribute"))?;
             let positions: Vec<[f32; 3]> = self.read(&pos_acc, &format!("{at}.POSITION"))?;
+            // A NaN or infinite vertex would poison every frame it moves in.
+            if let Some(i) = positions
+                .iter()
+                .position(|p| !p.iter().all(|v| v.is_finite()))
+            {
+                return Err(self.err(
+                    &format!("{at}.POSITION (accessor {}) element {i}", pos_acc.index()),
+                    format!("vertex {i} is not finite: {:?}", positions[i]),
+                ));
+            }
             let count = positions.len();
             let base = out.positions.len();
             if base + count > u32::MAX as usize {

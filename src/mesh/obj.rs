@@ -60,6 +60,14 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<Mesh> {
         match kind {
             "v" => {
                 let v = floats(3, 3)?; // a trailing w or vertex colour is ignored
+                if !v.iter().all(|x| x.is_finite()) {
+                    // A NaN or infinite vertex would poison every frame it moves in.
+                    return Err(Error::format(
+                        path,
+                        at(),
+                        format!("vertex {} is not finite: {v:?}", positions.len() + 1),
+                    ));
+                }
                 positions.push([v[0], v[1], v[2]]);
             }
             "vt" => {

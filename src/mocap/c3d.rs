@@ -60,6 +60,7 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<Take> {
         .map_err(|e| Error::format(path, "POINT", e.to_string()))?;
     take.first_frame = u32::from(layout.first_frame);
     take.source_units = units;
+    take.warnings = layout.warnings;
     Ok(take)
 }
 
@@ -74,6 +75,8 @@ struct Layout {
     data_offset: usize,
     /// Points and the analog samples that follow them.
     frame_bytes: usize,
+    /// Disagreements read past, for `Take::warnings`.
+    warnings: Vec<String>,
 }
 
 impl Layout {
@@ -82,9 +85,16 @@ impl Layout {
         // Header words are 1-based in the C3D manual.
         let word = |n: usize| proc.u16(&bytes[2 * (n - 1)..2 * n]);
         let float = |n: usize| f64::from(proc.f32(&bytes[2 * (n - 1)..2 * n + 2]));
-        let points = params
-            .number("POINT", "USED", true)
-            .unwrap_or(f64::from(word(2))) as usize;
+        let mut warnings = Vec::new();
+        let used = params.number("POINT", "USED", true);
+        let points = used.unwrap_or(f64::from(word(2))) as usize;
+        if used.is_some() && points != usize::from(word(2)) {
+            warnings.push(format!(
+                "{}: the header counts {} points but POINT:USED is {points}; read {points}",
+                path.display(),
+                word(2)
+            ));
+        }
         if points == 0 {
             return Err(Error::format(path, "POINT:USED", "file holds no 3D points"));
         }
@@ -149,6 +159,12 @@ impl Layout {
             .map_or(header_frames, |f| f.max(0.0) as usize);
         // Some writers store a FRAMES that disagrees with the header; trust the longer count
         // only when the file really holds it.
+        if header_frames != frames && last < u16::MAX {
+            warnings.push(format!(
+                "{}: the header spans {header_frames} frames but POINT:FRAMES is {frames}",
+                path.display()
+            ));
+        }
         if header_frames > frames && fits(header_frames) {
             frames = header_frames;
         }
@@ -167,11 +183,11 @@ impl Layout {
                     ),
                 ));
             }
-            log::warn!(
-                "{}: POINT:FRAMES says {frames} but the file holds {} frames",
+            warnings.push(format!(
+                "{}: {frames} frames declared but the file holds {}; read those",
                 path.display(),
                 held / frame_bytes
-            );
+            ));
             frames = held / frame_bytes;
         }
         Ok(Layout {
@@ -182,6 +198,7 @@ impl Layout {
             scale,
             data_offset,
             frame_bytes,
+            warnings,
         })
     }
 

@@ -3,12 +3,18 @@
 //! comment line says otherwise (`# units: mm`). The rate comes from the time column, which must
 //! be evenly spaced (gaps are empty fields, not missing rows).
 
-use super::{Take, Units};
+use super::warnings::{read_sample, Damage};
+use super::{ReadOptions, Take, Units};
 use crate::error::{Error, Result};
 use std::path::Path;
 
 pub fn read_csv(path: &Path) -> Result<Take> {
-    parse_csv(&crate::io::read_text(path)?, path)
+    read_csv_with(path, &ReadOptions::default())
+}
+
+/// `read_csv` with explicit options.
+pub fn read_csv_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
+    parse_csv_with(&crate::io::read_text(path)?, path, opts)
 }
 
 /// Splits `Name_x` / `Name.x` / `Name:X` / `Name X` into ("Name", axis 0..3).
@@ -29,6 +35,12 @@ fn split_axis(column: &str) -> Option<(&str, usize)> {
 }
 
 pub fn parse_csv(text: &str, path: &Path) -> Result<Take> {
+    parse_csv_with(text, path, &ReadOptions::default())
+}
+
+/// Parses CSV text with explicit options; bad or infinite fields and zeros become missing
+/// samples with one warning per kind in `Take::warnings`.
+pub fn parse_csv_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Take> {
     let mut units = Units::Metres;
     let mut rows = text
         .lines()
@@ -104,6 +116,7 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Take> {
     let scale = units.to_metres();
     let mut times = Vec::new();
     let mut positions = Vec::new();
+    let mut damage = Damage::default();
     for (i, row) in rows {
         let fields: Vec<&str> = row.split(',').map(str::trim).collect();
         if fields.len() != columns.len() {
@@ -124,14 +137,15 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Take> {
         };
         times.push(number(0)?);
         for m in 0..labels.len() {
-            let mut p = [f64::NAN; 3];
-            for (k, v) in p.iter_mut().enumerate() {
-                let col = 1 + 3 * m + k;
-                if !fields[col].is_empty() && !fields[col].eq_ignore_ascii_case("nan") {
-                    *v = number(col)? * scale;
-                }
-            }
-            positions.push(p);
+            let col = 1 + 3 * m;
+            positions.push(read_sample(
+                [fields[col], fields[col + 1], fields[col + 2]],
+                scale,
+                opts.keep_zeros,
+                false,
+                &mut damage,
+                |k| format!("line {}, column {} ({})", i + 1, col + k + 1, labels[m]),
+            ));
         }
     }
     let rate_hz = rate_from_times(&times).map_err(|m| Error::format(path, "time column", m))?;
@@ -139,6 +153,7 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Take> {
         .map_err(|e| Error::format(path, "data", e.to_string()))?;
     take.source_units = units;
     take.first_frame = 1;
+    take.warnings = damage.lines(path);
     Ok(take)
 }
 
@@ -181,10 +196,23 @@ mod tests {
     #[test]
     fn errors_name_line_and_column() {
         let p = Path::new("t.csv");
-        let e = parse_csv("time,A_x,A_y,A_z\n0,1,2,3\n0.1,1,zz,3\n", p)
+        // A bad field is read as missing and named in one warning.
+        let t = parse_csv("time,A_x,A_y,A_z\n0,1,2,3\n0.1,1,zz,3\n0.2,0,0,0\n", p).unwrap();
+        assert!(t.is_missing(1, 0) && t.is_missing(2, 0) && !t.is_missing(0, 0));
+        let w = t.warnings.join("\n");
+        assert!(w.contains("t.csv") && w.contains("line 3, column 3"), "{w}");
+        assert!(w.contains("0 0 0"), "{w}");
+        let kept = parse_csv_with(
+            "time,A_x,A_y,A_z\n0,1,2,3\n0.1,0,0,0\n",
+            p,
+            &ReadOptions { keep_zeros: true },
+        )
+        .unwrap();
+        assert!(!kept.is_missing(1, 0) && kept.warnings.is_empty());
+        let e = parse_csv("time,A_x,A_y,A_z\n0,1,2,3\nx,1,2,3\n", p)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("t.csv") && e.contains("line 3, column 3"), "{e}");
+        assert!(e.contains("t.csv") && e.contains("line 3, column 1"), "{e}");
         assert!(parse_csv("time,A_x,A_y\n", p).is_err());
         assert!(parse_csv("frame,A_x,A_y,A_z\n0,1,2,3\n", p).is_err());
         assert!(

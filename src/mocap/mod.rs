@@ -4,18 +4,33 @@ pub mod c3d;
 pub mod csv;
 mod take;
 pub mod trc;
+mod warnings;
 
 pub use take::{Provenance, Take, Units};
 
 use crate::error::{Error, Result};
 use std::path::Path;
 
-/// Reads a take, choosing the reader by file extension (.c3d, .trc, .csv).
+/// How readers treat what a file marks ambiguously.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Keep exact (0, 0, 0) samples of TRC and CSV files as positions. By default they are
+    /// missing: Vicon-era exporters and the thesis' data write lost samples so (§7.3).
+    pub keep_zeros: bool,
+}
+
+/// Reads a take, choosing the reader by file extension (.c3d, .trc, .csv). Damage the reader
+/// could read past is listed in `Take::warnings`.
 pub fn read_take(path: &Path) -> Result<Take> {
+    read_take_with(path, &ReadOptions::default())
+}
+
+/// `read_take` with explicit options.
+pub fn read_take_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
     match extension(path).as_str() {
         "c3d" => c3d::read_c3d(path),
-        "trc" => trc::read_trc(path),
-        "csv" => csv::read_csv(path),
+        "trc" => trc::read_trc_with(path, opts),
+        "csv" => csv::read_csv_with(path, opts),
         other => Err(Error::format(
             path,
             "extension",

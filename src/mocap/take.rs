@@ -22,6 +22,9 @@ pub enum Provenance {
     FilledHold = 6,
     /// Measured, then low-pass filtered.
     Filtered = 7,
+    /// A gap longer than `FillOptions::long_gap_s` filled (the method is in the fill report):
+    /// usable, but more made up than a short fill.
+    FilledLong = 8,
 }
 
 /// Length unit a file declared. Readers convert to metres and fail on anything else.
@@ -78,6 +81,10 @@ pub struct Take {
     pub source_units: Units,
     positions: Vec<[f64; 3]>,
     provenance: Vec<Provenance>,
+    /// What the reader found damaged or read as missing, one line each naming the file, for
+    /// the caller to show (the library prints nothing).
+    #[serde(skip)]
+    pub warnings: Vec<String>,
 }
 
 impl Take {
@@ -128,7 +135,15 @@ impl Take {
             source_units: Units::Metres,
             positions,
             provenance,
+            warnings: Vec::new(),
         })
+    }
+
+    /// The first frame in which every marker has a sample.
+    pub fn first_complete_frame(&self) -> Option<usize> {
+        let m = self.markers();
+        (0..self.frames())
+            .find(|&f| (0..m).all(|k| self.position(f, k).iter().all(|v| v.is_finite())))
     }
 
     pub fn markers(&self) -> usize {

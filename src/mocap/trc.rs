@@ -2,21 +2,34 @@
 //!
 //! Layout: a `PathFileType` line, a line of header keys and one of their values (DataRate,
 //! NumFrames, NumMarkers, Units, ...), a `Frame#  Time  label` line with each label over its
-//! three columns, an `X1 Y1 Z1 ...` line, then one tab-separated row per frame. Empty or NaN
-//! fields are missing samples.
+//! three columns, an `X1 Y1 Z1 ...` line, then one tab-separated row per frame. Empty fields
+//! are missing samples, and so is an exact 0 0 0 (unless kept).
 
-use super::{Take, Units};
+use super::warnings::{read_sample, Damage};
+use super::{ReadOptions, Take, Units};
 use crate::error::{Error, Result};
 use std::fmt::Write as _;
 use std::path::Path;
 
 /// Reads a TRC file into a take in metres.
 pub fn read_trc(path: &Path) -> Result<Take> {
-    parse_trc(&crate::io::read_text(path)?, path)
+    read_trc_with(path, &ReadOptions::default())
+}
+
+/// `read_trc` with explicit options.
+pub fn read_trc_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
+    parse_trc_with(&crate::io::read_text(path)?, path, opts)
 }
 
 /// Parses TRC text; `path` names the file in errors.
 pub fn parse_trc(text: &str, path: &Path) -> Result<Take> {
+    parse_trc_with(text, path, &ReadOptions::default())
+}
+
+/// Parses TRC text with explicit options. Damage that can be read past (short rows, bad or
+/// infinite fields, zeros, a frame count that disagrees) becomes missing samples and one
+/// warning per kind in `Take::warnings`.
+pub fn parse_trc_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Take> {
     let lines: Vec<&str> = text.lines().collect();
     let line = |i: usize| {
         lines.get(i).copied().ok_or_else(|| {
@@ -90,10 +103,13 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Take> {
     let scale = units.to_metres();
     let width = 2 + 3 * labels.len();
     let mut positions = Vec::new();
+    let mut damage = Damage::default();
+    let mut rows = 0usize;
     for (i, row) in lines.iter().enumerate().skip(5) {
         if row.trim().is_empty() {
             continue;
         }
+        rows += 1;
         let fields: Vec<&str> = row.split('\t').collect();
         if fields.len() > width && fields[width..].iter().any(|f| !f.trim().is_empty()) {
             return Err(Error::format(
@@ -102,29 +118,41 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Take> {
                 format!("{} columns, expected {width}", fields.len()),
             ));
         }
+        if fields.len() < width {
+            damage.note("short rows, their missing fields read as missing", || {
+                format!("line {}: {} of {width} columns", i + 1, fields.len())
+            });
+        }
+        let field = |col: usize| fields.get(col).copied().unwrap_or("");
         for m in 0..labels.len() {
-            let mut p = [f64::NAN; 3];
-            for (k, v) in p.iter_mut().enumerate() {
-                let col = 2 + 3 * m + k;
-                let field = fields.get(col).map(|f| f.trim()).unwrap_or("");
-                if field.is_empty() || field.eq_ignore_ascii_case("nan") {
-                    continue;
-                }
-                *v = field.parse::<f64>().map_err(|_| {
-                    Error::format(
-                        path,
-                        format!("line {}, column {} ({})", i + 1, col + 1, labels[m]),
-                        format!("'{field}' is not a number"),
-                    )
-                })? * scale;
-            }
-            positions.push(p);
+            let col = 2 + 3 * m;
+            positions.push(read_sample(
+                [field(col), field(col + 1), field(col + 2)],
+                scale,
+                opts.keep_zeros,
+                true,
+                &mut damage,
+                |k| format!("line {}, column {} ({})", i + 1, col + k + 1, labels[m]),
+            ));
+        }
+    }
+    let mut warnings = damage.lines(path);
+    if let Some(declared) = header("NumFrames")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    {
+        if declared != rows {
+            warnings.push(format!(
+                "{}: the header's NumFrames is {declared} but {rows} frame rows were read",
+                path.display()
+            ));
         }
     }
     let mut take = Take::new(labels, rate_hz, positions)
         .map_err(|e| Error::format(path, "data", e.to_string()))?;
     take.first_frame = first_frame;
     take.source_units = units;
+    take.warnings = warnings;
     Ok(take)
 }
 
@@ -142,8 +170,23 @@ pub fn write_trc_in(take: &Take, path: &Path, units: Units) -> Result<()> {
     crate::io::write_atomic(path, encode_trc(take, &name, units).as_bytes())
 }
 
+/// Writes a take as TRC in millimetres with lost samples as 0 0 0, as Vicon-era exporters and
+/// the thesis' data do (for making raw takes to test cleaning on).
+pub fn write_trc_zeros(take: &Take, path: &Path) -> Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let text = encode_trc_with(take, &name, Units::Millimetres, "\t0\t0\t0");
+    crate::io::write_atomic(path, text.as_bytes())
+}
+
 /// Encodes a take as TRC text; missing samples are empty fields.
 pub fn encode_trc(take: &Take, file_name: &str, units: Units) -> String {
+    encode_trc_with(take, file_name, units, "\t\t\t")
+}
+
+fn encode_trc_with(take: &Take, file_name: &str, units: Units, missing: &str) -> String {
     let (frames, markers) = (take.frames(), take.markers());
     let mut s = String::with_capacity(64 + frames * (16 + markers * 36));
     let _ = writeln!(s, "PathFileType\t4\t(X/Y/Z)\t{file_name}");
@@ -183,7 +226,7 @@ pub fn encode_trc(take: &Take, file_name: &str, units: Units) -> String {
                     p[2] * inv
                 );
             } else {
-                s.push_str("\t\t\t");
+                s.push_str(missing);
             }
         }
         s.push('\n');
@@ -236,9 +279,35 @@ mod tests {
         let unknown_unit = good.replacen("\tmm\t", "\tfurlong\t", 1);
         let e = parse_trc(&unknown_unit, p).unwrap_err().to_string();
         assert!(e.contains("x.trc") && e.contains("Units"), "{e}");
+        // Damage that can be read past is missing samples and one warning per kind.
         let bad_number = good.replacen("10.000000000", "1o.0", 1);
-        let e = parse_trc(&bad_number, p).unwrap_err().to_string();
-        assert!(e.contains("line 7") && e.contains("column 3"), "{e}");
+        let t = parse_trc(&bad_number, p).unwrap();
+        assert!(t.is_missing(0, 0));
+        let w = t.warnings.join("\n");
+        assert!(
+            w.contains("x.trc") && w.contains("line 7") && w.contains("column 3"),
+            "{w}"
+        );
+        let infinite = good.replacen("10.000000000", "inf", 1);
+        assert!(parse_trc(&infinite, p).unwrap().warnings[0].contains("infinite"));
+        // Lost samples written as 0 0 0 are missing unless kept.
+        let zeros = encode_trc_with(&sample(), "x.trc", Units::Millimetres, "\t0\t0\t0");
+        let t = parse_trc(&zeros, p).unwrap();
+        assert!(
+            t.is_missing(0, 1) && t.warnings[0].contains("0 0 0"),
+            "{:?}",
+            t.warnings
+        );
+        let kept = parse_trc_with(&zeros, p, &ReadOptions { keep_zeros: true }).unwrap();
+        assert_eq!(kept.position(0, 1), [0.0; 3]);
+        // A header frame count that disagrees with the rows is said.
+        let short: String = good.lines().take(6).map(|l| format!("{l}\n")).collect();
+        let t = parse_trc(&short, p).unwrap();
+        assert!(
+            t.warnings.iter().any(|w| w.contains("NumFrames is 2")),
+            "{:?}",
+            t.warnings
+        );
         let wrong_count = good.replacen("\t2\tmm", "\t3\tmm", 1);
         assert!(parse_trc(&wrong_count, p)
             .unwrap_err()

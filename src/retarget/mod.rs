@@ -37,8 +37,10 @@ pub struct RetargetOptions {
     pub mode: Mode,
     /// L in metres of the take (DESIGN.md: 0.1 m, the decimetre scale of the thesis' scenes).
     pub length_unit_m: f64,
-    /// The take frame whose marker positions are the rest pose.
-    pub rest_frame: usize,
+    /// The take frame whose marker positions are the rest pose; `None`: the first frame where
+    /// every marker is present (a saved retarget records the frame it used).
+    #[serde(default)]
+    pub rest_frame: Option<usize>,
     pub scaling: MotionScaling,
     /// Move network-placed markers onto the nearest point of the mesh surface.
     pub snap: bool,
@@ -53,7 +55,7 @@ impl Default for RetargetOptions {
             kernel: Kernel::Multiquadric,
             mode: Mode::Improved,
             length_unit_m: 0.1,
-            rest_frame: 0,
+            rest_frame: None,
             scaling: MotionScaling::Similarity,
             snap: true,
         }
@@ -165,6 +167,27 @@ impl Mapping {
     }
 }
 
+/// The rest frame: `requested`, or the first frame where every marker of `take` is present.
+pub fn rest_frame(take: &Take, requested: Option<usize>) -> Result<usize> {
+    if let Some(f) = requested {
+        return Ok(f);
+    }
+    take.first_complete_frame().ok_or_else(|| {
+        let never: Vec<&str> = (0..take.markers())
+            .filter(|&m| (0..take.frames()).all(|f| take.is_missing(f, m)))
+            .map(|m| take.labels[m].as_str())
+            .collect();
+        Error::Invalid(if never.is_empty() {
+            "no frame of the take has every marker: name one with --rest-frame".into()
+        } else {
+            format!(
+                "no frame of the take has every marker: {} never appear",
+                never.join(", ")
+            )
+        })
+    })
+}
+
 /// Rest positions of `names` in `take` at `frame`; a missing one is an error naming it.
 pub fn rest_positions(take: &Take, names: &[String], frame: usize) -> Result<Vec<DVec3>> {
     if frame >= take.frames() {
@@ -232,7 +255,8 @@ pub fn retarget(
     opts: &RetargetOptions,
 ) -> Result<Retarget> {
     let (train_names, targets) = correspondence_pairs(corr, corr_path, take, mesh)?;
-    let sources = rest_positions(take, &train_names, opts.rest_frame)?;
+    let rest_at = rest_frame(take, opts.rest_frame)?;
+    let sources = rest_positions(take, &train_names, rest_at)?;
     let mapping = Mapping::train(
         opts.kernel,
         opts.mode,
@@ -242,7 +266,7 @@ pub fn retarget(
         &targets,
     )?;
     let names = take.labels.clone();
-    let rest = rest_positions(take, &names, opts.rest_frame)?;
+    let rest = rest_positions(take, &names, rest_at)?;
     let mut markers = Vec::with_capacity(names.len());
     for (name, p) in names.iter().zip(&rest) {
         let mut network_position = None;
@@ -336,7 +360,10 @@ pub fn retarget(
         mesh_node: corr.mesh_node.clone(),
         take: String::new(),
         markerset: set.name.clone(),
-        options: opts.clone(),
+        options: RetargetOptions {
+            rest_frame: Some(rest_at),
+            ..opts.clone()
+        },
         similarity: mapping.similarity,
         condition: mapping.network.condition,
         take_frame,
@@ -384,6 +411,11 @@ impl Retarget {
     }
 
     /// Refuses a mesh other than the one this retarget was made for.
+    /// The take frame the rest pose was taken from.
+    pub fn rest_frame(&self) -> usize {
+        self.options.rest_frame.unwrap_or(0)
+    }
+
     pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
         if let Some(m) = self
             .markers
