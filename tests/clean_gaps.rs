@@ -154,7 +154,11 @@ fn long_gaps_stay_missing_and_are_reported() {
     for f in 300..=310 {
         t.set(f, 3, None, Provenance::Missing);
     }
-    let r = fill_gaps(&mut t, &FillOptions::default());
+    let limited = FillOptions {
+        max_gap_s: 1.0,
+        ..FillOptions::default()
+    };
+    let r = fill_gaps(&mut t, &limited);
     assert_eq!(r.unresolved.len(), 1);
     let g = &r.unresolved[0];
     assert_eq!(

@@ -27,6 +27,8 @@ pub struct CorruptionSpec {
     pub head_translation_m: f64,
     /// Shuffle the raw marker order and name every marker "Unlabeled N".
     pub shuffle: bool,
+    /// Dropouts of one marker may overlap or touch, making gaps longer than `gap_frames`.
+    pub overlapping: bool,
 }
 
 impl Default for CorruptionSpec {
@@ -40,6 +42,7 @@ impl Default for CorruptionSpec {
             head_rotation_deg: 4.0,
             head_translation_m: 0.01,
             shuffle: true,
+            overlapping: false,
         }
     }
 }
@@ -329,16 +332,22 @@ fn place_dropouts(
         let end = start + len - 1;
         let lo = start.saturating_sub(1);
         let hi = (end + 1).min(nf - 1);
-        let free =
-            (lo..=hi).all(|f| !missing[f * nm + m]) && (start..=end).all(|f| per_frame[f] < cap);
-        if !free {
+        let own_free = spec.overlapping || (lo..=hi).all(|f| !missing[f * nm + m]);
+        if !(own_free && (start..=end).all(|f| missing[f * nm + m] || per_frame[f] < cap)) {
             continue;
         }
+        let mut added = 0;
         for f in start..=end {
-            missing[f * nm + m] = true;
-            per_frame[f] += 1;
+            if !missing[f * nm + m] {
+                missing[f * nm + m] = true;
+                per_frame[f] += 1;
+                added += 1;
+            }
         }
-        done += len;
+        if added == 0 {
+            continue;
+        }
+        done += added;
         dropped.push((m, start, end));
     }
     dropped.sort_unstable();

@@ -16,8 +16,11 @@ pub struct FillOptions {
     pub max_neighbours: usize,
     /// Neighbours must lie within this distance of the marker at the anchor frame.
     pub radius_m: f64,
-    /// Longer gaps stay missing and are reported: never invented.
+    /// Longer gaps stay missing and are reported (default: no limit, every frame usable).
     pub max_gap_s: f64,
+    /// Gaps longer than this are filled too but flagged `FilledLong` per sample and `long` in
+    /// the report.
+    pub long_gap_s: f64,
 }
 
 impl Default for FillOptions {
@@ -26,7 +29,8 @@ impl Default for FillOptions {
             min_neighbours: 3,
             max_neighbours: 10,
             radius_m: 0.05,
-            max_gap_s: 1.0,
+            max_gap_s: f64::INFINITY,
+            long_gap_s: 1.0,
         }
     }
 }
@@ -41,6 +45,8 @@ pub struct Fill {
     /// "rigid", "neighbours", "linear" or "hold".
     pub method: String,
     pub neighbours: Vec<String>,
+    /// Longer than `long_gap_s`: its samples are `FilledLong`.
+    pub long: bool,
 }
 
 /// A gap left missing.
@@ -94,6 +100,9 @@ pub fn fill_gaps(take: &mut Take, opts: &FillOptions) -> FillReport {
 #[derive(Clone, Copy, PartialEq)]
 enum Method {
     Rigid,
+    /// Too few neighbours are tracked through the whole gap (overlapping dropouts): each frame
+    /// takes the neighbours present at it and at the good end.
+    RigidPerFrame,
     Neighbours,
     Linear,
     Hold,
@@ -103,6 +112,7 @@ impl Method {
     fn name(self) -> &'static str {
         match self {
             Method::Rigid => "rigid",
+            Method::RigidPerFrame => "rigid-per-frame",
             Method::Neighbours => "neighbours",
             Method::Linear => "linear",
             Method::Hold => "hold",
@@ -110,7 +120,7 @@ impl Method {
     }
     fn provenance(self) -> Provenance {
         match self {
-            Method::Rigid => Provenance::FilledRigid,
+            Method::Rigid | Method::RigidPerFrame => Provenance::FilledRigid,
             Method::Neighbours => Provenance::FilledNeighbours,
             Method::Linear => Provenance::FilledLinear,
             Method::Hold => Provenance::FilledHold,
@@ -150,6 +160,7 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
     }
     // Scratch reused across gaps: no allocation per frame.
     let mut scratch = Scratch::default();
+    let mut per_frame = Scratch::default();
     for (m, a, b) in gaps {
         let label = take.labels[m].clone();
         let len = b + 1 - a;
@@ -196,12 +207,39 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
                 method = Method::Neighbours; // collinear neighbours: rotation undefined
             }
         }
-        let prov = method.provenance();
+        if method != Method::Rigid
+            && (a..=b).all(|f| {
+                [prev, next]
+                    .iter()
+                    .flatten()
+                    .all(|&e| per_frame_neighbours(take, &good, m, e, f, opts, &mut per_frame))
+            })
+        {
+            method = Method::RigidPerFrame;
+        }
+        let long = secs > opts.long_gap_s;
+        let prov = if long {
+            Provenance::FilledLong
+        } else {
+            method.provenance()
+        };
         for f in a..=b {
             let est = match (prev, next) {
                 (Some(p), Some(n)) if method == Method::Linear => {
                     let w = (f - p) as f64 / (n - p) as f64;
                     lerp(pos(take, p, m), pos(take, n, m), w)
+                }
+                (Some(p), Some(n)) if method == Method::RigidPerFrame => {
+                    let mut at = |e: usize| {
+                        per_frame_neighbours(take, &good, m, e, f, opts, &mut per_frame);
+                        carry(take, m, e, f, Method::Rigid, &mut per_frame)
+                    };
+                    let (fwd, bwd) = (at(p), at(n));
+                    lerp(fwd, bwd, (f - p) as f64 / (n - p) as f64)
+                }
+                (Some(e), None) | (None, Some(e)) if method == Method::RigidPerFrame => {
+                    per_frame_neighbours(take, &good, m, e, f, opts, &mut per_frame);
+                    carry(take, m, e, f, Method::Rigid, &mut per_frame)
                 }
                 (Some(p), Some(n)) => {
                     let fwd = carry(take, m, p, f, method, &mut scratch);
@@ -233,6 +271,7 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
                 .iter()
                 .map(|&n| take.labels[n].clone())
                 .collect(),
+            long,
         });
     }
     report
@@ -277,6 +316,33 @@ fn neighbours(
     s.near.clear();
     s.near
         .extend(s.by_dist.iter().take(opts.max_neighbours).map(|x| x.1));
+}
+
+/// Into `s.near`: markers good at both `from` and `f`, within the radius at `from`, nearest
+/// first; true when they are enough for a rigid fit.
+fn per_frame_neighbours(
+    take: &Take,
+    good: &[bool],
+    m: usize,
+    from: usize,
+    f: usize,
+    opts: &FillOptions,
+    s: &mut Scratch,
+) -> bool {
+    let nm = take.markers();
+    let here = pos(take, from, m);
+    s.by_dist.clear();
+    for n in (0..nm).filter(|&n| n != m && good[from * nm + n] && good[f * nm + n]) {
+        let d = pos(take, from, n).distance(here);
+        if d <= opts.radius_m {
+            s.by_dist.push((d, n));
+        }
+    }
+    s.by_dist.sort_by(|x, y| x.0.total_cmp(&y.0));
+    s.near.clear();
+    s.near
+        .extend(s.by_dist.iter().take(opts.max_neighbours).map(|x| x.1));
+    s.near.len() >= opts.min_neighbours.max(3) && rigid_ok(take, &s.near, from)
 }
 
 /// Rigid fit is defined only when the neighbours span a plane at the reference frame.
@@ -436,14 +502,25 @@ mod tests {
     }
 
     #[test]
-    fn long_gaps_stay_missing() {
+    fn long_gaps_stay_missing_past_max_gap_and_are_flagged_otherwise() {
         let mut t = plate(200);
         holes(&mut t, 4, 10..=100); // 91 frames > 60 at 60 Hz
-        let r = fill_gaps(&mut t, &FillOptions::default());
+        let limited = FillOptions {
+            max_gap_s: 1.0,
+            ..FillOptions::default()
+        };
+        let mut kept = t.clone();
+        let r = fill_gaps(&mut kept, &limited);
         assert_eq!(r.unresolved.len(), 1);
         assert_eq!(r.unresolved[0].first_frame, 10);
-        assert!(t.is_missing(50, 4));
+        assert!(kept.is_missing(50, 4));
         assert!(r.fills.is_empty());
+        // By default every gap is filled; past long_gap_s it is flagged.
+        let r = fill_gaps(&mut t, &FillOptions::default());
+        assert!(r.unresolved.is_empty());
+        assert!(r.fills[0].long);
+        assert_eq!(t.provenance(50, 4), Provenance::FilledLong);
+        assert!(!t.is_missing(50, 4));
     }
 
     #[test]

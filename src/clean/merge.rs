@@ -12,6 +12,7 @@
 //! which rarely exist with many dropouts; the tolerance grows with the gap because faces move;
 //! candidates compete globally, best first, instead of first come first served.
 
+use super::gap_fit::{junction_cost, GAP_FIT_LIMIT};
 use crate::mocap::{Provenance, Take};
 
 /// How many reference markers, nearest to the vanish point first, enter a comparison
@@ -84,11 +85,11 @@ pub struct MergeReport {
 }
 
 /// A merged trajectory: raw markers that never overlap in time, and its runs of presence.
-struct Track {
-    members: Vec<usize>,
+pub(super) struct Track {
+    pub(super) members: Vec<usize>,
     /// Inclusive frame ranges, sorted, not touching.
-    runs: Vec<(usize, usize)>,
-    alive: bool,
+    pub(super) runs: Vec<(usize, usize)>,
+    pub(super) alive: bool,
 }
 
 /// A vanish (m-t-z) at the end of a run, or an appear (z-t-m) at its start.
@@ -250,19 +251,45 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
                 criterion: criteria[level],
                 match_fraction: c.fraction,
             });
-            let moved = std::mem::take(&mut tracks[tb].members);
-            let runs = std::mem::take(&mut tracks[tb].runs);
-            tracks[tb].alive = false;
-            for &m in &moved {
-                track_of[m] = ta;
-            }
-            let t = &mut tracks[ta];
-            t.members.extend(moved);
-            t.runs.extend(runs);
-            t.runs.sort_unstable();
-            t.runs = join_runs(&t.runs);
+            absorb(&mut tracks, &mut track_of, ta, tb);
             alive -= 1;
         }
+    }
+
+    // With a stop criterion, fragments still left over go into the track whose gap they fit
+    // best (no overlap, the path continuous at every junction): what the neighbourhood rounds
+    // could not decide, e.g. a marker back after a dropout that overlapped its neighbours' own.
+    while opts.expected_markers > 0 && !done(alive) {
+        let track_at = |t: &Track, f: usize| {
+            t.members
+                .iter()
+                .find(|&&m| present(f, m))
+                .map(|&m| raw.position(f, m))
+        };
+        let mut best: Option<(f64, usize, usize)> = None;
+        for ta in (0..tracks.len()).filter(|&t| tracks[t].alive) {
+            for tb in (0..tracks.len()).filter(|&t| t != ta && tracks[t].alive) {
+                if !disjoint(&tracks[ta].runs, &tracks[tb].runs) {
+                    continue;
+                }
+                let cost = junction_cost(&tracks[ta], &tracks[tb], raw.rate_hz, &track_at);
+                if cost < GAP_FIT_LIMIT && best.is_none_or(|b| cost < b.0) {
+                    best = Some((cost, ta, tb));
+                }
+            }
+        }
+        let Some((cost, ta, tb)) = best else {
+            break;
+        };
+        report.merges.push(MergeRecord {
+            into: name(&tracks[ta]),
+            from: name(&tracks[tb]),
+            at_frame: tracks[tb].runs[0].0,
+            criterion: 0.0,
+            match_fraction: 1.0 - cost,
+        });
+        absorb(&mut tracks, &mut track_of, ta, tb);
+        alive -= 1;
     }
 
     // Output: one marker per live track, by first appearance, named after its earliest part.
@@ -318,6 +345,21 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
         ));
     }
     (out, report)
+}
+
+/// Track `tb` glued into `ta`: its raw markers and runs.
+fn absorb(tracks: &mut [Track], track_of: &mut [usize], ta: usize, tb: usize) {
+    let moved = std::mem::take(&mut tracks[tb].members);
+    let runs = std::mem::take(&mut tracks[tb].runs);
+    tracks[tb].alive = false;
+    for &m in &moved {
+        track_of[m] = ta;
+    }
+    let t = &mut tracks[ta];
+    t.members.extend(moved);
+    t.runs.extend(runs);
+    t.runs.sort_unstable();
+    t.runs = join_runs(&t.runs);
 }
 
 /// The m-t-z and z-t-m lists (thesis §7.3.1); a track with several runs is in both. Sorted by
@@ -464,7 +506,7 @@ fn compare(
     })
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+pub(super) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 

@@ -4,6 +4,7 @@
 pub mod corrupt;
 pub mod evaluate;
 pub mod filter;
+mod gap_fit;
 pub mod gaps;
 pub mod label;
 pub mod merge;

@@ -1,10 +1,11 @@
 //! `markerskin clean` and `markerskin corrupt`.
 
+use super::read_take;
 use crate::clean::corrupt::{corrupt, CorruptionSpec};
 use crate::clean::label::Reference;
 use crate::clean::{clean_take, CleanOptions, CleanResult};
 use crate::markerset::MarkerSet;
-use crate::mocap::{read_take, write_take, Provenance};
+use crate::mocap::{write_take, Provenance};
 use crate::picture::{draw_trajectories, Series};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -47,17 +48,21 @@ pub struct CleanArgs {
     /// Skip the Butterworth low-pass.
     #[arg(long)]
     no_lowpass: bool,
-    /// Gaps longer than this stay missing (seconds).
-    #[arg(long, default_value_t = 1.0)]
+    /// Gaps longer than this stay missing (seconds; default: none, every frame is filled).
+    #[arg(long, default_value_t = f64::INFINITY)]
     max_gap_s: f64,
+    /// Keep exact 0 0 0 samples of a TRC or CSV take as positions (by default they are lost
+    /// samples, as Vicon-era exporters write them).
+    #[arg(long)]
+    keep_zeros: bool,
 }
 
 pub fn run_clean(args: CleanArgs) -> Result<()> {
     let set = MarkerSet::resolve(&args.markerset)?;
-    let raw = read_take(&args.raw)?;
+    let raw = read_take(&args.raw, args.keep_zeros)?;
     let reference = match &args.reference {
         Some(path) => {
-            let take = read_take(path)?;
+            let take = read_take(path, args.keep_zeros)?;
             Some(
                 Reference::from_take_frame(&take, args.reference_frame)
                     .with_context(|| path.display().to_string())?,
@@ -106,6 +111,20 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
         r.fill.fills.len(),
         r.unresolved.len()
     );
+    let long: Vec<&crate::clean::gaps::Fill> = r.fill.fills.iter().filter(|f| f.long).collect();
+    if !long.is_empty() {
+        let samples: usize = long.iter().map(|f| f.last_frame + 1 - f.first_frame).sum();
+        eprintln!(
+            "warning: {} gaps longer than {} s filled ({samples} samples, provenance FilledLong{})",
+            long.len(),
+            opts.fill.long_gap_s,
+            if crate::mocap::extension(&args.output) == "trc" {
+                "; a TRC file cannot flag them: --report lists them"
+            } else {
+                ""
+            }
+        );
+    }
     Ok(())
 }
 
@@ -196,13 +215,37 @@ pub struct CorruptArgs {
     /// Keep names and order (no shuffling, no re-registration).
     #[arg(long)]
     keep_labels: bool,
+    /// Longest dropout in frames (the shortest is 3).
+    #[arg(long, default_value_t = 60)]
+    max_gap_frames: usize,
+    /// Dropouts of one marker may overlap, making longer gaps.
+    #[arg(long)]
+    overlapping: bool,
+    /// Make the rigid markers exactly rigid before the head motion is added, so the truth's
+    /// head rotation is exact.
+    #[arg(long)]
+    rigid_head: bool,
+    /// Marker set naming the rigid markers for --rigid-head.
+    #[arg(long, default_value = "animface41")]
+    markerset: String,
+    /// For .trc output: write lost samples as 0 0 0 (as Vicon-era exporters do).
+    #[arg(long)]
+    zeros: bool,
 }
 
 pub fn run_corrupt(args: CorruptArgs) -> Result<()> {
     if !(0.0..0.9).contains(&args.dropout) {
         bail!("--dropout {} must be in [0, 0.9)", args.dropout);
     }
-    let clean = read_take(&args.clean)?;
+    let mut clean = read_take(&args.clean, false)?;
+    if args.rigid_head {
+        let set = MarkerSet::resolve(&args.markerset)?;
+        let rigid = crate::clean::rigid_indices(&clean, &set)?;
+        clean = crate::clean::corrupt::rigid_head(&clean, &rigid);
+    }
+    if args.zeros && crate::mocap::extension(&args.output) != "trc" {
+        bail!("--zeros is for .trc output (C3D marks lost samples by a negative residual)");
+    }
     let spec = CorruptionSpec {
         seed: args.seed,
         dropout_fraction: args.dropout,
@@ -210,10 +253,16 @@ pub fn run_corrupt(args: CorruptArgs) -> Result<()> {
         jitter_m: args.jitter_mm / 1000.0,
         reregister: !args.keep_labels,
         shuffle: !args.keep_labels,
+        gap_frames: (3, args.max_gap_frames.max(3)),
+        overlapping: args.overlapping,
         ..CorruptionSpec::default()
     };
     let (raw, truth) = corrupt(&clean, &spec);
-    write_take(&raw, &args.output)?;
+    if args.zeros {
+        crate::mocap::trc::write_trc_zeros(&raw, &args.output)?;
+    } else {
+        write_take(&raw, &args.output)?;
+    }
     if let Some(path) = &args.truth {
         crate::io::write_atomic(path, truth.to_json().as_bytes())?;
     }
