@@ -1,7 +1,8 @@
 //! Raw takes as exporters write them (issue 19): each AnimFace take with its rigid markers made
 //! exactly rigid, corrupted with dropouts of 3–90 frames that may overlap (gaps up to seconds),
 //! re-registered and shuffled, 0.15 mm jitter and 17° of head motion, written as TRC with lost
-//! samples as 0 0 0 and as C3D, read back, cleaned, scored against the truth and animated.
+//! samples as 0 0 0 and as C3D, read back, cleaned, scored against the truth, animated and (one)
+//! rendered.
 
 use glam::DVec3;
 use markerskin::clean::corrupt::{corrupt, rigid_head, CorruptionSpec, Truth};
@@ -81,6 +82,37 @@ fn animate(take: &Take, path: &Path, out: &Path) {
     assert!(glb.metadata().unwrap().len() > 0);
 }
 
+/// `markerskin render` of a short stretch of the cleaned take: frames come out.
+fn render(path: &Path, out: &Path) {
+    let dir = out.join("render");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .args(["render", "--mesh"])
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/LeePerrySmith.glb"))
+        .arg("--correspondence")
+        .arg(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/correspondences/LeePerrySmith.toml"),
+        )
+        .arg("--take")
+        .arg(path)
+        .args([
+            "--seconds",
+            "1,1.1",
+            "--width",
+            "160",
+            "--height",
+            "120",
+            "--no-video",
+        ])
+        .args(["--no-wrinkles", "--cpu", "-o"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "render: {stderr}");
+    let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
+    assert_eq!(manifest.lines().count(), 2, "{manifest}");
+}
+
 #[test]
 fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
     let set = MarkerSet::preset("animface41").unwrap();
@@ -149,7 +181,11 @@ fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
             );
             assert!(e.fill_rms_m[0].unwrap() < 0.001, "{name}: short fills");
             if file == &zeros {
-                animate(&result.take, &out.join(format!("{i}.clean.trc")), &out);
+                let cleaned = out.join(format!("{i}.clean.trc"));
+                animate(&result.take, &cleaned, &out);
+                if i == 0 {
+                    render(&cleaned, &out);
+                }
             }
         }
     }
