@@ -655,3 +655,36 @@ fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn inspect_counts_zeros_as_missing_and_says_so_unless_kept() {
+    let dir = std::env::temp_dir().join(format!("markerskin-zeros-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut take =
+        markerskin::mocap::read_take(std::path::Path::new("assets/takes/NoseMoCap.trc")).unwrap();
+    for f in 10..20 {
+        take.set(f, 0, None, markerskin::mocap::Provenance::Missing);
+    }
+    let path = dir.join("zeros.trc");
+    markerskin::mocap::trc::write_trc_zeros(&take, &path).unwrap();
+    let json = |extra: &[&str]| {
+        let mut args = vec!["inspect", path.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let (code, out, err) = markerskin(&args);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&out).unwrap()
+    };
+    let read = json(&[]);
+    let expected = 10.0 / (take.frames() * take.markers()) as f64;
+    assert!((read["missing_fraction"].as_f64().unwrap() - expected).abs() < 1e-12);
+    let warnings = read["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0]
+        .as_str()
+        .unwrap()
+        .contains("10 samples written as 0 0 0"));
+    let kept = json(&["--keep-zeros"]);
+    assert_eq!(kept["missing_fraction"].as_f64().unwrap(), 0.0);
+    assert!(kept["warnings"].as_array().unwrap().is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}

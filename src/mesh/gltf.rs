@@ -304,7 +304,7 @@ impl Reader<'_> {
                 .position(|p| !p.iter().all(|v| v.is_finite()))
             {
                 return Err(self.err(
-                    &format!("{at}.POSITION (accessor {}) element {i}", pos_acc.index()),
+                    format!("{at}.POSITION (accessor {}) element {i}", pos_acc.index()),
                     format!("vertex {i} is not finite: {:?}", positions[i]),
                 ));
             }
@@ -465,6 +465,19 @@ mod tests {
         let p = dir.join(name);
         std::fs::write(&p, bytes).unwrap();
         p
+    }
+
+    #[test]
+    fn a_vertex_that_is_not_finite_is_an_error_naming_the_accessor_element() {
+        let mut bytes = triangle_glb([0, 1, 2], "", "");
+        let bin = bytes.windows(4).position(|w| w == b"BIN\0").unwrap() + 4;
+        bytes[bin + 12..bin + 16].copy_from_slice(&f32::NAN.to_le_bytes()); // vertex 1, x
+        let p = write_temp("nan.glb", &bytes);
+        let e = load_gltf(&p, None).unwrap_err().to_string();
+        assert!(
+            e.contains("nan.glb") && e.contains("POSITION (accessor 0) element 1"),
+            "{e}"
+        );
     }
 
     #[test]

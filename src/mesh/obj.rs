@@ -188,6 +188,17 @@ mod tests {
     }
 
     #[test]
+    fn a_vertex_that_is_not_finite_is_an_error_naming_the_line() {
+        for bad in ["nan", "inf", "-inf"] {
+            let e = parse(&format!("v 0 0 0\nv 1 {bad} 0\nv 0 1 0\nf 1 2 3\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("test.obj") && e.contains("line 2"), "{e}");
+            assert!(e.contains("vertex 2"), "{e}");
+        }
+    }
+
+    #[test]
     fn quad_fan_and_plain_indices() {
         let m = parse("o quad\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n").unwrap();
         assert_eq!(m.name, "quad");
