@@ -229,22 +229,26 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
         let frame = mesh_face_frame(&mesh, &corr, &set)?;
         mesh = morph(&mesh, &frame, &params);
     }
-    let raw = read_take(&exp.takes[s.take].take)?;
-    Ok((
-        prepare(
-            mesh,
-            &raw,
-            &corr,
-            &m.correspondence,
-            &set,
-            &chain_options(exp, s)?,
-        )
-        .map_err(|e| match saved_stages(m) {
-            saved if saved.is_empty() => e,
-            saved => Error::Invalid(format!("{e} (saved stages of mesh '{}': {saved})", m.name)),
-        })?,
-        set,
-    ))
+    let take_path = &exp.takes[s.take].take;
+    let raw = read_take(take_path)?;
+    let prepared = prepare(
+        mesh,
+        &raw,
+        &corr,
+        &m.correspondence,
+        &set,
+        &chain_options(exp, s)?,
+    )
+    .map_err(|e| match saved_stages(m) {
+        saved if saved.is_empty() => e,
+        saved => Error::Invalid(format!("{e} (saved stages of mesh '{}': {saved})", m.name)),
+    })?;
+    // The reader's and the chain's warnings reach whoever installed a logger (the CLI prints
+    // them); the library prints nothing itself.
+    for note in raw.warnings.iter().chain(&prepared.notes) {
+        log::warn!("{}: {note}", take_path.display());
+    }
+    Ok((prepared, set))
 }
 
 fn remove_dir(dir: &Path) -> Result<()> {
