@@ -64,53 +64,44 @@ fn animate(take: &Take, path: &Path, out: &Path) {
     let named = Take::new(labels, take.rate_hz, positions).unwrap();
     write_take(&named, path).unwrap();
     let glb = out.join("animated.glb");
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_markerskin"))
-        .args(["animate", "--mesh"])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/LeePerrySmith.glb"))
-        .arg("--correspondence")
-        .arg(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/correspondences/LeePerrySmith.toml"),
-        )
-        .arg("--take")
-        .arg(path)
-        .args(["--every", "400", "--no-wrinkles", "--cpu", "-o"])
-        .arg(&glb)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "animate: {stderr}");
+    on_the_embedded_head("animate", path, &["--every", "400"], &glb);
     assert!(glb.metadata().unwrap().len() > 0);
 }
 
 /// `markerskin render` of a short stretch of the cleaned take: frames come out.
 fn render(path: &Path, out: &Path) {
     let dir = out.join("render");
+    let size = [
+        "--seconds",
+        "1,1.1",
+        "--width",
+        "160",
+        "--height",
+        "120",
+        "--no-video",
+    ];
+    on_the_embedded_head("render", path, &size, &dir);
+    let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
+    assert_eq!(manifest.lines().count(), 2, "{manifest}");
+}
+
+/// Runs `markerskin COMMAND` with `take` on the embedded head (CPU, no wrinkles) into `output`.
+fn on_the_embedded_head(command: &str, take: &Path, extra: &[&str], output: &Path) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_markerskin"))
-        .args(["render", "--mesh"])
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/LeePerrySmith.glb"))
+        .args([command, "--mesh"])
+        .arg(root.join("assets/LeePerrySmith.glb"))
         .arg("--correspondence")
-        .arg(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/correspondences/LeePerrySmith.toml"),
-        )
+        .arg(root.join("assets/correspondences/LeePerrySmith.toml"))
         .arg("--take")
-        .arg(path)
-        .args([
-            "--seconds",
-            "1,1.1",
-            "--width",
-            "160",
-            "--height",
-            "120",
-            "--no-video",
-        ])
+        .arg(take)
+        .args(extra)
         .args(["--no-wrinkles", "--cpu", "-o"])
-        .arg(&dir)
+        .arg(output)
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "render: {stderr}");
-    let manifest = std::fs::read_to_string(dir.join("manifest.csv")).unwrap();
-    assert_eq!(manifest.lines().count(), 2, "{manifest}");
+    assert!(run.status.success(), "{command}: {stderr}");
 }
 
 #[test]

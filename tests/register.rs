@@ -188,20 +188,16 @@ fn mouth_cut_open(base: &Head) -> Head {
     );
     let path = shortest_path(&base.mesh, &base.topo, l, r, f32::INFINITY).unwrap();
     let inner: std::collections::HashSet<u32> = path[1..path.len() - 1].iter().copied().collect();
+    // Height above the line point nearest in the lateral direction.
+    let local = |v: u32| frame.to_local(at(&base.mesh, v));
     let height = |v: u32| {
-        let p = at(&base.mesh, v);
+        let p = local(v);
         let q = path
             .iter()
-            .map(|&s| at(&base.mesh, s))
-            .min_by(|a, b| {
-                frame
-                    .to_local(*a)
-                    .x
-                    .sub_abs(frame.to_local(p).x)
-                    .total_cmp(&frame.to_local(*b).x.sub_abs(frame.to_local(p).x))
-            })
+            .map(|&s| local(s))
+            .min_by(|a, b| (a.x - p.x).abs().total_cmp(&(b.x - p.x).abs()))
             .unwrap();
-        frame.to_local(p).y - frame.to_local(q).y
+        p.y - q.y
     };
     let mut mesh = base.mesh.clone();
     let before = mesh.triangles.len();
@@ -220,16 +216,6 @@ fn mouth_cut_open(base: &Head) -> Head {
         mesh,
         corr: base.corr.clone(),
         corr_path: base.corr_path.clone(),
-    }
-}
-
-trait SubAbs {
-    fn sub_abs(self, other: f64) -> f64;
-}
-
-impl SubAbs for f64 {
-    fn sub_abs(self, other: f64) -> f64 {
-        (self - other).abs()
     }
 }
 

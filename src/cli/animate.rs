@@ -104,14 +104,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         mesh = crate::mesh::subdivide::subdivide_to(&mesh, n as usize);
     }
     let raw = super::read_take(&args.take, args.keep_zeros)?;
-    let set_name = args.markerset.clone().unwrap_or_else(|| {
-        if corr.markerset.is_empty() {
-            "animface41".into()
-        } else {
-            corr.markerset.clone()
-        }
-    });
-    let set = MarkerSet::resolve(&set_name)?;
+    let set = super::marker_set_for(args.markerset.as_deref(), &corr)?;
     let context = || {
         let saved = args.chain.context();
         let saved = if saved.is_empty() {

@@ -4,7 +4,7 @@ use crate::bind::Method;
 use crate::fidelity::score::{evaluate, FidelityOptions, FidelityReport};
 use crate::fidelity::synthetic::{performance, Motion};
 use crate::fidelity::Performance;
-use crate::markerset::{Correspondence, MarkerSet};
+use crate::markerset::Correspondence;
 use crate::mesh::gltf_animation::load_morph_animation;
 use crate::mesh::load_mesh;
 use crate::picture::{draw_weight_map, View};
@@ -61,11 +61,7 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
         _ => bail!("--mesh and --correspondence go together"),
     };
     let corr = Correspondence::load(&corr_path)?;
-    let set = MarkerSet::resolve(if corr.markerset.is_empty() {
-        "animface41"
-    } else {
-        &corr.markerset
-    })?;
+    let set = super::marker_set_for(None, &corr)?;
     let mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref())?;
     corr.validate(&corr_path, mesh.vertex_count(), Some(&set))?;
     let synthetic = match (&args.synthetic, &args.mesh) {

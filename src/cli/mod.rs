@@ -136,6 +136,20 @@ pub fn main() -> i32 {
     }
 }
 
+/// The marker set a command uses: the one named on the command line, else the one the
+/// correspondence names, else animface41.
+pub(crate) fn marker_set_for(
+    explicit: Option<&str>,
+    correspondence: &crate::markerset::Correspondence,
+) -> anyhow::Result<crate::markerset::MarkerSet> {
+    let name = match explicit {
+        Some(s) => s,
+        None if !correspondence.markerset.is_empty() => &correspondence.markerset,
+        None => "animface41",
+    };
+    Ok(crate::markerset::MarkerSet::resolve(name)?)
+}
+
 /// Reads a take and says on stderr, one line each, what the reader read past.
 pub(crate) fn read_take(
     path: &std::path::Path,

@@ -1,6 +1,6 @@
 //! `markerskin morph`: age regression and shape changes of a head (thesis eq. 8.1–8.8).
 
-use crate::markerset::{Correspondence, MarkerSet};
+use crate::markerset::Correspondence;
 use crate::mesh::morph::{mesh_face_frame, morph, MorphParams};
 use crate::mesh::{load_mesh, topology::Topology};
 use anyhow::Result;
@@ -34,11 +34,7 @@ pub fn run_morph(args: MorphArgs) -> Result<()> {
     )?;
     let frame = match &corr {
         Some(c) => {
-            let set = MarkerSet::resolve(if c.markerset.is_empty() {
-                "animface41"
-            } else {
-                &c.markerset
-            })?;
+            let set = super::marker_set_for(None, c)?;
             mesh_face_frame(&mesh, c, &set)?
         }
         None => {

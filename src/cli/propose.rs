@@ -87,15 +87,6 @@ pub fn run(args: ProposeArgs) -> Result<()> {
     Ok(())
 }
 
-fn marker_set(args: &ProposeArgs, landmarks: &Correspondence) -> Result<MarkerSet> {
-    let name = match &args.network.markerset {
-        Some(s) => s.clone(),
-        None if !landmarks.markerset.is_empty() => landmarks.markerset.clone(),
-        None => "animface41".into(),
-    };
-    Ok(MarkerSet::resolve(&name)?)
-}
-
 type Proposed = (Correspondence, Mesh, MarkerSet, BTreeSet<String>);
 
 fn by_template(args: &ProposeArgs) -> Result<Proposed> {
@@ -104,7 +95,7 @@ fn by_template(args: &ProposeArgs) -> Result<Proposed> {
     }
     let landmarks = Correspondence::load(&args.landmarks)?;
     let mesh = load_mesh(&args.mesh, landmarks.mesh_node.as_deref())?;
-    let set = marker_set(args, &landmarks)?;
+    let set = super::marker_set_for(args.network.markerset.as_deref(), &landmarks)?;
     let corr_path = args
         .template_correspondence
         .clone()

@@ -84,12 +84,7 @@ pub(super) fn load_inputs(
     let corr_file = Correspondence::load(corr)?;
     let take = super::read_take(take, false)?;
     let mesh = load_mesh(mesh, corr_file.mesh_node.as_deref())?;
-    let set_name = match set {
-        Some(s) => s.to_string(),
-        None if !corr_file.markerset.is_empty() => corr_file.markerset.clone(),
-        None => "animface41".to_string(),
-    };
-    let set = MarkerSet::resolve(&set_name)?;
+    let set = super::marker_set_for(set, &corr_file)?;
     Ok(Inputs {
         take,
         mesh,

@@ -91,13 +91,19 @@ pub fn prepare(
             r.clone()
         }
         None => {
+            // At the frame the head motion was referred to: after the gaps are followed every
+            // frame is complete, so resolving it again would pick frame 0.
+            let at_rest = RetargetOptions {
+                rest_frame: Some(rest),
+                ..opts.retarget.clone()
+            };
             let mut r = retarget(
                 &take,
                 &mesh,
                 correspondence,
                 correspondence_path,
                 set,
-                &opts.retarget,
+                &at_rest,
             )?;
             r.mesh_hash = Some(mesh_hash.clone());
             r

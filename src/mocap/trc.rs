@@ -163,22 +163,24 @@ pub fn write_trc(take: &Take, path: &Path) -> Result<()> {
 
 /// Writes a take as TRC in the given unit.
 pub fn write_trc_in(take: &Take, path: &Path, units: Units) -> Result<()> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    crate::io::write_atomic(path, encode_trc(take, &name, units).as_bytes())
+    write_encoded(take, path, units, "\t\t\t")
 }
 
 /// Writes a take as TRC in millimetres with lost samples as 0 0 0, as Vicon-era exporters and
 /// the thesis' data do (for making raw takes to test cleaning on).
 pub fn write_trc_zeros(take: &Take, path: &Path) -> Result<()> {
+    write_encoded(take, path, Units::Millimetres, "\t0\t0\t0")
+}
+
+fn write_encoded(take: &Take, path: &Path, units: Units, missing: &str) -> Result<()> {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let text = encode_trc_with(take, &name, Units::Millimetres, "\t0\t0\t0");
-    crate::io::write_atomic(path, text.as_bytes())
+    crate::io::write_atomic(
+        path,
+        encode_trc_with(take, &name, units, missing).as_bytes(),
+    )
 }
 
 /// Encodes a take as TRC text; missing samples are empty fields.

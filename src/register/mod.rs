@@ -300,13 +300,13 @@ fn carry(
     for name in &names {
         let c = vertex_id[template.correspondence.vertices[name] as usize];
         let p = denorm(fit.positions[c as usize]);
-        fitted.push((c, p));
+        let hit = surface
+            .closest(p)
+            .ok_or_else(|| Error::Invalid("register: the new mesh has no surface".into()))?;
+        fitted.push((c, p, hit.point));
         vertex.push(match landmarks.vertices.get(name) {
             Some(&v) => v,
-            None => surface
-                .closest(p)
-                .map(|h| h.vertex)
-                .ok_or_else(|| Error::Invalid("register: the new mesh has no surface".into()))?,
+            None => hit.vertex,
         });
     }
     let points: Vec<[f64; 3]> = vertex.iter().map(|&v| at(target, v).to_array()).collect();
@@ -340,10 +340,9 @@ fn carry(
         vertices: Default::default(),
     };
     for (i, name) in names.iter().enumerate() {
-        let (c, p) = fitted[i];
+        let (c, p, on_surface) = fitted[i];
         let q = at(target, vertex[i]);
         let normal = surface.closest(q).map_or(DVec3::ZERO, |h| h.normal);
-        let on_surface = surface.closest(p).map_or(q, |h| h.point);
         let mut m = MarkerConfidence {
             name: name.clone(),
             vertex: vertex[i],
