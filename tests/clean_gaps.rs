@@ -101,6 +101,7 @@ fn fill_error_on_real_takes() {
                             | Provenance::FilledNeighbours
                             | Provenance::FilledLinear
                             | Provenance::FilledHold
+                            | Provenance::FilledPattern
                     ));
                     assert!(raw.samples()[i].iter().all(|v| v.is_finite()));
                 } else {

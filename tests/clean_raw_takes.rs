@@ -156,11 +156,11 @@ fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
                 0.0,
                 "{name}: every sample present"
             );
-            // Not yet the targets (41 markers, 99.5 % of labels): fragments the merge
-            // rounds leave over are not fitted into gaps yet (README). Guarded at what holds.
-            assert!(result.take.markers() >= 41, "{name}");
+            // The targets, but long fills within 3 mm (Eyebrows 3.3 mm: README).
+            assert_eq!(result.take.markers(), 41, "{name}");
+            assert_eq!(e.unresolved, 0, "{name}");
             assert!(
-                e.labelled_correctly >= 0.85,
+                e.labelled_correctly >= 0.995,
                 "{name}: {:.4}",
                 e.labelled_correctly
             );

@@ -5,6 +5,7 @@
 //! it is interpolated linearly. Leading and trailing gaps are extrapolated from the one good end
 //! the same way, and held at it only when no neighbour exists.
 
+use super::pattern::pattern_fill;
 use crate::mocap::{Provenance, Take};
 use glam::{DMat3, DVec3};
 
@@ -90,6 +91,9 @@ enum Ends {
 }
 
 const ENDS: Ends = Ends::Blend;
+/// Gaps longer than this (seconds) are pattern-filled where the take allows it: below it the
+/// rigid fill is already within a millimetre.
+const PATTERN_MIN_S: f64 = 0.25;
 
 /// Fills every missing gap that can be filled; returns what was done and what was left.
 /// Measured (and merged or filtered) samples are never changed.
@@ -106,6 +110,8 @@ enum Method {
     Neighbours,
     Linear,
     Hold,
+    /// Rigid, plus what the marker's relation to its neighbours' deformation predicts.
+    Pattern,
 }
 
 impl Method {
@@ -116,6 +122,7 @@ impl Method {
             Method::Neighbours => "neighbours",
             Method::Linear => "linear",
             Method::Hold => "hold",
+            Method::Pattern => "pattern",
         }
     }
     fn provenance(self) -> Provenance {
@@ -124,6 +131,7 @@ impl Method {
             Method::Neighbours => Provenance::FilledNeighbours,
             Method::Linear => Provenance::FilledLinear,
             Method::Hold => Provenance::FilledHold,
+            Method::Pattern => Provenance::FilledPattern,
         }
     }
 }
@@ -217,6 +225,16 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
         {
             method = Method::RigidPerFrame;
         }
+        // Over a long gap the marker moves with the expression too: learnt where it can be.
+        let learnt = (method == Method::Rigid && secs > PATTERN_MIN_S)
+            .then(|| {
+                let good_at = |f: usize, n: usize| good[f * nm + n];
+                pattern_fill(take, &good_at, m, &scratch.near, (prev, next), (a, b))
+            })
+            .flatten();
+        if learnt.is_some() {
+            method = Method::Pattern;
+        }
         let long = secs > opts.long_gap_s;
         let prov = if long {
             Provenance::FilledLong
@@ -225,6 +243,7 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
         };
         for f in a..=b {
             let est = match (prev, next) {
+                _ if learnt.is_some() => learnt.as_ref().map_or(DVec3::NAN, |l| l[f - a]),
                 (Some(p), Some(n)) if method == Method::Linear => {
                     let w = (f - p) as f64 / (n - p) as f64;
                     lerp(pos(take, p, m), pos(take, n, m), w)

@@ -28,6 +28,10 @@ const RADIUS_GROWTH_M_PER_S: f64 = 0.02;
 const LAST_RESORT_FRACTION: f64 = 0.5;
 /// Gaps longer than this do not widen the tolerances further.
 const MAX_GROWTH_S: f64 = 1.0;
+/// Rank cost per second of gap, metres: a neighbourhood seen many seconds ago agrees by
+/// chance as often as by identity (a lip corner comes back where its lower neighbour was
+/// 14 s before), so of two candidates that agree alike, the recent one wins.
+const RANK_DRIFT_M_PER_S: f64 = 0.000_5;
 
 /// Options of [`merge_trajectories`].
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -427,7 +431,8 @@ fn compare(
     opts: &MergeOptions,
     criteria: &[f64],
 ) -> Option<Candidate> {
-    let gap_s = ((a.frame - v.frame) as f64 / rate_hz).min(MAX_GROWTH_S);
+    let full_gap_s = (a.frame - v.frame) as f64 / rate_hz;
+    let gap_s = full_gap_s.min(MAX_GROWTH_S);
     let radius = opts.candidate_radius_m + RADIUS_GROWTH_M_PER_S * gap_s;
     // Loose first guess before any work: the head may have moved ~1 cm.
     if dist(v.position, a.position) > radius + 0.02 {
@@ -501,8 +506,9 @@ fn compare(
         appear: 0,
         level,
         fraction,
-        // Mean disagreement in metres: a long gap's wider tolerance earns it no rank.
-        score: residual / refs.len() as f64,
+        // Mean disagreement in metres: a long gap's wider tolerance earns it no rank, and
+        // its age costs some.
+        score: residual / refs.len() as f64 + RANK_DRIFT_M_PER_S * full_gap_s,
     })
 }
 

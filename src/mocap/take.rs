@@ -25,6 +25,9 @@ pub enum Provenance {
     /// A gap longer than `FillOptions::long_gap_s` filled (the method is in the fill report):
     /// usable, but more made up than a short fill.
     FilledLong = 8,
+    /// Gap filled by the marker's learnt relation to its neighbours' deformation (pattern
+    /// fill), on top of their rigid motion.
+    FilledPattern = 9,
 }
 
 /// Length unit a file declared. Readers convert to metres and fail on anything else.
