@@ -156,7 +156,7 @@ fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
                 0.0,
                 "{name}: every sample present"
             );
-            // The targets, but long fills within 3 mm (Eyebrows 3.3 mm: README).
+            // The targets.
             assert_eq!(result.take.markers(), 41, "{name}");
             assert_eq!(e.unresolved, 0, "{name}");
             assert!(
@@ -167,7 +167,7 @@ fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
             assert!(e.head_rotation_error_max_deg < 0.5, "{name}");
             assert!(e.head_rotation_error_p95_deg < 0.2, "{name}");
             assert!(
-                long_n > 0 && long_rms < 0.005,
+                long_n > 0 && long_rms < 0.003,
                 "{name}: long fills {long_rms} m"
             );
             assert!(e.fill_rms_m[0].unwrap() < 0.001, "{name}: short fills");

@@ -5,7 +5,8 @@
 //! it is interpolated linearly. Leading and trailing gaps are extrapolated from the one good end
 //! the same way, and held at it only when no neighbour exists.
 
-use super::pattern::pattern_fill;
+use super::neighbours::{neighbours, per_frame_neighbours, pos, rigid_ok, Scratch};
+use super::pattern::{learn_gap, Span};
 use crate::mocap::{Provenance, Take};
 use glam::{DMat3, DVec3};
 
@@ -91,14 +92,11 @@ enum Ends {
 }
 
 const ENDS: Ends = Ends::Blend;
-/// Gaps longer than this (seconds) are pattern-filled where the take allows it: below it the
-/// rigid fill is already within a millimetre.
-const PATTERN_MIN_S: f64 = 0.25;
 
 /// Fills every missing gap that can be filled; returns what was done and what was left.
 /// Measured (and merged or filtered) samples are never changed.
 pub fn fill_gaps(take: &mut Take, opts: &FillOptions) -> FillReport {
-    fill_with(take, opts, ENDS)
+    fill_with(take, opts, ENDS, true)
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -136,7 +134,8 @@ impl Method {
     }
 }
 
-fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
+/// `learn`: pattern-fill where the take allows (off only to measure the rigid fill alone).
+fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends, learn: bool) -> FillReport {
     let mut report = FillReport::default();
     let (nf, nm) = (take.frames(), take.markers());
     if nf == 0 || nm == 0 {
@@ -225,12 +224,20 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
         {
             method = Method::RigidPerFrame;
         }
-        // Over a long gap the marker moves with the expression too: learnt where it can be.
-        let learnt = (method == Method::Rigid && secs > PATTERN_MIN_S)
-            .then(|| {
-                let good_at = |f: usize, n: usize| good[f * nm + n];
-                pattern_fill(take, &good_at, m, &scratch.near, (prev, next), (a, b))
-            })
+        // Through a gap the marker moves with the expression too: learnt where it can be. For
+        // every gap length: short fills went from 0.4-1.3 to 0.3-0.5 mm RMS.
+        let rigid_near = (method == Method::Rigid).then_some(scratch.near.as_slice());
+        let span = Span {
+            anchor,
+            lo,
+            hi,
+            prev,
+            next,
+            first: a,
+            last: b,
+        };
+        let learnt = learn
+            .then(|| learn_gap(take, &good, m, &span, opts, rigid_near))
             .flatten();
         if learnt.is_some() {
             method = Method::Pattern;
@@ -296,87 +303,8 @@ fn fill_with(take: &mut Take, opts: &FillOptions, ends: Ends) -> FillReport {
     report
 }
 
-#[derive(Default)]
-struct Scratch {
-    near: Vec<usize>,
-    by_dist: Vec<(f64, usize)>,
-    src: Vec<DVec3>,
-    dst: Vec<DVec3>,
-}
-
-fn pos(take: &Take, f: usize, m: usize) -> DVec3 {
-    DVec3::from_array(take.position(f, m))
-}
-
 fn lerp(a: DVec3, b: DVec3, w: f64) -> DVec3 {
     a + (b - a) * w
-}
-
-/// Into `s.near`: markers usable through frames lo..=hi, within the radius at `anchor`,
-/// nearest first.
-fn neighbours(
-    take: &Take,
-    good: &[bool],
-    m: usize,
-    (anchor, lo, hi): (usize, usize, usize),
-    opts: &FillOptions,
-    s: &mut Scratch,
-) {
-    let nm = take.markers();
-    let here = pos(take, anchor, m);
-    s.by_dist.clear();
-    for n in (0..nm).filter(|&n| n != m) {
-        let d = pos(take, anchor, n).distance(here);
-        if d <= opts.radius_m && (lo..=hi).all(|f| good[f * nm + n]) {
-            s.by_dist.push((d, n));
-        }
-    }
-    s.by_dist.sort_by(|x, y| x.0.total_cmp(&y.0));
-    s.near.clear();
-    s.near
-        .extend(s.by_dist.iter().take(opts.max_neighbours).map(|x| x.1));
-}
-
-/// Into `s.near`: markers good at both `from` and `f`, within the radius at `from`, nearest
-/// first; true when they are enough for a rigid fit.
-fn per_frame_neighbours(
-    take: &Take,
-    good: &[bool],
-    m: usize,
-    from: usize,
-    f: usize,
-    opts: &FillOptions,
-    s: &mut Scratch,
-) -> bool {
-    let nm = take.markers();
-    let here = pos(take, from, m);
-    s.by_dist.clear();
-    for n in (0..nm).filter(|&n| n != m && good[from * nm + n] && good[f * nm + n]) {
-        let d = pos(take, from, n).distance(here);
-        if d <= opts.radius_m {
-            s.by_dist.push((d, n));
-        }
-    }
-    s.by_dist.sort_by(|x, y| x.0.total_cmp(&y.0));
-    s.near.clear();
-    s.near
-        .extend(s.by_dist.iter().take(opts.max_neighbours).map(|x| x.1));
-    s.near.len() >= opts.min_neighbours.max(3) && rigid_ok(take, &s.near, from)
-}
-
-/// Rigid fit is defined only when the neighbours span a plane at the reference frame.
-fn rigid_ok(take: &Take, near: &[usize], f: usize) -> bool {
-    let c = near.iter().map(|&n| pos(take, f, n)).sum::<DVec3>() / near.len() as f64;
-    let mut cov = nalgebra::Matrix3::<f64>::zeros();
-    for &n in near {
-        let d = pos(take, f, n) - c;
-        let v = nalgebra::Vector3::new(d.x, d.y, d.z);
-        cov += v * v.transpose();
-    }
-    let mut e = [0.0; 3];
-    e.copy_from_slice(cov.symmetric_eigenvalues().as_slice());
-    e.sort_by(f64::total_cmp);
-    e[1] > 1e-6 * e[2].max(f64::MIN_POSITIVE)
 }
 
 /// The marker's position at `f`, carried from its good sample at `from` by its neighbours'
@@ -573,9 +501,9 @@ mod tests {
 
     /// Forward-only (thesis) against both ends blended, on the bundled takes, 4 seeds each.
     #[test]
-    fn blending_both_ends_beats_forward_only() {
+    fn blending_both_ends_beats_forward_only_and_learning_beats_both() {
         use crate::clean::corrupt::{corrupt, CorruptionSpec};
-        let mut sums = [[(0.0, 0usize); 3]; 2];
+        let mut sums = [[(0.0, 0usize); 3]; 3];
         for name in ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"] {
             let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/takes");
             let clean = crate::mocap::read_take(&dir.join(name)).unwrap();
@@ -590,9 +518,14 @@ mod tests {
                     ..Default::default()
                 };
                 let (raw, truth) = corrupt(&clean, &spec);
-                for (v, ends) in [Ends::Forward, Ends::Blend].into_iter().enumerate() {
+                let variants = [
+                    (Ends::Forward, false),
+                    (Ends::Blend, false),
+                    (Ends::Blend, true),
+                ];
+                for (v, (ends, learn)) in variants.into_iter().enumerate() {
                     let mut t = raw.clone();
-                    fill_with(&mut t, &FillOptions::default(), ends);
+                    fill_with(&mut t, &FillOptions::default(), ends, learn);
                     for &(m, a, b) in &truth.dropped {
                         let k = match b + 1 - a {
                             0..=15 => 0,
@@ -609,7 +542,7 @@ mod tests {
             }
         }
         let rms = |x: (f64, usize)| (x.0 / x.1.max(1) as f64).sqrt() * 1e3;
-        for (v, name) in ["forward", "blend"].iter().enumerate() {
+        for (v, name) in ["forward", "blend", "pattern"].iter().enumerate() {
             let all = sums[v].iter().fold((0.0, 0), |a, x| (a.0 + x.0, a.1 + x.1));
             eprintln!(
                 "{name:8} <=250ms {:.3} mm  250-500ms {:.3} mm  >500ms {:.3} mm  all {:.3} mm",
@@ -621,6 +554,7 @@ mod tests {
         }
         for k in 0..3 {
             assert!(rms(sums[1][k]) < rms(sums[0][k]), "bucket {k}");
+            assert!(rms(sums[2][k]) < rms(sums[1][k]), "bucket {k}: pattern");
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod gaps;
 mod head;
 pub mod label;
 pub mod merge;
+mod neighbours;
 mod pattern;
 mod pipeline;
 mod register;

@@ -8,6 +8,8 @@
 use glam::DVec3;
 use nalgebra::{DMatrix, DVector};
 
+use super::gaps::FillOptions;
+use super::neighbours::{neighbours, rigid_ok, Scratch};
 use super::rigid::{kabsch, RigidTransform};
 use crate::mocap::Take;
 
@@ -17,6 +19,10 @@ const MAX_TRAINING_FRAMES: usize = 400;
 /// correlated with one another and partly noise; at 1 the fit generalises across seeds best
 /// (0.01 and 0.1 chased the training frames: up to 2.6 mm against 1.9 mm on long gaps).
 const RIDGE: f64 = 1.0;
+/// The ring a pattern fill learns from, as a multiple of the fill's radius and neighbour count
+/// (1.6: gaps past 1 s at 0.7–1.5 mm RMS over nine corruptions, against 1.3–3.5 mm from the
+/// rigid neighbours alone; 3 pulled in markers that move otherwise).
+const PATTERN_WIDENING: f64 = 1.6;
 
 /// The marker `m`'s positions over `first..=last`, learnt from neighbours `near` (good in every
 /// gap frame) and blended onto its samples at `prev` / `next`; None where too few frames show
@@ -81,6 +87,54 @@ pub(super) fn pattern_fill(
             Some(t.apply(model.predict(&x) + correction))
         })
         .collect()
+}
+
+/// A gap `first..=last` with its good ends and the frames its neighbours must span.
+pub(super) struct Span {
+    pub(super) anchor: usize,
+    pub(super) lo: usize,
+    pub(super) hi: usize,
+    pub(super) prev: Option<usize>,
+    pub(super) next: Option<usize>,
+    pub(super) first: usize,
+    pub(super) last: usize,
+}
+
+/// The gap's pattern fill, from a wider ring of markers tracked through it (their
+/// deformation says more than the nearest few's), else from the rigid fill's own neighbours.
+pub(super) fn learn_gap(
+    take: &Take,
+    good: &[bool],
+    m: usize,
+    span: &Span,
+    opts: &FillOptions,
+    rigid_near: Option<&[usize]>,
+) -> Option<Vec<DVec3>> {
+    let nm = take.markers();
+    let good_at = |f: usize, n: usize| good[f * nm + n];
+    let wide_opts = FillOptions {
+        radius_m: opts.radius_m * PATTERN_WIDENING,
+        max_neighbours: (opts.max_neighbours as f64 * PATTERN_WIDENING) as usize,
+        ..opts.clone()
+    };
+    let mut wide = Scratch::default();
+    neighbours(
+        take,
+        good,
+        m,
+        (span.anchor, span.lo, span.hi),
+        &wide_opts,
+        &mut wide,
+    );
+    let ends = [span.prev, span.next];
+    let learn = |near: &[usize]| {
+        let spans = near.len() >= 3 && ends.iter().flatten().all(|&e| rigid_ok(take, near, e));
+        let gap = (span.first, span.last);
+        spans
+            .then(|| pattern_fill(take, &good_at, m, near, (span.prev, span.next), gap))
+            .flatten()
+    };
+    learn(&wide.near).or_else(|| rigid_near.and_then(learn))
 }
 
 /// `y ≈ ȳ + W (x − x̄)`, ridge least squares.
