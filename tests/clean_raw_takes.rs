@@ -171,6 +171,18 @@ fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
                 "{name}: long fills {long_rms} m"
             );
             assert!(e.fill_rms_m[0].unwrap() < 0.001, "{name}: short fills");
+            // The C3D output keeps which samples are long fills (MARKERSKIN:LONG_FILLS).
+            let long = |t: &Take| {
+                t.provenances()
+                    .iter()
+                    .filter(|p| **p == Provenance::FilledLong)
+                    .count()
+            };
+            let written = out.join(format!("{i}.clean.c3d"));
+            write_take(&result.take, &written).unwrap();
+            let back = read_take(&written).unwrap();
+            assert!(long(&result.take) > 0, "{name}");
+            assert_eq!(long(&back), long(&result.take), "{name}");
             if file == &zeros {
                 let cleaned = out.join(format!("{i}.clean.trc"));
                 animate(&result.take, &cleaned, &out);

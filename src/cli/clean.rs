@@ -118,10 +118,12 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
             "warning: {} gaps longer than {} s filled ({samples} samples, provenance FilledLong{})",
             long.len(),
             opts.fill.long_gap_s,
-            if crate::mocap::extension(&args.output) == "trc" {
-                "; a TRC file cannot flag them: --report lists them"
-            } else {
-                ""
+            match crate::mocap::extension(&args.output).as_str() {
+                "c3d" => "; the C3D lists them in MARKERSKIN:LONG_FILLS".to_string(),
+                ext => format!(
+                    "; a {} file cannot flag them: --report lists them",
+                    ext.to_uppercase()
+                ),
             }
         );
     }

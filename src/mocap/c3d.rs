@@ -9,11 +9,14 @@
 //! exactly zero, which is how Vicon writes gaps. Without POINT:UNITS the unit is millimetres, the
 //! C3D default. The writer emits Intel float files in millimetres.
 
+#[path = "c3d_fills.rs"]
+mod fills;
 #[path = "c3d_params.rs"]
 mod params;
 
 use super::{Take, Units};
 use crate::error::{Error, Result};
+use fills::{long_fill_runs, read_long_fills};
 use params::{Parameters, Processor};
 use std::path::Path;
 
@@ -61,6 +64,7 @@ pub fn parse_c3d(bytes: &[u8], path: &Path) -> Result<Take> {
     take.first_frame = u32::from(layout.first_frame);
     take.source_units = units;
     take.warnings = layout.warnings;
+    read_long_fills(&params, &mut take, path);
     Ok(take)
 }
 
@@ -387,6 +391,26 @@ fn encode_parameters(take: &Take, data_start: u16) -> Vec<u8> {
             Data::Chars(vec![String::new(); chunk.len()]),
         );
     }
+    // Gaps filled past `long_gap_s` (C3D's residual 0 marks every sample that was not measured,
+    // short fills and filtering alike): (point, first frame, last frame) triples, 0-based
+    // frames of the take, 255 to a parameter as C3D dimensions are bytes.
+    let long = long_fill_runs(take);
+    if !long.is_empty() {
+        records.push(group(MARKERSKIN_GROUP, "MARKERSKIN", "markerskin cleaning"));
+        for (i, chunk) in long.chunks(255).enumerate() {
+            let suffix = if i == 0 {
+                String::new()
+            } else {
+                (i + 1).to_string()
+            };
+            records.push(parameter(
+                MARKERSKIN_GROUP,
+                &format!("LONG_FILLS{suffix}"),
+                Data::Triples(chunk.to_vec()),
+            ));
+        }
+    }
+    let mut add = |id: i8, name: &str, data: Data| records.push(parameter(id, name, data));
     add(analog, "USED", Data::Int(vec![0]));
     add(analog, "RATE", Data::Float(vec![take.rate_hz as f32]));
     add(analog, "GEN_SCALE", Data::Float(vec![1.0]));
@@ -406,6 +430,8 @@ fn encode_parameters(take: &Take, data_start: u16) -> Vec<u8> {
 enum Data {
     Int(Vec<u16>),
     Float(Vec<f32>),
+    /// A 3 × n float table.
+    Triples(Vec<[f32; 3]>),
     /// One string per element; all padded with blanks to the longest (at most 255 bytes).
     Chars(Vec<String>),
 }
@@ -427,6 +453,12 @@ fn parameter(id: i8, name: &str, data: Data) -> Vec<u8> {
             v.iter()
                 .for_each(|x| body.extend_from_slice(&x.to_le_bytes()));
         }
+        Data::Triples(v) => {
+            body.extend_from_slice(&[4, 2, 3, v.len() as u8]);
+            v.iter()
+                .flatten()
+                .for_each(|x| body.extend_from_slice(&x.to_le_bytes()));
+        }
         Data::Chars(v) => {
             let width = v.iter().map(|s| s.len().min(255)).max().unwrap_or(0).max(1);
             body.push(-1i8 as u8);
@@ -444,6 +476,9 @@ fn parameter(id: i8, name: &str, data: Data) -> Vec<u8> {
     }
     record(id, name, &body, "")
 }
+
+/// Group id of the long-fill ranges (after POINT 1 and ANALOG 2).
+const MARKERSKIN_GROUP: i8 = 3;
 
 /// A record whose next-record offset points just past its own end.
 fn record(id: i8, name: &str, body: &[u8], description: &str) -> Vec<u8> {

@@ -113,6 +113,19 @@ impl Parameters {
             Kind::Float => f64::from(self.processor.f32(first)),
         })
     }
+    /// Every element of a float parameter.
+    pub fn floats(&self, group: &str, name: &str) -> Option<Vec<f64>> {
+        let p = self.get(group, name)?;
+        if p.kind != Kind::Float {
+            return None;
+        }
+        Some(
+            p.data
+                .chunks_exact(4)
+                .map(|b| f64::from(self.processor.f32(b)))
+                .collect(),
+        )
+    }
     /// A character parameter as its strings, split along the first dimension, trimmed of
     /// blanks and NULs.
     pub fn strings(&self, group: &str, name: &str) -> Option<Vec<String>> {
