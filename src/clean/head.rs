@@ -32,114 +32,15 @@ pub(super) fn head_motion(
     every: usize,
     lowpass: Option<(usize, f64)>,
 ) -> Result<(HeadTrack, usize)> {
-    let measured_at = |f: usize, m: usize| {
-        let p = DVec3::from(take.position(f, m));
-        (matches!(
-            take.provenance(f, m),
-            Provenance::Measured | Provenance::Merged
-        ) && p.is_finite())
-        .then_some(p)
-    };
-    let reference_frame = reference_frame(take, rigid, reference, every, &measured_at)?;
-    let present_at = |f: usize, m: usize| {
-        let p = DVec3::from(take.position(f, m));
-        (!take.is_missing(f, m) && p.is_finite()).then_some(p)
-    };
-
-    // The skull's shape: the reference frame's rigid markers first, then the mean of every
-    // frame's measured samples carried back by that frame's fit (noise of one frame no longer
-    // biases every pose).
-    let mut shape: Vec<DVec3> = rigid
-        .iter()
-        .map(|&m| present_at(reference_frame, m).unwrap_or(DVec3::NAN))
-        .collect();
-    center(&mut shape);
-    for _ in 0..SHAPE_ROUNDS {
-        let mut sum = vec![DVec3::ZERO; rigid.len()];
-        let mut count = vec![0usize; rigid.len()];
-        for f in 0..take.frames() {
-            let Some((t, seen)) = fit_measured(&shape, rigid, f, &measured_at) else {
-                continue;
-            };
-            let back = t.inverse();
-            for (i, p) in seen {
-                sum[i] += back.apply(p);
-                count[i] += 1;
-            }
-        }
-        for i in 0..rigid.len() {
-            if count[i] > 0 {
-                shape[i] = sum[i] / count[i] as f64;
-            }
-        }
-        center(&mut shape);
-    }
-
-    // Frames with every rigid marker measured fit the shape itself. The others fit what they
-    // measured to the shape as the nearest such frames saw it: a "rigid" marker that moves with
-    // expression (a forehead marker in a brow raise) would otherwise tilt a fit it is missing from.
-    let anchors: Vec<(usize, RigidTransform)> = (0..take.frames())
-        .filter(|&f| rigid.iter().all(|&m| measured_at(f, m).is_some()))
-        .filter_map(|f| Some((f, fit_measured(&shape, rigid, f, &measured_at)?.0)))
-        .collect();
-    let seen_shape = |a: &(usize, RigidTransform)| -> Vec<DVec3> {
-        let back = a.1.inverse();
-        rigid
-            .iter()
-            .map(|&m| back.apply(DVec3::from(take.position(a.0, m))))
-            .collect()
-    };
-    let mean_shape = |group: &[(usize, RigidTransform)]| -> Option<Vec<DVec3>> {
-        let n = group.len();
-        (n > 0).then(|| {
-            let mut sum = vec![DVec3::ZERO; rigid.len()];
-            for a in group {
-                for (s, p) in sum.iter_mut().zip(seen_shape(a)) {
-                    *s += p;
-                }
-            }
-            sum.into_iter().map(|s| s / n as f64).collect()
-        })
-    };
-    let mut frames: Vec<Option<RigidTransform>> = vec![None; take.frames()];
-    for (f, t) in &anchors {
-        frames[*f] = Some(*t);
-    }
-    for f in 0..take.frames() {
-        if frames[f].is_some() {
-            continue;
-        }
-        let after = anchors.partition_point(|a| a.0 < f);
-        let before = &anchors[after.saturating_sub(LOCAL_ANCHORS)..after];
-        let next = &anchors[after..(after + LOCAL_ANCHORS).min(anchors.len())];
-        let local = match (mean_shape(before), mean_shape(next)) {
-            (Some(b), Some(n)) => {
-                let (fa, fb) = (before[before.len() - 1].0, next[0].0);
-                let w = (f - fa) as f64 / (fb - fa) as f64;
-                b.iter().zip(&n).map(|(p, q)| p.lerp(*q, w)).collect()
-            }
-            (Some(s), None) | (None, Some(s)) => s,
-            (None, None) => shape.clone(),
-        };
-        frames[f] = fit_measured(&local, rigid, f, &measured_at)
-            .map(|(t, _)| t)
-            .or_else(|| {
-                // Fewer than three measured: every present sample, fills weighted down.
-                let (mut src, mut dst, mut w) = (Vec::new(), Vec::new(), Vec::new());
-                for (i, &m) in rigid.iter().enumerate() {
-                    if let (Some(p), true) = (present_at(f, m), local[i].is_finite()) {
-                        src.push(local[i]);
-                        dst.push(p);
-                        let filled = measured_at(f, m).is_none();
-                        w.push(if filled { FILLED_WEIGHT } else { 1.0 });
-                    }
-                }
-                kabsch_weighted(&src, &dst, &w)
-            });
-    }
+    let skull = Skull { take, rigid };
+    let reference_frame =
+        reference_frame(take, rigid, reference, every, &|f, m| skull.measured(f, m))?;
+    let shape = skull.shape(reference_frame);
+    let mut frames = skull.poses(&shape);
     if let Some((order, wn)) = lowpass {
         smooth_poses(&mut frames, order, wn);
     }
+    let residual_m = skull.residuals(&shape, &frames);
     let to_reference = frames[reference_frame]
         .ok_or_else(|| {
             Error::Invalid(format!(
@@ -147,20 +48,6 @@ pub(super) fn head_motion(
             ))
         })?
         .inverse();
-    let residual_m = (0..take.frames())
-        .map(|f| {
-            let t = frames[f]?;
-            let (ss, n) = rigid
-                .iter()
-                .enumerate()
-                .filter_map(|(i, &m)| {
-                    Some((t.apply(shape[i]) - present_at(f, m)?).length_squared())
-                })
-                .filter(|d| d.is_finite())
-                .fold((0.0, 0usize), |(s, n), d| (s + d, n + 1));
-            (n > 0).then(|| (ss / n as f64).sqrt())
-        })
-        .collect();
     // Referred to the reference frame, which is then exactly the identity (a written track
     // names its reference frame by it).
     for (f, t) in frames.iter_mut().enumerate() {
@@ -177,6 +64,161 @@ pub(super) fn head_motion(
         residual_m,
     };
     Ok((track, reference_frame))
+}
+
+/// The rigid markers of a take, and the steps of fitting the skull to them.
+struct Skull<'a> {
+    take: &'a Take,
+    rigid: &'a [usize],
+}
+
+impl Skull<'_> {
+    /// A measured (not filled, not filtered) sample.
+    fn measured(&self, f: usize, m: usize) -> Option<DVec3> {
+        let p = DVec3::from(self.take.position(f, m));
+        let prov = self.take.provenance(f, m);
+        (matches!(prov, Provenance::Measured | Provenance::Merged) && p.is_finite()).then_some(p)
+    }
+
+    /// Any sample, fills included.
+    fn present(&self, f: usize, m: usize) -> Option<DVec3> {
+        let p = DVec3::from(self.take.position(f, m));
+        (!self.take.is_missing(f, m) && p.is_finite()).then_some(p)
+    }
+
+    /// The skull's shape, centred: the reference frame's rigid markers first, then the mean of
+    /// every frame's measured samples carried back by that frame's fit (noise of one frame no
+    /// longer biases every pose).
+    fn shape(&self, reference_frame: usize) -> Vec<DVec3> {
+        let n = self.rigid.len();
+        let mut shape: Vec<DVec3> = self
+            .rigid
+            .iter()
+            .map(|&m| self.present(reference_frame, m).unwrap_or(DVec3::NAN))
+            .collect();
+        center(&mut shape);
+        for _ in 0..SHAPE_ROUNDS {
+            let (mut sum, mut count) = (vec![DVec3::ZERO; n], vec![0usize; n]);
+            for f in 0..self.take.frames() {
+                let Some((t, seen)) = self.fit(&shape, f) else {
+                    continue;
+                };
+                let back = t.inverse();
+                for (i, p) in seen {
+                    sum[i] += back.apply(p);
+                    count[i] += 1;
+                }
+            }
+            for i in (0..n).filter(|&i| count[i] > 0) {
+                shape[i] = sum[i] / count[i] as f64;
+            }
+            center(&mut shape);
+        }
+        shape
+    }
+
+    /// Each frame's pose. Frames with every rigid marker measured fit the shape itself; the
+    /// others fit what they measured to the shape as the nearest such frames saw it: a "rigid"
+    /// marker that moves with expression (a forehead marker in a brow raise) would otherwise
+    /// tilt a fit it is missing from.
+    fn poses(&self, shape: &[DVec3]) -> Vec<Option<RigidTransform>> {
+        let frames = self.take.frames();
+        let anchors: Vec<(usize, RigidTransform)> = (0..frames)
+            .filter(|&f| self.rigid.iter().all(|&m| self.measured(f, m).is_some()))
+            .filter_map(|f| Some((f, self.fit(shape, f)?.0)))
+            .collect();
+        let mut poses: Vec<Option<RigidTransform>> = vec![None; frames];
+        for (f, t) in &anchors {
+            poses[*f] = Some(*t);
+        }
+        for f in 0..frames {
+            if poses[f].is_some() {
+                continue;
+            }
+            let after = anchors.partition_point(|a| a.0 < f);
+            let before = &anchors[after.saturating_sub(LOCAL_ANCHORS)..after];
+            let next = &anchors[after..(after + LOCAL_ANCHORS).min(anchors.len())];
+            let local = match (self.seen_shape(before), self.seen_shape(next)) {
+                (Some(b), Some(n)) => {
+                    let (fa, fb) = (before[before.len() - 1].0, next[0].0);
+                    let w = (f - fa) as f64 / (fb - fa) as f64;
+                    b.iter().zip(&n).map(|(p, q)| p.lerp(*q, w)).collect()
+                }
+                (Some(s), None) | (None, Some(s)) => s,
+                (None, None) => shape.to_vec(),
+            };
+            poses[f] = self
+                .fit(&local, f)
+                .map(|(t, _)| t)
+                .or_else(|| self.fit_with_fills(&local, f));
+        }
+        poses
+    }
+
+    /// The shape as complete frames `group` saw it: their samples carried back by their fits.
+    fn seen_shape(&self, group: &[(usize, RigidTransform)]) -> Option<Vec<DVec3>> {
+        let n = group.len();
+        (n > 0).then(|| {
+            let mut sum = vec![DVec3::ZERO; self.rigid.len()];
+            for (f, t) in group {
+                let back = t.inverse();
+                for (s, &m) in sum.iter_mut().zip(self.rigid) {
+                    *s += back.apply(DVec3::from(self.take.position(*f, m)));
+                }
+            }
+            sum.into_iter().map(|s| s / n as f64).collect()
+        })
+    }
+
+    /// The fit of `shape` to frame `f`'s measured rigid samples, with those samples (index into
+    /// `rigid`, position); None below three or when they are collinear.
+    fn fit(&self, shape: &[DVec3], f: usize) -> Option<(RigidTransform, Vec<(usize, DVec3)>)> {
+        let seen: Vec<(usize, DVec3)> = self
+            .rigid
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| shape[*i].is_finite())
+            .filter_map(|(i, &m)| Some((i, self.measured(f, m)?)))
+            .collect();
+        let src: Vec<DVec3> = seen.iter().map(|&(i, _)| shape[i]).collect();
+        let dst: Vec<DVec3> = seen.iter().map(|&(_, p)| p).collect();
+        Some((huber_fit(&src, &dst)?, seen))
+    }
+
+    /// Fewer than three measured: every present sample, fills weighted down.
+    fn fit_with_fills(&self, shape: &[DVec3], f: usize) -> Option<RigidTransform> {
+        let (mut src, mut dst, mut w) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, &m) in self.rigid.iter().enumerate() {
+            if let (Some(p), true) = (self.present(f, m), shape[i].is_finite()) {
+                src.push(shape[i]);
+                dst.push(p);
+                let filled = self.measured(f, m).is_none();
+                w.push(if filled { FILLED_WEIGHT } else { 1.0 });
+            }
+        }
+        kabsch_weighted(&src, &dst, &w)
+    }
+
+    /// RMS distance per frame of the rigid samples from the posed shape, metres.
+    fn residuals(&self, shape: &[DVec3], poses: &[Option<RigidTransform>]) -> Vec<Option<f64>> {
+        poses
+            .iter()
+            .enumerate()
+            .map(|(f, t)| {
+                let t = (*t)?;
+                let (ss, n) = self
+                    .rigid
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, &m)| {
+                        Some((t.apply(shape[i]) - self.present(f, m)?).length_squared())
+                    })
+                    .filter(|d| d.is_finite())
+                    .fold((0.0, 0usize), |(s, n), d| (s + d, n + 1));
+                (n > 0).then(|| (ss / n as f64).sqrt())
+            })
+            .collect()
+    }
 }
 
 /// Moves the shape's centroid to the origin: the pose's translation is then the skull's
@@ -238,28 +280,14 @@ fn reference_frame(
     })
 }
 
-/// The fit of `shape` to frame `f`'s measured rigid samples, with those samples (index into
-/// `rigid`, position); None below three or when they are collinear. Samples far off the first
-/// fit are weighted down by their residual (Huber): a mislabelled sample or a "rigid" marker
-/// pulled by expression then tilts the pose less.
-fn fit_measured(
-    shape: &[DVec3],
-    rigid: &[usize],
-    f: usize,
-    measured_at: &dyn Fn(usize, usize) -> Option<DVec3>,
-) -> Option<(RigidTransform, Vec<(usize, DVec3)>)> {
-    let seen: Vec<(usize, DVec3)> = rigid
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| shape[*i].is_finite())
-        .filter_map(|(i, &m)| Some((i, measured_at(f, m)?)))
-        .collect();
-    let src: Vec<DVec3> = seen.iter().map(|&(i, _)| shape[i]).collect();
-    let dst: Vec<DVec3> = seen.iter().map(|&(_, p)| p).collect();
-    let first = kabsch_weighted(&src, &dst, &vec![1.0; src.len()])?;
+/// The rigid fit of `src` onto `dst`, samples far off the first fit weighted down by their
+/// residual (Huber): a mislabelled sample or a "rigid" marker pulled by expression then tilts
+/// the pose less. None below three points or when they are collinear.
+fn huber_fit(src: &[DVec3], dst: &[DVec3]) -> Option<RigidTransform> {
+    let first = kabsch_weighted(src, dst, &vec![1.0; src.len()])?;
     let w: Vec<f64> = src
         .iter()
-        .zip(&dst)
+        .zip(dst)
         .map(|(a, b)| {
             let r = (first.apply(*a) - *b).length();
             if r <= HUBER_M {
@@ -269,7 +297,7 @@ fn fit_measured(
             }
         })
         .collect();
-    Some((kabsch_weighted(&src, &dst, &w).unwrap_or(first), seen))
+    Some(kabsch_weighted(src, dst, &w).unwrap_or(first))
 }
 
 /// Low-passes the poses (quaternion kept in one hemisphere, then renormalised) with the take's
