@@ -7,7 +7,7 @@
 use markerskin::bind::{bind, BindOptions};
 use markerskin::clean::rigid::{estimate_head_motion, stabilise};
 use markerskin::clean::rigid_indices;
-use markerskin::deform::{cpu, frames::frame_batch_at, frames::head_rig};
+use markerskin::deform::{cpu, frames::frame_batch, frames::head_rig};
 use markerskin::mesh::topology::Topology;
 use markerskin::picture::{contact_sheet, crop_around, View};
 use markerskin::wrinkle::{self, picture as wpic, CompressionOptions, LineOptions, NormalMap};
@@ -37,7 +37,7 @@ fn main() -> anyhow::Result<()> {
     let topo = Topology::new(&mesh);
     let binding = bind(&mesh, &topo, &r, &set, &BindOptions::default())?;
     let rig = head_rig(&mesh, &r, &set);
-    let batch = frame_batch_at(&take, &r, &binding.marker_names, None, [frame])?;
+    let batch = frame_batch(&take, &r, &binding.marker_names, None, [frame])?;
     let mut positions = vec![[0.0f32; 3]; mesh.vertex_count()];
     cpu::positions(
         &mesh.positions,

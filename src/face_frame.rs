@@ -1,4 +1,4 @@
-//! The face frame (DESIGN.md "Conventions"): an origin near the head centre, an up axis and a
+//! The face frame (ARCHITECTURE.md "Conventions"): an origin near the head centre, an up axis and a
 //! forward axis out of the face. Spherical projection and 2D Voronoi labelling are taken in it,
 //! with the polar axis = up and azimuth 0 = forward, so the face never straddles the ±π seam.
 

@@ -134,8 +134,9 @@ fn motion_of_a_similar_face_is_mapped_exactly() {
                 b.factors
             );
         }
+        assert!(r.marker_positions(&take, take.frames()).is_err());
         for frame in [100, 500, 900] {
-            let got = r.marker_positions(&take, frame);
+            let got = r.marker_positions(&take, frame).unwrap();
             for (m, g) in r.markers.iter().zip(&got) {
                 let p = DVec3::from(take.position(frame, take.marker_index(&m.name).unwrap()));
                 // f32 vertex storage limits this to ~1e-6 of the ~10-unit coordinates.

@@ -25,7 +25,7 @@ pub use weights::Method;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BindOptions {
     pub method: Method,
-    /// Influences kept per vertex (DESIGN.md: 8).
+    /// Influences kept per vertex (default 8).
     pub k: usize,
     /// σ of the plain Gaussian, radians (eq. 8.26: 0.05).
     pub sigma_rad: f64,
@@ -102,11 +102,6 @@ impl Binding {
     pub fn weight_sum(&self, v: usize) -> f32 {
         let k = self.influences.k;
         self.influences.weights[v * k..(v + 1) * k].iter().sum()
-    }
-
-    /// The share of vertex `v`'s motion left to the rigid head motion alone: 1 − Σw (§8.4.4).
-    pub fn rigid_share(&self, v: usize) -> f32 {
-        (1.0 - self.weight_sum(v)).max(0.0)
     }
 
     /// Weight of marker `m` at every vertex (a weight map).

@@ -1,4 +1,4 @@
-//! Ground truth for cleaning (DESIGN "Validation ideas"): a clean real take corrupted in known
+//! Ground truth for cleaning: a clean real take corrupted in known
 //! ways (`corrupt`), cleaned, and compared with what was done to it.
 
 use super::corrupt::Truth;

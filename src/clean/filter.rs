@@ -7,7 +7,7 @@ use crate::mocap::{Provenance, Take};
 use nalgebra::{Complex, DMatrix, DVector};
 use std::f64::consts::PI;
 
-/// DESIGN default: order 2, cut-off 0.08 of Nyquist (2.4 Hz at 60 Hz).
+/// The default (ARCHITECTURE.md "Conventions"): order 2, cut-off 0.08 of Nyquist (2.4 Hz at 60 Hz).
 pub const DEFAULT_ORDER: usize = 2;
 pub const DEFAULT_WN: f64 = 0.08;
 

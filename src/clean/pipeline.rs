@@ -22,7 +22,7 @@ pub struct CleanOptions {
     pub merge: MergeOptions,
     pub fill: FillOptions,
     pub label: LabelOptions,
-    /// Butterworth order and normalised cut-off (DESIGN: 2, 0.08); None skips the low-pass.
+    /// Butterworth order and normalised cut-off (default 2, 0.08); None skips the low-pass.
     pub lowpass: Option<(usize, f64)>,
     /// Estimate and remove the rigid head motion.
     pub remove_head_motion: bool,

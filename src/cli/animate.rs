@@ -2,7 +2,7 @@
 
 use crate::deform::cpu;
 use crate::deform::engine::{MeshSetup, RunOptions};
-use crate::deform::frames::frame_batch_at;
+use crate::deform::frames::frame_batch;
 use crate::deform::stream::{deform_streamed, PASS_BYTES};
 use crate::experiment::chain::{prepare, Prepared};
 use crate::export::glb::write_animated_glb;
@@ -137,7 +137,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     }
     let wrinkles = wrinkle_stage(&args, &mesh, &take, &set, &r)?;
     let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
-    let batch = frame_batch_at(
+    let batch = frame_batch(
         &take,
         &r,
         &binding.marker_names,
@@ -177,11 +177,10 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         None => None,
     };
     let mut baked = Vec::new();
-    let mut picked: Vec<usize> = match &args.contact_sheet {
-        Some(_) => (0..8).map(|i| i * (frames - 1) / 7).collect(),
+    let picked: Vec<usize> = match &args.contact_sheet {
+        Some(_) => crate::picture::sheet_indices(frames, 8),
         None => Vec::new(),
     };
-    picked.dedup();
     let mut sheet_positions = Vec::with_capacity(picked.len() * v);
     let mut errors = SkinErrors::default();
     let setup = MeshSetup {

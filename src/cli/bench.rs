@@ -7,7 +7,7 @@ use crate::clean::rigid_indices;
 use crate::defaults::default_scene;
 use crate::deform::cpu;
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
-use crate::deform::frames::{frame_batch_at, head_rig, FrameBatch};
+use crate::deform::frames::{frame_batch, head_rig, FrameBatch};
 use crate::gpu::GpuContext;
 use crate::mesh::topology::Topology;
 use anyhow::{bail, Result};
@@ -108,7 +108,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
         let binding = bind(mesh, &topo, r, set, &opts)?;
         let rig = head_rig(mesh, r, set);
         let frames: Vec<usize> = (0..args.frames.max(1)).map(|i| i % take.frames()).collect();
-        let batch = frame_batch_at(take, r, &binding.marker_names, Some(&track), frames)?;
+        let batch = frame_batch(take, r, &binding.marker_names, Some(&track), frames)?;
         let (v, m, k, f) = (
             mesh.vertex_count(),
             batch.markers,

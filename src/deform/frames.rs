@@ -111,18 +111,8 @@ pub fn head_rig(mesh: &Mesh, retarget: &Retarget, set: &MarkerSet) -> HeadRig {
 
 /// Marker displacements on the mesh for `frames` of `take` (retargeted motion, §8.3.2), in the
 /// binding's marker order, with the head poses of `track` carried onto the mesh (or identity).
+/// Any frames of the take in any order (a range, every Nth, repeated, ...).
 pub fn frame_batch(
-    take: &Take,
-    retarget: &Retarget,
-    marker_names: &[String],
-    track: Option<&HeadTrack>,
-    frames: std::ops::Range<usize>,
-) -> Result<FrameBatch> {
-    frame_batch_at(take, retarget, marker_names, track, frames)
-}
-
-/// As [`frame_batch`], for any frames of the take in any order (every Nth, repeated, ...).
-pub fn frame_batch_at(
     take: &Take,
     retarget: &Retarget,
     marker_names: &[String],
@@ -148,7 +138,7 @@ pub fn frame_batch_at(
         .collect();
     let (mut deltas, mut head) = (Vec::new(), Vec::new());
     for f in frames {
-        let on_mesh = retarget.marker_positions(take, f);
+        let on_mesh = retarget.marker_positions(take, f)?;
         for &i in &order {
             deltas.push((on_mesh[i] - rest[i]).as_vec3().to_array());
         }

@@ -9,7 +9,7 @@ pub mod frames;
 pub mod partition;
 pub mod stream;
 
-/// s of eq. 8.33 (DESIGN.md: 6).
+/// s of eq. 8.33 (default 6).
 pub const COMPRESSION_SCALE: f32 = 6.0;
 
 use crate::error::{Error, Result};

@@ -6,7 +6,7 @@ use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
 use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
 use crate::clean::rigid_indices;
-use crate::deform::frames::{frame_batch_at, head_rig, FrameBatch, HeadRig};
+use crate::deform::frames::{frame_batch, head_rig, FrameBatch, HeadRig};
 use crate::error::{Error, Result};
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::{topology::Topology, Mesh};
@@ -47,7 +47,7 @@ pub struct ChainOptions {
 impl Prepared {
     /// The marker displacements and head poses of take frames `keys`.
     pub fn frame_batch(&self, keys: &[usize]) -> Result<FrameBatch> {
-        frame_batch_at(
+        frame_batch(
             &self.take,
             &self.retarget,
             &self.binding.marker_names,

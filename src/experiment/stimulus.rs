@@ -110,6 +110,17 @@ impl Output<'_> {
     }
 }
 
+/// The contact sheet's tile captions: the take frame and time of each picked key.
+fn tile_labels(keys: &[usize], sheet_at: &[usize], rate_hz: f64) -> Vec<String> {
+    sheet_at
+        .iter()
+        .map(|&k| {
+            let t = keys[k] as f64 / rate_hz;
+            format!("take frame {} ({t:.2} s)", keys[k])
+        })
+        .collect()
+}
+
 /// Renders `job` into `dir` (which the caller renames into place when this returns Ok).
 pub fn render_stimulus(
     job: &Job,
@@ -148,7 +159,7 @@ pub fn render_stimulus(
     let mut out = Output {
         dir,
         hash: Sha256::new(),
-        sheet_at: (0..8).map(|i| i * (n - 1) / 7).collect(),
+        sheet_at: crate::picture::sheet_indices(n, 8),
         tiles: Vec::new(),
         written: 0,
     };
@@ -172,16 +183,11 @@ pub fn render_stimulus(
         }
     };
     let mut tiles = std::mem::take(&mut out.tiles);
-    for (tile, &k) in tiles.iter_mut().zip(&out.sheet_at) {
-        let t = keys[k] as f64 / p.take.rate_hz;
-        tile.text(
-            6,
-            6,
-            &format!("take frame {} ({t:.2} s)", keys[k]),
-            1,
-            [0, 0, 0],
-            [255, 255, 255],
-        );
+    for (tile, label) in tiles
+        .iter_mut()
+        .zip(tile_labels(&keys, &out.sheet_at, p.take.rate_hz))
+    {
+        tile.text(6, 6, &label, 1, [0, 0, 0], [255, 255, 255]);
     }
     let sheet_path = dir.join("contact_sheet.png");
     contact_sheet(&tiles, 4).save_png(&sheet_path)?;
@@ -385,5 +391,25 @@ fn encode_video(dir: &Path, fps: f64) -> (String, String) {
             ),
         ),
         Err(_) => (String::new(), "no ffmpeg on PATH: PNG frames only".into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tile_labels;
+    use crate::picture::sheet_indices;
+
+    /// A stimulus of 2-7 frames gets one tile per frame, each captioned with its own frame.
+    #[test]
+    fn short_stimuli_caption_every_tile_with_its_own_frame() {
+        for n in 2..=7 {
+            let keys: Vec<usize> = (0..n).map(|i| 100 + 3 * i).collect();
+            let labels = tile_labels(&keys, &sheet_indices(n, 8), 60.0);
+            let want: Vec<String> = keys
+                .iter()
+                .map(|&k| format!("take frame {k} ({:.2} s)", k as f64 / 60.0))
+                .collect();
+            assert_eq!(labels, want, "{n} frames");
+        }
     }
 }

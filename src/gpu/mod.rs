@@ -1,7 +1,8 @@
 //! GPU context: adapter selection (WGPU_ADAPTER_NAME honoured), the device with the adapter's
 //! full limits, and the choice between the GPU and the CPU reference path.
 //!
-//! GPU passes live with their stage (`deform::gpu`); this module only owns the device.
+//! GPU passes live with their stage (`deform::engine`, `wrinkle::gpu`, `render::gpu`); this
+//! module only owns the device.
 
 pub mod fault;
 

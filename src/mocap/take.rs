@@ -1,5 +1,5 @@
 //! The take: labelled marker trajectories in metres, NaN where a sample is missing, with the
-//! provenance of every sample (DESIGN.md "Conventions").
+//! provenance of every sample (ARCHITECTURE.md "Conventions").
 
 use crate::error::{Error, Result};
 

@@ -15,4 +15,6 @@ pub use markers::{
 };
 pub use raster::{crop, crop_around, MeshPicture, View};
 pub use trajectory::{draw_trajectories, Series};
-pub use weights::{contact_sheet, draw_uv_weight_map, draw_weight_map, weight_colour};
+pub use weights::{
+    contact_sheet, draw_uv_weight_map, draw_weight_map, sheet_indices, weight_colour,
+};

@@ -52,6 +52,19 @@ pub fn draw_uv_weight_map(mesh: &Mesh, weights: &[f32], size: u32) -> Option<Can
     Some(canvas)
 }
 
+/// Up to `tiles` frame indices spread evenly over `frames`, first and last included, each once
+/// (a take shorter than the sheet gets one tile per frame).
+pub fn sheet_indices(frames: usize, tiles: usize) -> Vec<usize> {
+    if frames == 0 || tiles == 0 {
+        return Vec::new();
+    }
+    let mut picked: Vec<usize> = (0..tiles)
+        .map(|i| i * (frames - 1) / (tiles - 1).max(1))
+        .collect();
+    picked.dedup();
+    picked
+}
+
 /// Tiles of equal size in rows of `columns`.
 pub fn contact_sheet(tiles: &[Canvas], columns: usize) -> Canvas {
     let columns = columns.max(1);
@@ -67,4 +80,18 @@ pub fn contact_sheet(tiles: &[Canvas], columns: usize) -> Canvas {
         }
     }
     sheet
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sheet_indices;
+
+    #[test]
+    fn sheet_indices_are_distinct_and_span_the_take() {
+        assert_eq!(sheet_indices(1, 8), vec![0]);
+        assert_eq!(sheet_indices(3, 8), vec![0, 1, 2]);
+        assert_eq!(sheet_indices(7, 8), (0..7).collect::<Vec<_>>());
+        assert_eq!(sheet_indices(100, 8), vec![0, 14, 28, 42, 56, 70, 84, 99]);
+        assert!(sheet_indices(0, 8).is_empty());
+    }
 }

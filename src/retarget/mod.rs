@@ -35,7 +35,7 @@ pub enum Mode {
 pub struct RetargetOptions {
     pub kernel: Kernel,
     pub mode: Mode,
-    /// L in metres of the take (DESIGN.md: 0.1 m, the decimetre scale of the thesis' scenes).
+    /// L in metres of the take (default 0.1 m, the decimetre scale of the thesis' scenes).
     pub length_unit_m: f64,
     /// The take frame whose marker positions are the rest pose; `None`: the first frame where
     /// every marker is present (a saved retarget records the frame it used).
@@ -392,30 +392,38 @@ impl RetargetedMarker {
 
 impl Retarget {
     /// Marker positions on the mesh at `frame` of `take`: rest + M·(p_f − p_rest) (§8.3.2).
-    /// Markers the take lacks, or misses at that frame, stay at rest.
-    pub fn marker_positions(&self, take: &Take, frame: usize) -> Vec<DVec3> {
-        self.markers
+    /// Markers the take lacks, or misses at that frame, stay at rest. A frame past the take's
+    /// end is an error, not its last frame.
+    pub fn marker_positions(&self, take: &Take, frame: usize) -> Result<Vec<DVec3>> {
+        if frame >= take.frames() {
+            return Err(Error::Invalid(format!(
+                "frame {frame} is past the take's {} frames",
+                take.frames()
+            )));
+        }
+        Ok(self
+            .markers
             .iter()
             .map(|m| {
                 let rest = DVec3::from(m.position);
                 let Some(i) = take.marker_index(&m.name) else {
                     return rest;
                 };
-                let p = DVec3::from(take.position(frame.min(take.frames().saturating_sub(1)), i));
+                let p = DVec3::from(take.position(frame, i));
                 if !p.is_finite() {
                     return rest;
                 }
                 rest + m.motion_matrix() * (p - DVec3::from(m.rest_in_take))
             })
-            .collect()
+            .collect())
     }
 
-    /// Refuses a mesh other than the one this retarget was made for.
     /// The take frame the rest pose was taken from.
     pub fn rest_frame(&self) -> usize {
         self.options.rest_frame.unwrap_or(0)
     }
 
+    /// Refuses a mesh other than the one this retarget was made for.
     pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
         if let Some(m) = self
             .markers

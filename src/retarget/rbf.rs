@@ -1,4 +1,4 @@
-//! The RBF network of thesis §8.3.1 (eq. 8.9–8.17) with the conventions of DESIGN.md:
+//! The RBF network of thesis §8.3.1 (eq. 8.9–8.17) with the conventions of ARCHITECTURE.md:
 //! r = |s − s_i| / L, h_i = min_{j≠i} |s_i − s_j| / L belonging to centre i (column i of Φ),
 //! W = pinv(Φ)·T through an SVD. An optional affine term ([Φ P; Pᵀ 0], P = [1 x y z]) makes
 //! the network reproduce any affine map exactly, which the plain thesis network cannot.

@@ -13,7 +13,7 @@ use crate::mocap::Take;
 use glam::DVec3;
 use std::path::Path;
 
-/// s of eq. 8.33 (DESIGN.md: 6; the thesis recommends 5–8).
+/// s of eq. 8.33 (default 6, ARCHITECTURE.md "Conventions"; the thesis recommends 5–8).
 pub const DEFAULT_SCALE: f64 = crate::deform::COMPRESSION_SCALE as f64;
 
 #[derive(Clone, Debug, PartialEq)]
