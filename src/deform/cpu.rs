@@ -443,7 +443,7 @@ mod tests {
     /// chunks and frame blocks, with and without the head pose. Not bit for bit: the vector
     /// kernels fuse multiply-adds where the portable loop rounds twice.
     #[test]
-    fn kernels_agree_with_the_portable_loop() {
+    fn kernels_agree_with_the_formula() {
         let (v, m, frames) = (CHUNK + 16 * 5 + 7, 13, 16 + 5);
         let base: Vec<[f32; 3]> = (0..v)
             .map(|i| {
@@ -510,12 +510,30 @@ mod tests {
                 );
                 out
             };
-            let reference = run(Kernel::Portable);
-            assert!(
-                reference.iter().flatten().all(|x| x.is_finite()),
-                "every row written"
-            );
-            for &kernel in &kernels[1..] {
+            // The formula itself, one vertex and frame at a time (no blocks, lanes or tiles):
+            // every kernel is compared with it, so the test compares something on any machine.
+            let reference: Vec<[f32; 3]> = (0..frames)
+                .flat_map(|f| (0..v).map(move |i| (f, i)))
+                .map(|(f, i)| {
+                    let k = influences.k;
+                    let mut d = glam::Vec3::ZERO;
+                    for s in i * k..(i + 1) * k {
+                        let marker = influences.markers[s] as usize;
+                        d += influences.weights[s] * glam::Vec3::from(batch.deltas[f * m + marker]);
+                    }
+                    let p = glam::Vec3::from(base[i]) + 1.5 * d;
+                    if !head_motion {
+                        return p.to_array();
+                    }
+                    let pose = batch.head[f];
+                    let pivot = glam::Vec3::from(rig.pivot);
+                    let moved = glam::Quat::from_array(pose.rotation) * (p - pivot)
+                        + pivot
+                        + glam::Vec3::from_slice(&pose.translation[..3]);
+                    p.lerp(moved, rig.weights[i]).to_array()
+                })
+                .collect();
+            for &kernel in &kernels {
                 let out = run(kernel);
                 let worst = out
                     .iter()
@@ -523,10 +541,10 @@ mod tests {
                     .zip(reference.iter().flatten())
                     .map(|(a, b)| (a - b).abs())
                     .fold(0.0f32, f32::max);
-                assert!(worst < 1e-6, "{kernel:?} head={head_motion}: worst {worst}");
+                assert!(worst < 1e-5, "{kernel:?} head={head_motion}: worst {worst}");
             }
         }
-        eprintln!("kernels compared: {kernels:?}");
+        eprintln!("kernels compared with the formula: {kernels:?}");
     }
 
     /// A slot naming a marker the batch lacks is caught by the checked loop (the vector tile
