@@ -46,7 +46,7 @@ fn main() -> anyhow::Result<()> {
         &r,
         &binding.marker_names,
         None,
-        600..600 + engine.capacity.min(8),
+        600..600 + engine.capacity().min(8),
     )?;
     let opts = RunOptions {
         amplify: 1.0,

@@ -74,7 +74,7 @@ fn compare(
     let mut worst = [0.0f32; 4];
     let mut first = 0;
     while first < batch.frames() {
-        let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+        let part = batch.slice(first..(first + engine.capacity()).min(batch.frames()));
         engine.run(ctx, &part, opts).unwrap();
         let gpu = engine.read(ctx, true).unwrap();
         let mut positions = vec![[0.0f32; 3]; v * part.frames()];
@@ -200,7 +200,7 @@ fn deform_all(ctx: &GpuContext, engine: &mut DeformEngine, batch: &FrameBatch) -
     let mut out = Vec::new();
     let mut first = 0;
     while first < batch.frames() {
-        let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+        let part = batch.slice(first..(first + engine.capacity()).min(batch.frames()));
         engine.run(ctx, &part, opts).unwrap();
         out.push(engine.read(ctx, true).unwrap());
         first += part.frames();
@@ -243,7 +243,7 @@ fn a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results() {
     assert!(parts.len() >= 4, "{} parts", parts.len());
     for p in parts {
         assert!(p.layout.bytes_per_frame() <= limit);
-        assert!(p.buffers.positions.size() <= limit * split.capacity as u64);
+        assert!(p.buffers.positions.size() <= limit * split.capacity() as u64);
     }
     let drawn: usize = parts.iter().map(|p| p.layout.drawn.len() / 3).sum();
     assert_eq!(
@@ -255,7 +255,7 @@ fn a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results() {
         "{} vertices as {} parts under {limit} B, {} frame(s) per batch",
         s.mesh.vertex_count(),
         parts.len(),
-        split.capacity
+        split.capacity()
     );
     let a = joined(deform_all(&ctx, &mut whole, &batch));
     let b = joined(deform_all(&ctx, &mut split, &batch));

@@ -15,6 +15,9 @@ use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, Mat, Side};
 use rayon::prelude::*;
 
+/// A sparse column: (row, value) pairs.
+type SparseColumn = Vec<(u32, f64)>;
+
 /// Surface held to the rigid motion: farther than this many median marker spacings from every
 /// marker. Measured on the fidelity benchmark (README).
 pub const ANCHOR_SPACINGS: f64 = 6.0;
@@ -250,7 +253,7 @@ impl BiharmonicField {
         }
         // Q = K M⁻¹ K, column by column (lower triangle of the free block), and the free rows
         // of −Q·(handle columns) as right-hand sides.
-        let columns: Vec<(Vec<(u32, f64)>, Vec<(u32, f64)>)> = by_order
+        let columns: Vec<(SparseColumn, SparseColumn)> = by_order
             .par_iter()
             .map(|&j| j as usize)
             .map_init(

@@ -461,6 +461,49 @@ pub fn read_head_track_csv(path: &Path) -> Result<HeadTrack> {
     })
 }
 
+/// Names of the head-track points `with_head_points` adds.
+pub const HEAD_POINTS: [&str; 4] = ["HEAD_ORIGIN", "HEAD_X", "HEAD_Y", "HEAD_Z"];
+
+/// `take` with the head track as four more trajectories any mocap tool reads: the rigid markers'
+/// centroid at the track's reference frame and points 5 cm along x, y and z from it, each moved
+/// by the frame's head transform (missing where the track is).
+pub fn with_head_points(take: &Take, track: &HeadTrack, rigid: &[usize]) -> Result<Take> {
+    let r = track.reference_frame;
+    let at_ref: Vec<DVec3> = rigid
+        .iter()
+        .filter_map(|&m| present(take, r.min(take.frames().saturating_sub(1)), m))
+        .collect();
+    if at_ref.is_empty() || track.frames.len() != take.frames() {
+        return Err(Error::Invalid(format!(
+            "head points: {} rigid markers at reference frame {r}, a track of {} frames for {}",
+            at_ref.len(),
+            track.frames.len(),
+            take.frames()
+        )));
+    }
+    let origin = at_ref.iter().sum::<DVec3>() / at_ref.len() as f64;
+    let points = [
+        origin,
+        origin + DVec3::X * 0.05,
+        origin + DVec3::Y * 0.05,
+        origin + DVec3::Z * 0.05,
+    ];
+    let m = take.markers();
+    let mut labels = take.labels.clone();
+    labels.extend(HEAD_POINTS.iter().map(|s| s.to_string()));
+    let mut positions = Vec::with_capacity(take.frames() * (m + 4));
+    for f in 0..take.frames() {
+        positions.extend_from_slice(take.frame(f));
+        for p in points {
+            positions.push(track.frames[f].map_or([f64::NAN; 3], |t| t.apply(p).to_array()));
+        }
+    }
+    let mut out = Take::new(labels, take.rate_hz, positions)?;
+    out.first_frame = take.first_frame;
+    out.source_units = take.source_units;
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -553,47 +596,4 @@ mod tests {
         let (z, y, x) = q.to_euler(glam::EulerRot::ZYX);
         assert!((x - a).abs() < 1e-12 && (y - b).abs() < 1e-12 && (z - c).abs() < 1e-12);
     }
-}
-
-/// Names of the head-track points `with_head_points` adds.
-pub const HEAD_POINTS: [&str; 4] = ["HEAD_ORIGIN", "HEAD_X", "HEAD_Y", "HEAD_Z"];
-
-/// `take` with the head track as four more trajectories any mocap tool reads: the rigid markers'
-/// centroid at the track's reference frame and points 5 cm along x, y and z from it, each moved
-/// by the frame's head transform (missing where the track is).
-pub fn with_head_points(take: &Take, track: &HeadTrack, rigid: &[usize]) -> Result<Take> {
-    let r = track.reference_frame;
-    let at_ref: Vec<DVec3> = rigid
-        .iter()
-        .filter_map(|&m| present(take, r.min(take.frames().saturating_sub(1)), m))
-        .collect();
-    if at_ref.is_empty() || track.frames.len() != take.frames() {
-        return Err(Error::Invalid(format!(
-            "head points: {} rigid markers at reference frame {r}, a track of {} frames for {}",
-            at_ref.len(),
-            track.frames.len(),
-            take.frames()
-        )));
-    }
-    let origin = at_ref.iter().sum::<DVec3>() / at_ref.len() as f64;
-    let points = [
-        origin,
-        origin + DVec3::X * 0.05,
-        origin + DVec3::Y * 0.05,
-        origin + DVec3::Z * 0.05,
-    ];
-    let m = take.markers();
-    let mut labels = take.labels.clone();
-    labels.extend(HEAD_POINTS.iter().map(|s| s.to_string()));
-    let mut positions = Vec::with_capacity(take.frames() * (m + 4));
-    for f in 0..take.frames() {
-        positions.extend_from_slice(take.frame(f));
-        for p in points {
-            positions.push(track.frames[f].map_or([f64::NAN; 3], |t| t.apply(p).to_array()));
-        }
-    }
-    let mut out = Take::new(labels, take.rate_hz, positions)?;
-    out.first_frame = take.first_frame;
-    out.source_units = take.source_units;
-    Ok(out)
 }

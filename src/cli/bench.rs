@@ -200,7 +200,7 @@ fn time_gpu(
     let pass = |engine: &mut DeformEngine| -> Result<()> {
         let mut first = 0;
         while first < batch.frames() {
-            let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+            let part = batch.slice(first..(first + engine.capacity()).min(batch.frames()));
             engine.run(ctx, &part, opts)?;
             first += part.frames();
         }

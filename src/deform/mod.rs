@@ -24,18 +24,14 @@ pub struct Influences {
 
 impl Influences {
     pub fn vertex_count(&self) -> usize {
-        if self.k == 0 {
-            0
-        } else {
-            self.weights.len() / self.k
-        }
+        self.weights.len().checked_div(self.k).unwrap_or(0)
     }
 
     /// Checks the slot arrays agree and every marker index is below `marker_count`.
     pub fn validate(&self, marker_count: usize) -> Result<()> {
         if self.k == 0
             || self.markers.len() != self.weights.len()
-            || self.weights.len() % self.k != 0
+            || !self.weights.len().is_multiple_of(self.k)
         {
             return Err(Error::Invalid(format!(
                 "influences: {} markers and {} weights do not make whole vertices of {} slots",

@@ -57,7 +57,7 @@ pub fn deform_streamed(
         }
         Engine::Gpu(ctx) => {
             let mut gpu = DeformEngine::new(ctx, setup)?;
-            pass = pass.min(gpu.capacity);
+            pass = pass.min(gpu.capacity());
             for first in (0..batch.frames()).step_by(pass) {
                 let part = batch.slice(first..(first + pass).min(batch.frames()));
                 gpu.run(ctx, &part, opts)?;

@@ -243,7 +243,7 @@ impl Experiment {
 
     /// As `load`, from the file's text.
     pub fn from_toml(text: &str, path: &Path) -> Result<Experiment> {
-        let mut e: Experiment = toml::from_str(&text)
+        let mut e: Experiment = toml::from_str(text)
             .map_err(|err| Error::format(path, "toml", err.message().to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         for m in &mut e.meshes {

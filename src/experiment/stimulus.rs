@@ -282,7 +282,7 @@ fn gpu_frames(
     };
     let mut first = 0;
     while first < batch.frames() {
-        let part = batch.slice(first..(first + engine.capacity).min(batch.frames()));
+        let part = batch.slice(first..(first + engine.capacity()).min(batch.frames()));
         engine.run(ctx, &part, opts)?;
         for i in 0..part.frames() {
             crate::gpu::fault::at_frame(ctx, &job.stimulus.id, first + i)?;

@@ -69,7 +69,7 @@ impl Bin {
         extra: Value,
         target: Option<u32>,
     ) -> usize {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         let mut view = json!({
@@ -121,7 +121,7 @@ pub(crate) fn mesh_attributes(
 /// Writes `doc` (buffers, views and accessors are filled in from `bin`) and `bin` as a GLB,
 /// atomically.
 pub(crate) fn write_container(path: &Path, doc: &Value, mut bin: Bin) -> Result<()> {
-    while bin.data.len() % 4 != 0 {
+    while !bin.data.len().is_multiple_of(4) {
         bin.data.push(0);
     }
     let mut doc = doc.clone();
@@ -129,7 +129,7 @@ pub(crate) fn write_container(path: &Path, doc: &Value, mut bin: Bin) -> Result<
     doc["bufferViews"] = std::mem::take(&mut bin.views).into();
     doc["accessors"] = std::mem::take(&mut bin.accessors).into();
     let mut text = serde_json::to_vec(&doc).unwrap_or_default();
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
     let total = 12 + 8 + text.len() + 8 + bin.data.len();

@@ -360,7 +360,7 @@ impl Reader<'_> {
                 Some(acc) => self.read_indices(&acc, &format!("{at}.indices"))?,
                 None => (0..count as u32).collect(),
             };
-            if indices.len() % 3 != 0 {
+            if !indices.len().is_multiple_of(3) {
                 return Err(self.err(
                     &at,
                     format!("{} indices is not a multiple of 3", indices.len()),
@@ -415,11 +415,11 @@ mod tests {
         let mut j = json
             .replace("{BIN_LEN}", &bin.len().to_string())
             .into_bytes();
-        while j.len() % 4 != 0 {
+        while !j.len().is_multiple_of(4) {
             j.push(b' ');
         }
         let mut b = bin.to_vec();
-        while b.len() % 4 != 0 {
+        while !b.len().is_multiple_of(4) {
             b.push(0);
         }
         let total = 12 + 8 + j.len() + if b.is_empty() { 0 } else { 8 + b.len() };

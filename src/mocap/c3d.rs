@@ -176,7 +176,10 @@ impl Layout {
             // Optotrak.c3d declares 1149 frames and holds 29: a file that ends exactly on a
             // frame boundary is read as far as it goes (as ezc3d does); a cut mid-frame is an error.
             let held = bytes.len().saturating_sub(data_offset);
-            if frame_bytes == 0 || data_offset > bytes.len() || held % frame_bytes != 0 || held == 0
+            if frame_bytes == 0
+                || data_offset > bytes.len()
+                || !held.is_multiple_of(frame_bytes)
+                || held == 0
             {
                 return Err(Error::format(
                     path,
@@ -579,7 +582,7 @@ mod tests {
                 // A cut on a frame boundary reads as the frames before it.
                 Ok(cut) => {
                     assert!(
-                        len > data_start && (len - data_start) % 64 == 0,
+                        len > data_start && (len - data_start).is_multiple_of(64),
                         "length {len}"
                     );
                     assert_eq!(cut.provenances(), &t.provenances()[..cut.frames() * 4]);

@@ -80,7 +80,7 @@ pub fn parse_csv_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
             format!("expected a time column, found '{}'", columns[0]),
         ));
     }
-    if (columns.len() - 1) % 3 != 0 || columns.len() == 1 {
+    if !(columns.len() - 1).is_multiple_of(3) || columns.len() == 1 {
         return Err(Error::format(
             path,
             format!("line {}", hi + 1),

@@ -100,7 +100,7 @@ impl Take {
                 "take has samples but no marker labels".into(),
             ));
         }
-        if markers > 0 && positions.len() % markers != 0 {
+        if markers > 0 && !positions.len().is_multiple_of(markers) {
             return Err(Error::Invalid(format!(
                 "take has {} samples, not a multiple of {markers} markers",
                 positions.len()

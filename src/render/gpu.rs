@@ -245,10 +245,10 @@ impl StimulusRenderer {
         framing: &Framing,
         wrinkles: Option<&wgpu::Texture>,
     ) -> Result<()> {
-        if frame >= engine.frames || engine.parts().len() != self.parts.len() {
+        if frame >= engine.frames() || engine.parts().len() != self.parts.len() {
             return Err(Error::Invalid(format!(
                 "render: frame {frame} of a batch of {} (this renderer was made for {} parts)",
-                engine.frames,
+                engine.frames(),
                 self.parts.len()
             )));
         }

@@ -99,12 +99,12 @@ pub struct DeformEngine {
     k: usize,
     pivot: [f32; 3],
     /// Frames per batch this device and mesh allow.
-    pub capacity: usize,
+    capacity: usize,
     max_groups: u32,
     parts: Vec<EnginePart>,
     shared: Shared,
     /// Frames held in the output buffers after the last run.
-    pub frames: usize,
+    frames: usize,
 }
 
 /// Per-part static buffer indices in `EnginePart::statics`.
@@ -223,6 +223,16 @@ impl DeformEngine {
 
     pub fn vertex_count(&self) -> usize {
         self.vertex_count
+    }
+
+    /// Frames per batch this device and mesh allow: a longer batch runs in slices of this.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Frames held in the output buffers after the last run.
+    pub fn frames(&self) -> usize {
+        self.frames
     }
 
     /// The parts the mesh runs as (one unless it passes the binding limit), with their buffers.
