@@ -423,11 +423,9 @@ pub fn compression(
             };
             let d0 = Vec3::from(rest[a as usize]).distance(Vec3::from(rest[b as usize]));
             let df = at(a).distance(at(b));
-            out.push(if d0 > 0.0 {
-                (scale * (d0 - df).abs() / d0).clamp(0.0, 1.0)
-            } else {
-                0.0
-            });
+            out.push(
+                super::compression_rate(f64::from(d0), f64::from(df), f64::from(scale)) as f32,
+            );
         }
     }
     out

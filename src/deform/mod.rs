@@ -12,6 +12,18 @@ pub mod stream;
 /// s of eq. 8.33 (default 6).
 pub const COMPRESSION_SCALE: f32 = 6.0;
 
+/// Eq. 8.33, p = clamp(s·|d0 − df| / d0, 0, 1): the one CPU statement of it, called by the
+/// take's compression track (`wrinkle`) and by `cpu::compression` on the mesh, the reference of
+/// the GPU kernel (shaders/deform.wgsl `compression`). 0 where the rest distance d0 is not
+/// positive.
+pub fn compression_rate(d0: f64, df: f64, scale: f64) -> f64 {
+    if d0 > 0.0 {
+        (scale * (d0 - df).abs() / d0).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
 use crate::error::{Error, Result};
 
 /// Sparse skinning weights: `k` (marker, weight) slots per vertex; weight 0 marks an unused slot.

@@ -152,7 +152,7 @@ pub fn compression_track(
             };
             let df = at(a, ra).distance(at(b, rb));
             p.push(if df.is_finite() {
-                (opts.scale * (d0 - df).abs() / d0).clamp(0.0, 1.0)
+                crate::deform::compression_rate(d0, df, opts.scale)
             } else {
                 f64::NAN
             });
