@@ -1,19 +1,44 @@
 //! The last step of merging (beyond the thesis' §7.3.1): fragments the neighbourhood rounds
 //! leave over are fitted into the gap of the track they continue best.
 
-use super::merge::{dist, Track};
+use super::merge::{disjoint, dist, Track};
+use crate::mocap::Take;
 
 /// A gap fit is taken below this cost (the worst junction's jump over what it may move).
-pub(super) const GAP_FIT_LIMIT: f64 = 1.0;
+const GAP_FIT_LIMIT: f64 = 1.0;
 /// What a marker may move across a junction: this much plus `GAP_FIT_SPEED_M_PER_S` per second
 /// of gap (head motion of 17° moves face markers by up to about 0.1 m/s).
 const GAP_FIT_BASE_M: f64 = 0.004;
 const GAP_FIT_SPEED_M_PER_S: f64 = 0.08;
 
+/// The live pair of disjoint tracks of `raw` that joins best, (cost, into, from), when one joins
+/// below `GAP_FIT_LIMIT`.
+pub(super) fn best_gap_fit(tracks: &[Track], raw: &Take) -> Option<(f64, usize, usize)> {
+    let track_at = |t: &Track, f: usize| {
+        t.members
+            .iter()
+            .find(|&&m| !raw.is_missing(f, m))
+            .map(|&m| raw.position(f, m))
+    };
+    let mut best: Option<(f64, usize, usize)> = None;
+    for ta in (0..tracks.len()).filter(|&t| tracks[t].alive) {
+        for tb in (0..tracks.len()).filter(|&t| t != ta && tracks[t].alive) {
+            if !disjoint(&tracks[ta].runs, &tracks[tb].runs) {
+                continue;
+            }
+            let cost = junction_cost(&tracks[ta], &tracks[tb], raw.rate_hz, &track_at);
+            if cost < GAP_FIT_LIMIT && best.is_none_or(|b| cost < b.0) {
+                best = Some((cost, ta, tb));
+            }
+        }
+    }
+    best
+}
+
 /// How badly two disjoint tracks join: at every switch from one to the other, the distance from
 /// where the first was heading (its last velocity, damped by half) to where the second starts,
 /// over what may move in that gap; the worst junction counts.
-pub(super) fn junction_cost(
+fn junction_cost(
     a: &Track,
     b: &Track,
     rate_hz: f64,

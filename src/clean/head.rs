@@ -131,6 +131,8 @@ impl Skull<'_> {
         for (f, t) in &anchors {
             poses[*f] = Some(*t);
         }
+        // The frames of one gap between complete frames share both views: computed once a gap.
+        let mut views: Option<(usize, Option<Vec<DVec3>>, Option<Vec<DVec3>>)> = None;
         for f in 0..frames {
             if poses[f].is_some() {
                 continue;
@@ -138,7 +140,11 @@ impl Skull<'_> {
             let after = anchors.partition_point(|a| a.0 < f);
             let before = &anchors[after.saturating_sub(LOCAL_ANCHORS)..after];
             let next = &anchors[after..(after + LOCAL_ANCHORS).min(anchors.len())];
-            let local = match (self.seen_shape(before), self.seen_shape(next)) {
+            if views.as_ref().is_none_or(|v| v.0 != after) {
+                views = Some((after, self.seen_shape(before), self.seen_shape(next)));
+            }
+            let (_, seen_before, seen_next) = views.as_ref().expect("set just above");
+            let local = match (seen_before.clone(), seen_next.clone()) {
                 (Some(b), Some(n)) => {
                     let (fa, fb) = (before[before.len() - 1].0, next[0].0);
                     let w = (f - fa) as f64 / (fb - fa) as f64;

@@ -12,7 +12,7 @@
 //! which rarely exist with many dropouts; the tolerance grows with the gap because faces move;
 //! candidates compete globally, best first, instead of first come first served.
 
-use super::gap_fit::{junction_cost, GAP_FIT_LIMIT};
+use super::gap_fit::best_gap_fit;
 use crate::mocap::{Provenance, Take};
 
 /// How many reference markers, nearest to the vanish point first, enter a comparison
@@ -264,24 +264,7 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
     // best (no overlap, the path continuous at every junction): what the neighbourhood rounds
     // could not decide, e.g. a marker back after a dropout that overlapped its neighbours' own.
     while opts.expected_markers > 0 && !done(alive) {
-        let track_at = |t: &Track, f: usize| {
-            t.members
-                .iter()
-                .find(|&&m| present(f, m))
-                .map(|&m| raw.position(f, m))
-        };
-        let mut best: Option<(f64, usize, usize)> = None;
-        for ta in (0..tracks.len()).filter(|&t| tracks[t].alive) {
-            for tb in (0..tracks.len()).filter(|&t| t != ta && tracks[t].alive) {
-                if !disjoint(&tracks[ta].runs, &tracks[tb].runs) {
-                    continue;
-                }
-                let cost = junction_cost(&tracks[ta], &tracks[tb], raw.rate_hz, &track_at);
-                if cost < GAP_FIT_LIMIT && best.is_none_or(|b| cost < b.0) {
-                    best = Some((cost, ta, tb));
-                }
-            }
-        }
+        let best = best_gap_fit(&tracks, raw);
         let Some((cost, ta, tb)) = best else {
             break;
         };
@@ -517,7 +500,7 @@ pub(super) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 }
 
 /// Two sorted run lists share no frame (overlapping trajectories are never one marker).
-fn disjoint(a: &[(usize, usize)], b: &[(usize, usize)]) -> bool {
+pub(super) fn disjoint(a: &[(usize, usize)], b: &[(usize, usize)]) -> bool {
     let (mut i, mut j) = (0, 0);
     while i < a.len() && j < b.len() {
         if a[i].1 < b[j].0 {
