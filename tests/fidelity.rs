@@ -4,9 +4,9 @@
 //! head's own recorded blendshape performance runs when `../shared/data` is beside the checkout.
 
 use markerskin::bind::Method;
-use markerskin::experiment::chain::ChainOptions;
+use markerskin::experiment::chain::{prepare, ChainOptions};
 use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport, Run};
-use markerskin::fidelity::synthetic::{performance, Motion};
+use markerskin::fidelity::synthetic::{performance, with_lower_teeth, Motion};
 use markerskin::fidelity::Performance;
 use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::gltf_animation::load_morph_animation;
@@ -26,10 +26,18 @@ struct Case {
 }
 
 fn lee(motion: &Motion) -> Case {
+    lee_with(motion, false)
+}
+
+/// The embedded head, with a lower-teeth part inside its mouth when `teeth`.
+fn lee_with(motion: &Motion, teeth: bool) -> Case {
     let corr_path = root().join("assets/correspondences/LeePerrySmith.toml");
     let corr = Correspondence::load(&corr_path).unwrap();
     let set = MarkerSet::resolve("animface41").unwrap();
-    let mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mut mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    if teeth {
+        mesh = with_lower_teeth(&mesh, &corr, &set).unwrap();
+    }
     let perf = performance(&mesh, &corr, &set, motion).unwrap();
     Case {
         perf,
@@ -80,8 +88,8 @@ fn print(r: &FidelityReport) {
     for x in &r.runs {
         let s = &x.score;
         eprintln!(
-            "{:<18} overall {:.3} skin {:.3} markers {:.4} amplitude {:.3} lips {:?}",
-            x.method, s.overall, s.skin, s.at_markers, s.amplitude, s.lips_open
+            "{:<18} overall {:.3} skin {:.3} apart {:?} markers {:.4} amplitude {:.3} lips {:?}",
+            x.method, s.overall, s.skin, s.apart, s.at_markers, s.amplitude, s.lips_open
         );
     }
 }
@@ -148,6 +156,9 @@ fn the_facecap_performance_comes_back_on_its_own_head() {
     let s = &run(&r, Method::Biharmonic).score;
     assert!(s.at_markers <= 0.01, "at the markers {}", s.at_markers);
     assert!(s.skin <= 0.25, "on the skin {}", s.skin);
+    // The teeth and gums (half the motion, no marker on them) follow the jaw hinge.
+    assert!(s.overall <= 0.25, "overall {}", s.overall);
+    assert!(s.apart.unwrap() <= 0.3, "apart from the skin {:?}", s.apart);
     assert!(s.lips_open.unwrap() <= 0.1, "lips open {:?}", s.lips_open);
     let nn = &run(&r, Method::NaturalNeighbour).score;
     assert!(s.overall < nn.overall, "{} vs {}", s.overall, nn.overall);
@@ -158,6 +169,65 @@ fn the_facecap_performance_comes_back_on_its_own_head() {
             s.regions[region]
         );
     }
+}
+
+#[test]
+fn teeth_no_marker_reaches_follow_the_jaw_hinge() {
+    let case = lee_with(&Motion::JAW_BROWS_SMILE, true);
+    let plain = lee(&Motion::JAW_BROWS_SMILE);
+    let chain = ChainOptions::default();
+    let p = prepare(
+        case.perf.mesh.clone(),
+        &sample(&case),
+        &case.corr,
+        &case.corr_path,
+        &case.set,
+        &ChainOptions {
+            keep_take_as_is: true,
+            ..chain.clone()
+        },
+    )
+    .unwrap();
+    let teeth = plain.perf.mesh.vertex_count()..case.perf.mesh.vertex_count();
+    let names = &p.binding.marker_names;
+    assert!(names.iter().any(|n| n == "Jaw_A"), "{names:?}");
+    assert!(p.binding.report.notes.iter().any(|n| n.starts_with("jaw:")));
+    // Every tooth hangs on the jaw's three virtual markers alone, weights summing to 1, and
+    // the hinge's displacement field is what they carry.
+    let inf = &p.binding.influences;
+    let batch = p.frame_batch(&[0, 30]).unwrap();
+    let jaw = p.retarget.jaw.as_ref().unwrap();
+    for v in teeth.clone() {
+        let slots = v * inf.k..(v + 1) * inf.k;
+        let sum: f32 = inf.weights[slots.clone()].iter().sum();
+        assert!((sum - 1.0).abs() < 1e-5, "vertex {v}: {sum}");
+        for s in slots.filter(|&s| inf.weights[s] > 0.0) {
+            assert!(names[inf.markers[s] as usize].starts_with("Jaw_"));
+        }
+    }
+    let m = batch.markers;
+    let moved: Vec<[f32; 3]> = (0..m).map(|i| batch.deltas[m + i]).collect();
+    assert!(moved.iter().any(|d| d[1] != 0.0), "frame 30 opens the jaw");
+    assert!(jaw.drivers.iter().any(|d| d == "Chin"));
+    let r = score(&case, &[Method::Biharmonic], chain.clone());
+    let without = score(&plain, &[Method::Biharmonic], chain);
+    print(&r);
+    let (s, w) = (&r.runs[0].score, &without.runs[0].score);
+    // The synthetic jaw turns about its own hinge (at the nose's height), not the one the
+    // chain places from the markers, so this is the hinge's error where it is misplaced.
+    assert!(s.apart.unwrap() <= 0.45, "teeth {:?}", s.apart);
+    assert!(
+        s.overall <= w.overall + 0.01,
+        "{} vs {}",
+        s.overall,
+        w.overall
+    );
+    assert!(w.apart.is_none());
+}
+
+fn sample(case: &Case) -> markerskin::mocap::Take {
+    let scale = markerskin::fidelity::take_scale(&case.perf.mesh, &case.corr);
+    markerskin::fidelity::sample_take(&case.perf, &case.corr, &case.set, scale).unwrap()
 }
 
 #[test]

@@ -137,9 +137,37 @@ struct LeeScene {
     pairs: Vec<[u32; 2]>,
 }
 
+impl LeeScene {
+    /// The worst relative GPU/CPU difference of every output over the scene's frames.
+    fn compare(&self, ctx: &GpuContext) -> [f32; 4] {
+        compare(
+            ctx,
+            &self.mesh,
+            &self.topo,
+            &self.influences,
+            &self.rig,
+            &self.batch,
+            &self.rest,
+            &self.pairs,
+        )
+    }
+}
+
 fn lee_scene() -> LeeScene {
+    lee_scene_with(false)
+}
+
+/// The embedded head with CheeksMoCap, with a lower-teeth part on the jaw hinge when `teeth`.
+fn lee_scene_with(teeth: bool) -> LeeScene {
     let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
-    let (mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
+    let (mut mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
+    if teeth {
+        let corr = markerskin::markerset::Correspondence::load(&markerskin::defaults::asset(
+            "assets/correspondences/LeePerrySmith.toml",
+        ))
+        .unwrap();
+        mesh = markerskin::fidelity::synthetic::with_lower_teeth(&mesh, &corr, &set).unwrap();
+    }
     let topo = Topology::new(&mesh);
     let b = bind(&mesh, &topo, &r, &set, &BindOptions::default()).unwrap();
     let track = estimate_head_motion(&take, &rigid_indices(&take, &set).unwrap(), 0).unwrap();
@@ -148,10 +176,7 @@ fn lee_scene() -> LeeScene {
     let rest: Vec<[f32; 3]> = b
         .marker_names
         .iter()
-        .map(|n| {
-            let m = r.markers.iter().find(|m| &m.name == n).unwrap();
-            glam::DVec3::from(m.position).as_vec3().to_array()
-        })
+        .map(|n| r.rest_position(n).unwrap().as_vec3().to_array())
         .collect();
     let index = |n: &str| b.marker_names.iter().position(|m| m == n).unwrap() as u32;
     let pairs: Vec<[u32; 2]> = set
@@ -176,17 +201,18 @@ fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
     eprintln!("adapter: {} ({})", ctx.report.name, ctx.report.backend);
     let s = lee_scene();
     assert!(s.rig.weights.contains(&0.0), "the shoulders stay");
-    let worst = compare(
-        &ctx,
-        &s.mesh,
-        &s.topo,
-        &s.influences,
-        &s.rig,
-        &s.batch,
-        &s.rest,
-        &s.pairs,
-    );
+    let worst = s.compare(&ctx);
     eprintln!("LeePerrySmith, 80 frames: worst relative GPU/CPU difference {worst:?} (positions, normals, tangents, compression)");
+    assert!(worst.iter().all(|w| *w < 1e-5), "{worst:?}");
+}
+
+#[test]
+fn gpu_equals_cpu_with_teeth_on_the_jaw_hinge() {
+    let Some(ctx) = context() else { return };
+    let s = lee_scene_with(true);
+    assert!(s.batch.markers > 41, "the jaw's virtual markers are bound");
+    let worst = s.compare(&ctx);
+    eprintln!("LeePerrySmith with lower teeth on the jaw hinge, 80 frames: worst relative GPU/CPU difference {worst:?}");
     assert!(worst.iter().all(|w| *w < 1e-5), "{worst:?}");
 }
 

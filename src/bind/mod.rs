@@ -11,7 +11,7 @@ pub mod weights;
 
 use crate::deform::Influences;
 use crate::error::{Error, Result};
-use crate::markerset::MarkerSet;
+use crate::markerset::{MarkerSet, Region};
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use crate::retarget::Retarget;
@@ -31,6 +31,14 @@ pub struct BindOptions {
     pub sigma_rad: f64,
     /// Surface restriction and eyelid re-weighting (§8.4.3).
     pub restrict: bool,
+    /// Biharmonic only: parts no marker reaches inside the mouth follow the retarget's jaw
+    /// hinge (`retarget::jaw`) instead of the projection.
+    #[serde(default = "yes")]
+    pub jaw: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for BindOptions {
@@ -40,6 +48,7 @@ impl Default for BindOptions {
             k: 8,
             sigma_rad: 0.05,
             restrict: true,
+            jaw: true,
         }
     }
 }
@@ -272,22 +281,48 @@ pub fn bind(
     } else {
         None
     };
+    // Parts no marker reaches inside the mouth (teeth, gums, the mouth bag: their nearest
+    // marker is on the mouth or chin) follow the jaw's virtual markers or the head, nothing else.
+    let jaw = retarget.jaw.as_ref().filter(|_| surface && opts.jaw);
+    let jaw_base = names.len() as u32;
+    let mouth_marker: Vec<(DVec3, bool)> = kept
+        .iter()
+        .map(|m| {
+            let region = set.get(&m.name).map(|d| d.region);
+            let mouth = matches!(region, Some(Region::Mouth | Region::Chin));
+            (DVec3::from(m.position), mouth)
+        })
+        .collect();
+    let inside_mouth = |at: DVec3| {
+        mouth_marker
+            .iter()
+            .min_by(|a, b| {
+                a.0.distance_squared(at)
+                    .total_cmp(&b.0.distance_squared(at))
+            })
+            .is_some_and(|m| m.1)
+    };
     let n = mesh.vertex_count();
     let k = opts.k;
     let mut markers = vec![0u32; n * k];
     let mut weights = vec![0f32; n * k];
     const CHUNK: usize = 4096;
-    let stats: Vec<[f64; 6]> = markers
+    let stats: Vec<[f64; 7]> = markers
         .par_chunks_mut(CHUNK * k)
         .zip(weights.par_chunks_mut(CHUNK * k))
         .enumerate()
         .map(|(c, (ms, ws))| {
             let (mut cands, mut scratch) = (Vec::new(), Vec::new());
-            let mut s = [0.0f64; 6];
+            let mut s = [0.0f64; 7];
             for i in 0..ms.len() / k {
                 let v = c * CHUNK + i;
-                let p = project(frame, glam::Vec3::from(mesh.positions[v]).as_dvec3());
+                let at = glam::Vec3::from(mesh.positions[v]).as_dvec3();
+                let p = project(frame, at);
                 let on_field = field.as_ref().filter(|f| !f.is_detached(v));
+                let jaw_share = match (jaw, &field) {
+                    (Some(j), Some(f)) if f.is_detached(v) && inside_mouth(at) => Some(j),
+                    _ => None,
+                };
                 if let Some(f) = on_field {
                     f.candidates(v, &mut cands);
                     if cands.is_empty() {
@@ -305,6 +340,16 @@ pub fn bind(
                             }
                         }
                     }
+                } else if let Some(j) = jaw_share {
+                    // The jaw's share by the hinge's barycentric weights, the rest the head's.
+                    let share = j.share(at);
+                    cands.clear();
+                    for (m, w) in (jaw_base..).zip(j.barycentric(at)) {
+                        if share * w > 0.0 {
+                            cands.push((m, share * w));
+                        }
+                    }
+                    s[6] += 1.0;
                 } else if !diagram.inside_ring(p) {
                     s[1] += 1.0;
                     ms[i * k..(i + 1) * k].fill(0);
@@ -313,7 +358,8 @@ pub fn bind(
                 } else {
                     weighting.candidates(p, &mut cands, &mut scratch);
                 }
-                if let Some(r) = restriction.as_ref().filter(|_| on_field.is_none()) {
+                let projected = on_field.is_none() && jaw_share.is_none();
+                if let Some(r) = restriction.as_ref().filter(|_| projected) {
                     let e = r.apply(v, p, &mut cands);
                     s[2] += f64::from(u8::from(e.restricted));
                     s[3] += f64::from(u8::from(e.reweighted));
@@ -336,7 +382,7 @@ pub fn bind(
         .collect();
     let total = stats
         .iter()
-        .fold([0.0; 6], |a, s| std::array::from_fn(|i| a[i] + s[i]));
+        .fold([0.0; 7], |a, s| std::array::from_fn(|i| a[i] + s[i]));
     let mut notes = restriction.map(|r| r.notes).unwrap_or_else(|| {
         vec!["surface restriction off: lips and eyelids may pull across the mouth and eyes".into()]
     });
@@ -351,6 +397,18 @@ pub fn bind(
             f.undershooting,
             biharmonic::UNDERSHOOT,
             f.min_weight
+        ));
+    }
+    let mut names = names;
+    if let Some(j) = jaw.filter(|_| total[6] > 0.0) {
+        names.extend(crate::retarget::jaw::JAW_MARKERS.map(String::from));
+        notes.push(format!(
+            "jaw: {} vertices inside the mouth on parts no marker reaches follow the hinge \
+             (axis {:.3?}, through {:.3?}) opened by {}, or the head",
+            total[6] as usize,
+            j.axis,
+            j.centre,
+            j.drivers.join(", ")
         ));
     }
     if opts.method == Method::NaturalNeighbour {

@@ -10,6 +10,9 @@ use crate::error::{Error, Result};
 use crate::mocap::{Provenance, Take};
 use glam::{DQuat, DVec3};
 
+/// A gap's key (the next complete frame) and the skull as seen from its two ends.
+type GapViews = (usize, Option<Vec<DVec3>>, Option<Vec<DVec3>>);
+
 /// Weight of a gap fill where a frame has fewer than three measured rigid markers: a fill is
 /// derived from its neighbours' motion, expression included.
 const FILLED_WEIGHT: f64 = 0.05;
@@ -132,7 +135,7 @@ impl Skull<'_> {
             poses[*f] = Some(*t);
         }
         // The frames of one gap between complete frames share both views: computed once a gap.
-        let mut views: Option<(usize, Option<Vec<DVec3>>, Option<Vec<DVec3>>)> = None;
+        let mut views: Option<GapViews> = None;
         for f in 0..frames {
             if poses[f].is_some() {
                 continue;

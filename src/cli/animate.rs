@@ -155,10 +155,8 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
                 .marker_names
                 .iter()
                 .map(|n| {
-                    let m = r.markers.iter().find(|m| &m.name == n);
-                    m.map_or([0.0; 3], |m| {
-                        glam::DVec3::from(m.position).as_vec3().to_array()
-                    })
+                    r.rest_position(n)
+                        .map_or([0.0; 3], |p| p.as_vec3().to_array())
                 })
                 .collect();
             Some(Skin::new(

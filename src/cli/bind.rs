@@ -26,6 +26,10 @@ pub struct BindArgs {
     /// Skip the surface restriction at the mouth and eyes (§8.4.3).
     #[arg(long)]
     no_restrict: bool,
+    /// Leave the teeth and the mouth's inside (parts no marker reaches) off the jaw hinge: they
+    /// are weighed in the projection as the thesis weighs every vertex.
+    #[arg(long)]
+    no_jaw: bool,
     /// Marker set (preset or TOML); default: the one the retarget names.
     #[arg(long)]
     markerset: Option<String>,
@@ -50,6 +54,7 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
         k: args.k,
         sigma_rad: args.sigma,
         restrict: !args.no_restrict,
+        jaw: !args.no_jaw,
     };
     let hash = crate::mesh::content_hash(&mesh);
     retarget

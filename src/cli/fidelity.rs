@@ -2,7 +2,7 @@
 
 use crate::bind::Method;
 use crate::fidelity::score::{evaluate, FidelityOptions, FidelityReport};
-use crate::fidelity::synthetic::{performance, Motion};
+use crate::fidelity::synthetic::{performance, with_lower_teeth, Motion};
 use crate::fidelity::Performance;
 use crate::markerset::Correspondence;
 use crate::mesh::gltf_animation::load_morph_animation;
@@ -22,6 +22,10 @@ pub struct FidelityArgs {
     /// A synthetic performance (jaw-brows-smile or asymmetric) instead of the mesh's animation.
     #[arg(long)]
     synthetic: Option<String>,
+    /// With a synthetic performance: add a lower-teeth part inside the mouth (apart from the
+    /// skin, no marker on it) that the synthetic jaw carries rigidly.
+    #[arg(long)]
+    teeth: bool,
     /// Weighting methods to score (default: every one).
     #[arg(long, value_enum, value_delimiter = ',')]
     methods: Vec<Method>,
@@ -74,8 +78,14 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
             let motion = Motion::named(&name).with_context(|| {
                 format!("--synthetic '{name}': expected jaw-brows-smile or asymmetric")
             })?;
+            let mesh = if args.teeth {
+                with_lower_teeth(&mesh, &corr, &set)?
+            } else {
+                mesh
+            };
             performance(&mesh, &corr, &set, &motion)?
         }
+        None if args.teeth => bail!("--teeth goes with a synthetic performance"),
         None => {
             let anim = load_morph_animation(&mesh_path, corr.mesh_node.as_deref())?;
             Performance::from_morph_animation(mesh, &anim)
@@ -146,8 +156,16 @@ fn print_table(r: &FidelityReport) {
         r.performance, r.vertices, r.frames, r.markers, r.metres_per_unit
     );
     println!(
-        "{:<18} {:>7} {:>5} {:>8} {:>6} {:>8} {:>9} {:>10}  worst region",
-        "method", "amplify", "head", "overall", "skin", "markers", "amplitude", "lips open"
+        "{:<18} {:>7} {:>5} {:>8} {:>6} {:>6} {:>8} {:>9} {:>10}  worst region",
+        "method",
+        "amplify",
+        "head",
+        "overall",
+        "skin",
+        "apart",
+        "markers",
+        "amplitude",
+        "lips open"
     );
     for run in &r.runs {
         let s = &run.score;
@@ -157,12 +175,13 @@ fn print_table(r: &FidelityReport) {
             .max_by(|a, b| a.1.error.total_cmp(&b.1.error))
             .map_or(String::new(), |(n, g)| format!("{n} {:.3}", g.error));
         println!(
-            "{:<18} {:>7.2} {:>5} {:>8.3} {:>6.3} {:>8.3} {:>9.3} {:>10}  {worst}",
+            "{:<18} {:>7.2} {:>5} {:>8.3} {:>6.3} {:>6} {:>8.3} {:>9.3} {:>10}  {worst}",
             run.method,
             run.amplify,
             if run.head_motion { "on" } else { "off" },
             s.overall,
             s.skin,
+            s.apart.map_or("-".into(), |a| format!("{a:.3}")),
             s.at_markers,
             s.amplitude,
             s.lips_open.map_or("-".into(), |l| format!("{l:.3}")),

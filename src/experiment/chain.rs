@@ -116,7 +116,7 @@ pub fn prepare(
             if let Some(missing) = b
                 .marker_names
                 .iter()
-                .find(|n| !retarget.markers.iter().any(|m| &m.name == *n))
+                .find(|n| retarget.rest_position(n).is_none())
             {
                 return Err(Error::Invalid(format!(
                     "the saved binding's marker '{missing}' is not in the retarget"

@@ -43,6 +43,8 @@ pub struct Score {
     /// The same over the skin alone: the mesh parts a marker sits on (not teeth, a mouth bag or
     /// lashes modelled as separate parts).
     pub skin: f64,
+    /// The same over the parts no marker sits on (none when every part has a marker).
+    pub apart: Option<f64>,
     /// The same at the marker vertices alone.
     pub at_markers: f64,
     /// RMS predicted displacement over RMS true displacement (1 = full amplitude).
@@ -320,6 +322,10 @@ fn score_prepared(
                 let on = |x: &[f64]| (0..v).filter(|&i| g.skin[i]).map(|i| x[i]).sum::<f64>();
                 ratio(on(&err), on(&truth))
             },
+            apart: g.skin.contains(&false).then(|| {
+                let off = |x: &[f64]| (0..v).filter(|&i| !g.skin[i]).map(|i| x[i]).sum::<f64>();
+                ratio(off(&err), off(&truth))
+            }),
             at_markers: ratio(
                 sum(&err, &mut mv.iter().copied()),
                 sum(&truth, &mut mv.iter().copied()),

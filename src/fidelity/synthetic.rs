@@ -101,6 +101,7 @@ pub fn performance(
     let h = (forehead.y - chin.y).abs().max(1e-9);
     let mouth_x = 0.5 * (lend.x + rend.x);
     let front = up_lip.z;
+    let lip_line = 0.5 * (lend.y + rend.y);
     let hinge = DVec3::new(0.0, nose.y, front - 0.45 * h);
     let to_world = DMat3::from_cols(frame.left(), frame.up, frame.forward);
     let locals: Vec<DVec3> = mesh
@@ -146,10 +147,13 @@ pub fn performance(
         .iter()
         .enumerate()
         .map(|(i, l)| {
+            // A part no surface path reaches (teeth) goes with the jaw below the lip line.
             let lean = if du[i].is_finite() && dl[i].is_finite() {
                 f64::from(du[i] - dl[i])
+            } else if l.y < lip_line {
+                h
             } else {
-                0.0
+                -h
             };
             let back = front - l.z;
             smoothstep(-0.04 * h, 0.04 * h, lean)
@@ -204,4 +208,72 @@ pub fn performance(
         rate_hz: motion.rate_hz,
         frames,
     })
+}
+
+/// `mesh` with a lower-teeth part added inside the mouth: a strip bent as a dental arch, apart
+/// from the skin (no shared position), behind the lower lip marker and below the lip line, as
+/// a scanned or sculpted head's teeth are. The synthetic jaw carries it rigidly, so a chain
+/// that leaves such parts behind is seen to.
+pub fn with_lower_teeth(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> Result<Mesh> {
+    let frame = crate::mesh::morph::mesh_face_frame(mesh, corr, set)?;
+    let at = |name: &str| -> Result<DVec3> {
+        let p = corr
+            .vertices
+            .get(name)
+            .and_then(|&v| mesh.positions.get(v as usize))
+            .ok_or_else(|| {
+                Error::Invalid(format!("lower teeth: the correspondence lacks '{name}'"))
+            })?;
+        Ok(frame.to_local(glam::Vec3::from(*p).as_dvec3()))
+    };
+    let (lip, lend, rend) = (at("Mouth_Down")?, at("Mouth_Lend")?, at("Mouth_Rend")?);
+    let h = (at("ForeHead_M")?.y - at("Chin")?.y).abs().max(1e-9);
+    let (mid, r) = (0.5 * (lend.x + rend.x), 0.4 * (lend.x - rend.x).abs());
+    let top = 0.5 * (lip.y + 0.5 * (lend.y + rend.y));
+    let rows = [top, top - 0.03 * h, top - 0.06 * h];
+    const SEGMENTS: usize = 16;
+    let base = mesh.vertex_count() as u32;
+    let mut out = mesh.clone();
+    let to_world = DMat3::from_cols(frame.left(), frame.up, frame.forward);
+    for i in 0..=SEGMENTS {
+        let phi = (-75.0 + 150.0 * i as f64 / SEGMENTS as f64).to_radians();
+        for &y in &rows {
+            let l = DVec3::new(
+                mid + r * phi.sin(),
+                y,
+                lip.z - 0.06 * h - r * (1.0 - phi.cos()),
+            );
+            out.positions
+                .push((frame.origin + to_world * l).as_vec3().to_array());
+        }
+    }
+    let id = |i: usize, row: usize| base + (i * rows.len() + row) as u32;
+    for i in 0..SEGMENTS {
+        for row in 0..rows.len() - 1 {
+            let (a, b, c, d) = (
+                id(i, row),
+                id(i + 1, row),
+                id(i + 1, row + 1),
+                id(i, row + 1),
+            );
+            out.triangles.push([a, b, c]);
+            out.triangles.push([a, c, d]);
+        }
+    }
+    let added = out.positions.len() - mesh.vertex_count();
+    if let Some(n) = &mut out.normals {
+        n.extend(std::iter::repeat_n(
+            frame.forward.as_vec3().to_array(),
+            added,
+        ));
+    }
+    if let Some(uv) = &mut out.uvs {
+        uv.extend(std::iter::repeat_n([0.0, 0.0], added));
+    }
+    for t in &mut out.morph_targets {
+        t.position_deltas
+            .extend(std::iter::repeat_n([0.0; 3], added));
+    }
+    out.name = format!("{} with lower teeth", mesh.name);
+    Ok(out)
 }

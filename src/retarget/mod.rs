@@ -4,6 +4,7 @@
 
 pub mod align;
 pub mod holdout;
+pub mod jaw;
 pub mod motion;
 pub mod propose;
 pub mod rbf;
@@ -110,6 +111,9 @@ pub struct Retarget {
     pub global_box: Option<GlobalBox>,
     pub region_boxes: Vec<RegionBox>,
     pub markers: Vec<RetargetedMarker>,
+    /// The jaw hinge and its virtual markers (none when the marker set lacks chin or mouth).
+    #[serde(default)]
+    pub jaw: Option<jaw::Jaw>,
     /// `mesh::content_hash` of the mesh it was made for, so a saved retarget is never applied
     /// to another mesh.
     #[serde(default)]
@@ -370,6 +374,7 @@ pub fn retarget(
         mesh_frame,
         global_box,
         region_boxes,
+        jaw: jaw::Jaw::place(&markers, set, &mesh_frame, &mesh.positions),
         markers,
         mesh_hash: None,
     })
@@ -416,6 +421,29 @@ impl Retarget {
                 rest + m.motion_matrix() * (p - DVec3::from(m.rest_in_take))
             })
             .collect())
+    }
+
+    /// The jaw's virtual markers where the markers are `on_mesh` (as `marker_positions`
+    /// gives them), or none without a jaw.
+    pub fn jaw_positions(&self, on_mesh: &[DVec3]) -> Option<[DVec3; 3]> {
+        let jaw = self.jaw.as_ref()?;
+        let (rest, now): (Vec<DVec3>, Vec<DVec3>) = jaw
+            .drivers
+            .iter()
+            .filter_map(|n| self.markers.iter().position(|m| &m.name == n))
+            .filter_map(|i| Some((DVec3::from(self.markers[i].position), *on_mesh.get(i)?)))
+            .unzip();
+        let th = jaw.opening(&rest, &now);
+        Some(jaw.positions(th))
+    }
+
+    /// The rest position on the mesh of a marker, real or one of the jaw's virtual markers.
+    pub fn rest_position(&self, name: &str) -> Option<DVec3> {
+        if let Some(m) = self.markers.iter().find(|m| m.name == name) {
+            return Some(DVec3::from(m.position));
+        }
+        let k = jaw::JAW_MARKERS.iter().position(|j| *j == name)?;
+        self.jaw.as_ref().map(|j| DVec3::from(j.markers[k]))
     }
 
     /// The take frame the rest pose was taken from.
