@@ -90,6 +90,7 @@ fn units_per_metre(h: &Head) -> f64 {
 fn register_onto(template: &Head, target: &Head) -> (Proposal, Vec<(String, f64)>) {
     let set = MarkerSet::preset("animface41").unwrap();
     let landmarks = Correspondence {
+        jaw_hinge: None,
         vertices: SIX
             .iter()
             .map(|n| (n.to_string(), target.corr.vertices[*n]))

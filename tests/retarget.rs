@@ -109,6 +109,7 @@ fn motion_of_a_similar_face_is_mapped_exactly() {
         mesh: String::new(),
         mesh_node: None,
         markerset: "animface41".into(),
+        jaw_hinge: None,
         vertices: take
             .labels
             .iter()
@@ -187,6 +188,7 @@ fn oriented_boxes_scale_each_area_by_its_own_ratio() {
         mesh: String::new(),
         mesh_node: None,
         markerset: "animface41".into(),
+        jaw_hinge: None,
         vertices: (0..take.markers())
             .map(|i| (take.labels[i].clone(), i as u32))
             .collect(),
@@ -263,6 +265,7 @@ fn proposal_error(landmark_names: &[&str]) -> (f64, Correspondence) {
     let take = cheeks();
     let set = MarkerSet::preset("animface41").unwrap();
     let landmarks = Correspondence {
+        jaw_hinge: None,
         vertices: corr
             .vertices
             .iter()
@@ -326,6 +329,7 @@ fn a_correspondence_is_proposed_from_a_few_landmarks() {
     assert!(mean6 < 25.0 && mean10 < 17.0, "{mean6:.1} / {mean10:.1} mm");
     let (mesh, corr, path) = lee();
     let too_few = Correspondence {
+        jaw_hinge: None,
         vertices: landmarks
             .vertices
             .iter()

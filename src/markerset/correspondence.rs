@@ -18,6 +18,10 @@ pub struct Correspondence {
     pub mesh_node: Option<String>,
     #[serde(default)]
     pub markerset: String,
+    /// A point on the jaw's hinge line, mesh units (`retarget::jaw`), where the placement from
+    /// the markers does not fit this head's jaw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jaw_hinge: Option<[f64; 3]>,
     pub vertices: BTreeMap<String, u32>,
 }
 
@@ -27,7 +31,17 @@ impl Correspondence {
     }
 
     pub fn from_toml(text: &str, path: &Path) -> Result<Correspondence> {
-        toml::from_str(text).map_err(|e| toml_error(path, &e))
+        let c: Correspondence = toml::from_str(text).map_err(|e| toml_error(path, &e))?;
+        if c.jaw_hinge
+            .is_some_and(|h| !h.iter().all(|x| x.is_finite()))
+        {
+            return Err(Error::format(
+                path,
+                "jaw_hinge",
+                "must be three finite numbers (a point on the hinge line, mesh units)",
+            ));
+        }
+        Ok(c)
     }
 
     pub fn to_toml(&self) -> String {
@@ -67,6 +81,16 @@ impl Correspondence {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_jaw_hinge_must_be_finite() {
+        let p = Path::new("c.toml");
+        let ok = Correspondence::from_toml("jaw_hinge = [0.0, -0.2, -0.1]\n[vertices]\n", p);
+        assert_eq!(ok.unwrap().jaw_hinge, Some([0.0, -0.2, -0.1]));
+        let bad = Correspondence::from_toml("jaw_hinge = [0.0, nan, 1.0]\n[vertices]\n", p);
+        let e = bad.unwrap_err().to_string();
+        assert!(e.contains("c.toml") && e.contains("jaw_hinge"), "{e}");
+    }
 
     #[test]
     fn validates_indices_and_names() {

@@ -337,6 +337,7 @@ fn carry(
         mesh: landmarks.mesh.clone(),
         mesh_node: landmarks.mesh_node.clone(),
         markerset: set.name.clone(),
+        jaw_hinge: None,
         vertices: Default::default(),
     };
     for (i, name) in names.iter().enumerate() {

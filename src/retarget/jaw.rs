@@ -42,13 +42,15 @@ pub struct Jaw {
 }
 
 impl Jaw {
-    /// The hinge for markers placed on a mesh, or none when the marker set lacks the chin or
-    /// lower-lip markers (two at least), the eyes or the mouth.
+    /// The hinge for markers placed on a mesh, through `hinge` when given (a correspondence's
+    /// `jaw_hinge`), or none when the marker set lacks the chin or lower-lip markers (two at
+    /// least), the eyes or the mouth.
     pub fn place(
         markers: &[RetargetedMarker],
         set: &MarkerSet,
         frame: &FaceFrame,
         mesh_positions: &[[f32; 3]],
+        hinge: Option<DVec3>,
     ) -> Option<Jaw> {
         let local = |m: &RetargetedMarker| frame.to_local(DVec3::from(m.position));
         let of = |keep: &dyn Fn(&RetargetedMarker) -> bool| -> Vec<DVec3> {
@@ -77,11 +79,14 @@ impl Jaw {
         let (eye, mouth_mean) = (mean(&eyes), mean(&mouth));
         let span = eyes.iter().map(|p| p.x).fold(f64::MIN, f64::max)
             - eyes.iter().map(|p| p.x).fold(f64::MAX, f64::min);
-        let centre = DVec3::new(
-            eye.x,
-            mouth_mean.y + (eye.y - mouth_mean.y) / 3.0,
-            eye.z - 0.5 * span,
-        );
+        let centre = match hinge {
+            Some(h) => DVec3::new(eye.x, frame.to_local(h).y, frame.to_local(h).z),
+            None => DVec3::new(
+                eye.x,
+                mouth_mean.y + (eye.y - mouth_mean.y) / 3.0,
+                eye.z - 0.5 * span,
+            ),
+        };
         // Share angles: to the corners' mean, to the upper lip's mean (a step without either).
         let below = |p: DVec3| (centre.y - p.y).atan2(p.z - centre.z);
         let full = below(if corners.is_empty() {

@@ -374,7 +374,13 @@ pub fn retarget(
         mesh_frame,
         global_box,
         region_boxes,
-        jaw: jaw::Jaw::place(&markers, set, &mesh_frame, &mesh.positions),
+        jaw: jaw::Jaw::place(
+            &markers,
+            set,
+            &mesh_frame,
+            &mesh.positions,
+            corr.jaw_hinge.map(DVec3::from),
+        ),
         markers,
         mesh_hash: None,
     })

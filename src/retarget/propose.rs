@@ -43,6 +43,7 @@ pub fn propose_correspondence(
         mesh: landmarks.mesh.clone(),
         mesh_node: landmarks.mesh_node.clone(),
         markerset: set.name.clone(),
+        jaw_hinge: None,
         vertices: landmarks.vertices.clone(),
     };
     let wanted: Vec<String> = set
