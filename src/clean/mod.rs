@@ -9,6 +9,7 @@ pub mod gaps;
 mod head;
 pub mod label;
 pub mod merge;
+mod merge_events;
 mod neighbours;
 mod pattern;
 mod pipeline;
