@@ -43,6 +43,11 @@ impl FaceFrame {
         DVec3::new(d.dot(self.left()), d.dot(self.up), d.dot(self.forward))
     }
 
+    /// World coordinates of local `l` (the inverse of `to_local`).
+    pub fn from_local(&self, l: DVec3) -> DVec3 {
+        self.origin + self.left() * l.x + self.up * l.y + self.forward * l.z
+    }
+
     /// The frontal-plane projection (x left, y up) used for 2D Voronoi labelling.
     pub fn project_2d(&self, p: DVec3) -> [f64; 2] {
         let l = self.to_local(p);

@@ -6,7 +6,7 @@
 use markerskin::bind::Method;
 use markerskin::experiment::chain::{prepare, ChainOptions};
 use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport, Run};
-use markerskin::fidelity::synthetic::{performance, with_lower_teeth, Motion};
+use markerskin::fidelity::synthetic::{jaw_hinge, performance, with_lower_teeth, Motion};
 use markerskin::fidelity::Performance;
 use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::gltf_animation::load_morph_animation;
@@ -227,21 +227,12 @@ fn teeth_no_marker_reaches_follow_the_jaw_hinge() {
 
 #[test]
 fn a_correspondence_can_place_the_jaw_hinge() {
-    // The synthetic jaw turns about its own hinge: at the nose's height, 0.45 face heights
-    // behind the upper lip. Named in the correspondence, the chain's hinge is that one.
+    // The synthetic jaw turns about its own hinge; named in the correspondence, the chain's
+    // hinge is that one.
     let mut case = lee_with(&Motion::JAW_BROWS_SMILE, true);
     let placed = score(&case, &[Method::Biharmonic], ChainOptions::default());
-    let mesh = &case.perf.mesh;
-    let frame = markerskin::mesh::morph::mesh_face_frame(mesh, &case.corr, &case.set).unwrap();
-    let local = |n: &str| {
-        let p = mesh.positions[case.corr.vertices[n] as usize];
-        frame.to_local(glam::Vec3::from(p).as_dvec3())
-    };
-    let h = (local("ForeHead_M").y - local("Chin").y).abs();
-    let hinge = glam::DVec3::new(0.0, local("NoseHead").y, local("Mouth_Up").z - 0.45 * h);
-    let world =
-        frame.origin + frame.left() * hinge.x + frame.up * hinge.y + frame.forward * hinge.z;
-    case.corr.jaw_hinge = Some(world.to_array());
+    let hinge = jaw_hinge(&case.perf.mesh, &case.corr, &case.set).unwrap();
+    case.corr.jaw_hinge = Some(hinge.to_array());
     let named = score(&case, &[Method::Biharmonic], ChainOptions::default());
     let (a, b) = (
         placed.runs[0].score.apart.unwrap(),

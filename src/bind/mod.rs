@@ -319,7 +319,7 @@ pub fn bind(
                 let at = glam::Vec3::from(mesh.positions[v]).as_dvec3();
                 let p = project(frame, at);
                 let on_field = field.as_ref().filter(|f| !f.is_detached(v));
-                let jaw_share = match (jaw, &field) {
+                let on_jaw = match (jaw, &field) {
                     (Some(j), Some(f)) if f.is_detached(v) && inside_mouth(at) => Some(j),
                     _ => None,
                 };
@@ -340,7 +340,7 @@ pub fn bind(
                             }
                         }
                     }
-                } else if let Some(j) = jaw_share {
+                } else if let Some(j) = on_jaw {
                     // The jaw's share by the hinge's barycentric weights, the rest the head's.
                     let share = j.share(at);
                     cands.clear();
@@ -358,7 +358,7 @@ pub fn bind(
                 } else {
                     weighting.candidates(p, &mut cands, &mut scratch);
                 }
-                let projected = on_field.is_none() && jaw_share.is_none();
+                let projected = on_field.is_none() && on_jaw.is_none();
                 if let Some(r) = restriction.as_ref().filter(|_| projected) {
                     let e = r.apply(v, p, &mut cands);
                     s[2] += f64::from(u8::from(e.restricted));

@@ -7,8 +7,7 @@ use crate::face_frame::FaceFrame;
 use crate::markerset::{MarkerSet, Region};
 use crate::mesh::Mesh;
 use crate::mocap::Take;
-use crate::retarget::jaw::JAW_MARKERS;
-use crate::retarget::Retarget;
+use crate::retarget::{MarkerSource, Retarget};
 use glam::{DMat3, DQuat, DVec3};
 
 /// A frame's rigid head pose on the mesh: p' = R (p − pivot) + pivot + t.
@@ -111,7 +110,8 @@ pub fn head_rig(mesh: &Mesh, retarget: &Retarget, set: &MarkerSet) -> HeadRig {
 }
 
 /// Marker displacements on the mesh for `frames` of `take` (retargeted motion, §8.3.2), in the
-/// binding's marker order (the jaw's virtual markers included), with the head poses of `track` carried onto the mesh (or identity).
+/// binding's marker order (the jaw's virtual markers included), with the head poses of
+/// `track` carried onto the mesh (or identity).
 /// Any frames of the take in any order (a range, every Nth, repeated, ...).
 pub fn frame_batch(
     take: &Take,
@@ -121,29 +121,18 @@ pub fn frame_batch(
     frames: impl IntoIterator<Item = usize>,
 ) -> Result<FrameBatch> {
     // Each name is a marker of the retarget or one of its jaw's virtual markers.
-    let order: Vec<(bool, usize)> = marker_names
+    let order: Vec<(MarkerSource, DVec3)> = marker_names
         .iter()
         .map(|n| {
-            let real = retarget.markers.iter().position(|m| &m.name == n);
-            let jaw = retarget
-                .jaw
-                .as_ref()
-                .and_then(|_| JAW_MARKERS.iter().position(|j| j == n));
-            real.map(|i| (false, i))
-                .or(jaw.map(|k| (true, k)))
+            let source = retarget.source(n);
+            source
+                .and_then(|s| Some((s, retarget.rest_of(s)?)))
                 .ok_or_else(|| {
                     Error::Invalid(format!("binding marker '{n}' is not in the retarget"))
                 })
         })
         .collect::<Result<_>>()?;
-    let uses_jaw = order.iter().any(|o| o.0);
-    let rest = |&(jaw, i): &(bool, usize)| {
-        let r = match (jaw, &retarget.jaw) {
-            (true, Some(j)) => j.markers[i],
-            _ => retarget.markers[i].position,
-        };
-        DVec3::from(r)
-    };
+    let uses_jaw = order.iter().any(|o| matches!(o.0, MarkerSource::Jaw(_)));
     let (mut deltas, mut head) = (Vec::new(), Vec::new());
     for f in frames {
         let on_mesh = retarget.marker_positions(take, f)?;
@@ -152,12 +141,13 @@ pub fn frame_batch(
         } else {
             None
         };
-        for o in &order {
-            let now = match (o.0, &jaw) {
-                (true, Some(j)) => j[o.1],
-                _ => on_mesh[o.1],
+        for &(source, rest) in &order {
+            let now = match source {
+                MarkerSource::Marker(i) => on_mesh[i],
+                // A jaw marker resolves only where the retarget has a jaw, so `jaw` is there.
+                MarkerSource::Jaw(k) => jaw.map_or(rest, |j| j[k]),
             };
-            deltas.push((now - rest(o)).as_vec3().to_array());
+            deltas.push((now - rest).as_vec3().to_array());
         }
         head.push(
             match track.and_then(|t| t.frames.get(f).copied().flatten()) {

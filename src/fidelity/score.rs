@@ -307,6 +307,16 @@ fn score_prepared(
         r.1 += err[i];
         r.2 += truth[i];
     }
+    // The relative error over the skin's vertices (`true`) or the others'.
+    let on_skin = |skin: bool| {
+        let over = |x: &[f64]| {
+            (0..v)
+                .filter(|&i| g.skin[i] == skin)
+                .map(|i| x[i])
+                .sum::<f64>()
+        };
+        ratio(over(&err), over(&truth))
+    };
     let mv = &g.marker_vertices;
     let lips = lips_open(perf, &out, g);
     let n = frames as f64;
@@ -318,14 +328,8 @@ fn score_prepared(
     Ok((
         Score {
             overall: ratio(e_all, t_all),
-            skin: {
-                let on = |x: &[f64]| (0..v).filter(|&i| g.skin[i]).map(|i| x[i]).sum::<f64>();
-                ratio(on(&err), on(&truth))
-            },
-            apart: g.skin.contains(&false).then(|| {
-                let off = |x: &[f64]| (0..v).filter(|&i| !g.skin[i]).map(|i| x[i]).sum::<f64>();
-                ratio(off(&err), off(&truth))
-            }),
+            skin: on_skin(true),
+            apart: g.skin.contains(&false).then(|| on_skin(false)),
             at_markers: ratio(
                 sum(&err, &mut mv.iter().copied()),
                 sum(&truth, &mut mv.iter().copied()),

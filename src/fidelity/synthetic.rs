@@ -6,6 +6,7 @@
 
 use super::Performance;
 use crate::error::{Error, Result};
+use crate::face_frame::FaceFrame;
 use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::geodesic::surface_distances;
 use crate::mesh::Mesh;
@@ -73,6 +74,37 @@ fn gauss(d: DVec3, sigma: f64) -> f64 {
     (-d.length_squared() / (2.0 * sigma * sigma)).exp()
 }
 
+/// A correspondence marker's rest position in the mesh's face frame.
+fn local_at(mesh: &Mesh, corr: &Correspondence, frame: &FaceFrame, name: &str) -> Result<DVec3> {
+    let v = corr.vertices.get(name).ok_or_else(|| {
+        Error::Invalid(format!(
+            "synthetic performance: the correspondence lacks '{name}'"
+        ))
+    })?;
+    let p = mesh.positions.get(*v as usize).ok_or_else(|| {
+        Error::Invalid(format!(
+            "synthetic performance: '{name}' names vertex {v} of {}",
+            mesh.vertex_count()
+        ))
+    })?;
+    Ok(frame.to_local(glam::Vec3::from(*p).as_dvec3()))
+}
+
+/// The synthetic jaw's hinge in the face frame: at the nose's height, 0.45 face heights
+/// behind the upper lip.
+fn hinge_local(nose: DVec3, up_lip: DVec3, face_height: f64) -> DVec3 {
+    DVec3::new(0.0, nose.y, up_lip.z - 0.45 * face_height)
+}
+
+/// A point on the line the synthetic jaw turns about, mesh units (world space): what a
+/// correspondence's `jaw_hinge` would name for this performance.
+pub fn jaw_hinge(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> Result<DVec3> {
+    let frame = crate::mesh::morph::mesh_face_frame(mesh, corr, set)?;
+    let at = |name: &str| local_at(mesh, corr, &frame, name);
+    let h = (at("ForeHead_M")?.y - at("Chin")?.y).abs().max(1e-9);
+    Ok(frame.from_local(hinge_local(at("NoseHead")?, at("Mouth_Up")?, h)))
+}
+
 /// The performance of `motion` on `mesh` (frame 0 is the rest pose).
 pub fn performance(
     mesh: &Mesh,
@@ -81,20 +113,7 @@ pub fn performance(
     motion: &Motion,
 ) -> Result<Performance> {
     let frame = crate::mesh::morph::mesh_face_frame(mesh, corr, set)?;
-    let at = |name: &str| -> Result<DVec3> {
-        let v = corr.vertices.get(name).ok_or_else(|| {
-            Error::Invalid(format!(
-                "synthetic performance: the correspondence lacks '{name}'"
-            ))
-        })?;
-        let p = mesh.positions.get(*v as usize).ok_or_else(|| {
-            Error::Invalid(format!(
-                "synthetic performance: '{name}' names vertex {v} of {}",
-                mesh.vertex_count()
-            ))
-        })?;
-        Ok(frame.to_local(glam::Vec3::from(*p).as_dvec3()))
-    };
+    let at = |name: &str| local_at(mesh, corr, &frame, name);
     let (up_lip, lend, rend) = (at("Mouth_Up")?, at("Mouth_Lend")?, at("Mouth_Rend")?);
     let (chin, forehead, nose) = (at("Chin")?, at("ForeHead_M")?, at("NoseHead")?);
     let brows = [at("Leyebrow_M")?, at("Reyebrow_M")?];
@@ -102,7 +121,7 @@ pub fn performance(
     let mouth_x = 0.5 * (lend.x + rend.x);
     let front = up_lip.z;
     let lip_line = 0.5 * (lend.y + rend.y);
-    let hinge = DVec3::new(0.0, nose.y, front - 0.45 * h);
+    let hinge = hinge_local(nose, up_lip, h);
     let to_world = DMat3::from_cols(frame.left(), frame.up, frame.forward);
     let locals: Vec<DVec3> = mesh
         .positions
@@ -216,16 +235,7 @@ pub fn performance(
 /// that leaves such parts behind is seen to.
 pub fn with_lower_teeth(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> Result<Mesh> {
     let frame = crate::mesh::morph::mesh_face_frame(mesh, corr, set)?;
-    let at = |name: &str| -> Result<DVec3> {
-        let p = corr
-            .vertices
-            .get(name)
-            .and_then(|&v| mesh.positions.get(v as usize))
-            .ok_or_else(|| {
-                Error::Invalid(format!("lower teeth: the correspondence lacks '{name}'"))
-            })?;
-        Ok(frame.to_local(glam::Vec3::from(*p).as_dvec3()))
-    };
+    let at = |name: &str| local_at(mesh, corr, &frame, name);
     let (lip, lend, rend) = (at("Mouth_Down")?, at("Mouth_Lend")?, at("Mouth_Rend")?);
     let h = (at("ForeHead_M")?.y - at("Chin")?.y).abs().max(1e-9);
     let (mid, r) = (0.5 * (lend.x + rend.x), 0.4 * (lend.x - rend.x).abs());
@@ -234,7 +244,6 @@ pub fn with_lower_teeth(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> 
     const SEGMENTS: usize = 16;
     let base = mesh.vertex_count() as u32;
     let mut out = mesh.clone();
-    let to_world = DMat3::from_cols(frame.left(), frame.up, frame.forward);
     for i in 0..=SEGMENTS {
         let phi = (-75.0 + 150.0 * i as f64 / SEGMENTS as f64).to_radians();
         for &y in &rows {
@@ -243,8 +252,7 @@ pub fn with_lower_teeth(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> 
                 y,
                 lip.z - 0.06 * h - r * (1.0 - phi.cos()),
             );
-            out.positions
-                .push((frame.origin + to_world * l).as_vec3().to_array());
+            out.positions.push(frame.from_local(l).as_vec3().to_array());
         }
     }
     let id = |i: usize, row: usize| base + (i * rows.len() + row) as u32;

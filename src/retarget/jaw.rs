@@ -113,13 +113,11 @@ impl Jaw {
             corner(lo.y + 2.0 * (hi.y - lo.y), lo.z),
             corner(lo.y, lo.z + 2.0 * (hi.z - lo.z)),
         ];
-        let to_world =
-            |l: DVec3| frame.origin + frame.left() * l.x + frame.up * l.y + frame.forward * l.z;
         Some(Jaw {
             axis: frame.left().to_array(),
-            centre: to_world(centre).to_array(),
+            centre: frame.from_local(centre).to_array(),
             drivers,
-            markers: triangle.map(|c| to_world(c).to_array()),
+            markers: triangle.map(|c| frame.from_local(c).to_array()),
             up: frame.up.to_array(),
             share_angles: [full, none],
         })

@@ -94,6 +94,15 @@ pub struct RetargetedMarker {
     pub motion_area: Option<String>,
 }
 
+/// Where a binding's marker comes from (`Retarget::source`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MarkerSource {
+    /// Index into `Retarget::markers`.
+    Marker(usize),
+    /// Index into `jaw::JAW_MARKERS`.
+    Jaw(usize),
+}
+
 /// The artifact of the retarget stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Retarget {
@@ -443,13 +452,29 @@ impl Retarget {
         Some(jaw.positions(th))
     }
 
-    /// The rest position on the mesh of a marker, real or one of the jaw's virtual markers.
-    pub fn rest_position(&self, name: &str) -> Option<DVec3> {
-        if let Some(m) = self.markers.iter().find(|m| m.name == name) {
-            return Some(DVec3::from(m.position));
+    /// Where a binding's marker named `name` comes from: one of `markers` or one of the jaw's
+    /// virtual markers (none when it is neither).
+    pub fn source(&self, name: &str) -> Option<MarkerSource> {
+        if let Some(i) = self.markers.iter().position(|m| m.name == name) {
+            return Some(MarkerSource::Marker(i));
         }
         let k = jaw::JAW_MARKERS.iter().position(|j| *j == name)?;
-        self.jaw.as_ref().map(|j| DVec3::from(j.markers[k]))
+        self.jaw.as_ref().map(|_| MarkerSource::Jaw(k))
+    }
+
+    /// The rest position on the mesh of a marker from `source` (none past the markers, or for
+    /// the jaw's without a jaw).
+    pub fn rest_of(&self, source: MarkerSource) -> Option<DVec3> {
+        let p = match source {
+            MarkerSource::Marker(i) => self.markers.get(i)?.position,
+            MarkerSource::Jaw(k) => *self.jaw.as_ref()?.markers.get(k)?,
+        };
+        Some(DVec3::from(p))
+    }
+
+    /// The rest position on the mesh of a marker, real or one of the jaw's virtual markers.
+    pub fn rest_position(&self, name: &str) -> Option<DVec3> {
+        self.rest_of(self.source(name)?)
     }
 
     /// The take frame the rest pose was taken from.
