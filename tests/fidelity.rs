@@ -286,3 +286,58 @@ fn tempdir() -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// The binding's notes on the mouth and both eyes.
+fn opening_notes(case: &Case) -> Vec<String> {
+    let p = prepare(
+        case.perf.mesh.clone(),
+        &sample(case),
+        &case.corr,
+        &case.corr_path,
+        &case.set,
+        &ChainOptions {
+            keep_take_as_is: true,
+            ..ChainOptions::default()
+        },
+    )
+    .unwrap();
+    p.binding
+        .report
+        .notes
+        .into_iter()
+        .filter(|n| {
+            ["mouth:", "left eye:", "right eye:"]
+                .iter()
+                .any(|s| n.starts_with(s))
+        })
+        .collect()
+}
+
+#[test]
+fn only_the_skins_own_holes_open_the_mouth_and_the_eyes() {
+    // The teeth's rim lies just behind the closed lips: it must not pass for a mouth opening,
+    // or the lips are left joined.
+    let notes = opening_notes(&lee_with(&Motion::JAW_BROWS_SMILE, true));
+    eprintln!("{notes:#?}");
+    assert_eq!(notes.len(), 3);
+    assert!(notes.iter().all(|n| n.contains("cut along")), "{notes:?}");
+    // facecap's eyes are open holes: cut along the corners as well, the path between them
+    // runs into the socket and joined its lower rim to the upper lid (eyes 0.83, eyelids 0.52).
+    let Some(case) = facecap() else { return };
+    let notes = opening_notes(&case);
+    eprintln!("{notes:#?}");
+    for eye in ["left eye:", "right eye:"] {
+        let n = notes.iter().find(|n| n.starts_with(eye)).unwrap();
+        assert!(n.contains("hole of"), "{n}");
+    }
+    let r = score(&case, &[Method::Biharmonic], ChainOptions::default());
+    let s = &r.runs[0].score;
+    for region in ["eyelids", "brows"] {
+        assert!(
+            s.regions[region].error <= 0.5,
+            "{region} {:?}",
+            s.regions[region]
+        );
+    }
+    assert!(s.skin <= 0.2, "on the skin {}", s.skin);
+}

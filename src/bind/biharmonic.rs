@@ -13,6 +13,7 @@ use crate::mesh::Mesh;
 use faer::linalg::solvers::SolveCore;
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, Mat, Side};
+use glam::DVec3;
 use rayon::prelude::*;
 
 /// A sparse column: (row, value) pairs.
@@ -21,6 +22,33 @@ type SparseColumn = Vec<(u32, f64)>;
 /// Surface held to the rigid motion: farther than this many median marker spacings from every
 /// marker. Measured on the fidelity benchmark (README).
 pub const ANCHOR_SPACINGS: f64 = 6.0;
+
+/// The same above the brows, where the scalp lies on the skull (the jaw carries the lower face
+/// far below its markers, nothing carries the cranium's skin far above them). Measured on the
+/// fidelity benchmark (README): facecap's forehead 0.72 at 6 spacings, 0.53 at 4 (0.43 at 3,
+/// where the embedded head's brows double their error).
+pub const CRANIUM_SPACINGS: f64 = 4.0;
+
+/// How far the fields reach from the markers before the surface is held to the head.
+#[derive(Clone, Copy, Debug)]
+pub struct Reach {
+    /// The face frame's up axis and the brows' height along it; `None`: the same reach
+    /// everywhere.
+    pub brows: Option<(DVec3, f64)>,
+}
+
+impl Reach {
+    /// Everywhere `ANCHOR_SPACINGS`.
+    pub const UNIFORM: Reach = Reach { brows: None };
+
+    /// Median marker spacings a field reaches at `p`.
+    fn spacings(&self, p: DVec3) -> f64 {
+        match self.brows {
+            Some((up, level)) if p.dot(up) > level => CRANIUM_SPACINGS,
+            _ => ANCHOR_SPACINGS,
+        }
+    }
+}
 
 /// An undershoot worth counting in the binding's notes.
 pub const UNDERSHOOT: f64 = 0.05;
@@ -190,12 +218,14 @@ fn nearest_marker_distance(mesh: &Mesh, g: &Graph, sources: &[u32]) -> Vec<f64> 
 }
 
 impl BiharmonicField {
-    /// Solves the fields for markers at `marker_vertex`, with the edges of `cut` removed.
+    /// Solves the fields for markers at `marker_vertex`, with the edges of `cut` removed and
+    /// the surface beyond `reach` held to the head.
     pub fn new(
         mesh: &Mesh,
         topo: &Topology,
         marker_vertex: &[u32],
         cut: &[(u32, u32)],
+        reach: Reach,
     ) -> Result<BiharmonicField> {
         let g = graph(mesh, topo, cut);
         let n = g.len();
@@ -231,8 +261,9 @@ impl BiharmonicField {
         const FREE: u32 = 0;
         let mut col: Vec<u32> = near
             .iter()
-            .map(|&d| {
-                if d > ANCHOR_SPACINGS * spacing {
+            .enumerate()
+            .map(|(i, &d)| {
+                if d > reach.spacings(pos(i as u32)) * spacing {
                     ANCHOR
                 } else {
                     FREE
@@ -463,7 +494,7 @@ mod tests {
         let topo = Topology::new(&mesh);
         let at = |x: u32, y: u32| y * n + x;
         let markers = [at(3, 3), at(17, 3), at(10, 10), at(3, 17), at(17, 17)];
-        let f = BiharmonicField::new(&mesh, &topo, &markers, &[]).unwrap();
+        let f = BiharmonicField::new(&mesh, &topo, &markers, &[], Reach::UNIFORM).unwrap();
         assert_eq!(f.detached, 0);
         for (j, &v) in markers.iter().enumerate() {
             let w = weights_of(&f, v as usize, markers.len());
@@ -502,8 +533,8 @@ mod tests {
             cut.push((at(x, 10), at(x, 9)));
         }
         let markers = [at(10, 12), at(10, 8), at(2, 10), at(18, 10)];
-        let open = BiharmonicField::new(&mesh, &topo, &markers, &cut).unwrap();
-        let closed = BiharmonicField::new(&mesh, &topo, &markers, &[]).unwrap();
+        let open = BiharmonicField::new(&mesh, &topo, &markers, &cut, Reach::UNIFORM).unwrap();
+        let closed = BiharmonicField::new(&mesh, &topo, &markers, &[], Reach::UNIFORM).unwrap();
         // Just below the slit, the marker above it: nearly nothing once cut.
         let v = at(10, 9) as usize;
         let (w_cut, w_whole) = (weights_of(&open, v, 4)[0], weights_of(&closed, v, 4)[0]);
@@ -516,6 +547,6 @@ mod tests {
     fn two_markers_on_one_vertex_are_refused() {
         let mesh = grid(5);
         let topo = Topology::new(&mesh);
-        assert!(BiharmonicField::new(&mesh, &topo, &[3, 3, 7, 12], &[]).is_err());
+        assert!(BiharmonicField::new(&mesh, &topo, &[3, 3, 7, 12], &[], Reach::UNIFORM).is_err());
     }
 }

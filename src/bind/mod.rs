@@ -216,6 +216,24 @@ fn reached_markers<'a>(
     Ok((kept, left_out))
 }
 
+/// The fields' reach: shorter above the brows' mean height in the face frame (none without
+/// brow markers).
+fn reach(
+    frame: &crate::face_frame::FaceFrame,
+    set: &MarkerSet,
+    kept: &[&crate::retarget::RetargetedMarker],
+) -> biharmonic::Reach {
+    let brows: Vec<f64> = kept
+        .iter()
+        .filter(|m| set.get(&m.name).is_some_and(|d| d.region == Region::Brows))
+        .map(|m| DVec3::from(m.position).dot(frame.up))
+        .collect();
+    biharmonic::Reach {
+        brows: (!brows.is_empty())
+            .then(|| (frame.up, brows.iter().sum::<f64>() / brows.len() as f64)),
+    }
+}
+
 /// Binds `mesh` to the markers of `retarget` (thesis §8.4).
 pub fn bind(
     mesh: &Mesh,
@@ -277,6 +295,7 @@ pub fn bind(
             topo,
             &marker_vertex,
             &cut,
+            reach(frame, set, &kept),
         )?)
     } else {
         None
@@ -388,11 +407,12 @@ pub fn bind(
     });
     if let Some(f) = &field {
         notes.push(format!(
-            "biharmonic: {} surface vertices beyond {} marker spacings held to the rigid head \
-             motion; {} on parts no marker reaches along the surface weighed in the projection; \
+            "biharmonic: {} surface vertices beyond {} marker spacings ({} above the brows) held \
+             to the rigid head motion; {} on parts no marker reaches along the surface weighed in the projection; \
              {} vertices' fields undershoot below −{} before clipping (to {:.3} at worst)",
             f.anchored,
             biharmonic::ANCHOR_SPACINGS,
+            biharmonic::CRANIUM_SPACINGS,
             f.detached,
             f.undershooting,
             biharmonic::UNDERSHOOT,

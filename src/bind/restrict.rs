@@ -11,6 +11,7 @@ use crate::mesh::geodesic::{shortest_path, surface_distances};
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use glam::Vec3;
+use rayon::prelude::*;
 
 /// Side of a pair per vertex.
 const UPPER: i8 = 1;
@@ -70,19 +71,37 @@ impl Restriction {
             notes: Vec::new(),
         };
         let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
-        for (name, upper, lower, eye) in groups {
-            if upper.is_empty() || lower.is_empty() {
+        // Only the skin's own holes open a mouth or an eye: not the rim of teeth, a mouth bag
+        // or an eyeball modelled apart.
+        let skin = crate::register::surface::parts_holding(mesh, topo, marker_vertex);
+        // The three pairs' surface searches are independent: one thread each.
+        let parted: Vec<Option<(Pair, Option<usize>)>> = groups
+            .par_iter()
+            .map(|(_, upper, lower, eye)| {
+                if upper.is_empty() || lower.is_empty() {
+                    return None;
+                }
+                let span = pair_span(upper, lower, &at);
+                let hole = hole_between(mesh, topo, &skin, (upper, lower), &at, span);
+                // A hole already parts the sides; a closed mouth or eye is cut along its line.
+                let slit = match hole {
+                    Some(_) => Vec::new(),
+                    None => slit(mesh, topo, set, names, marker_vertex, (upper, lower, *eye)),
+                };
+                let side = pair_sides(mesh, topo, marker_vertex, (upper, lower), span, &slit);
+                Some((Pair { side, slit }, hole))
+            })
+            .collect();
+        for ((name, upper, lower, eye), parted) in groups.into_iter().zip(parted) {
+            let Some((pair, hole)) = parted else {
                 out.notes.push(format!(
                     "{name}: the marker set names no upper or lower markers here; not restricted"
                 ));
                 continue;
-            }
-            let (side, span, slit) =
-                pair_sides(mesh, topo, set, names, marker_vertex, (&upper, &lower, eye));
-            out.notes
-                .push(hole_note(mesh, topo, name, &upper, &lower, &at, span));
+            };
+            out.notes.push(hole_note(name, hole));
             let p = out.pairs.len();
-            out.pairs.push(Pair { side, slit });
+            out.pairs.push(pair);
             for &m in &upper {
                 out.group[m as usize] = Some((p, UPPER));
             }
@@ -220,50 +239,49 @@ pub(crate) fn slit(
 }
 
 /// Each vertex's side of one pair (UPPER, LOWER or FAR) by which lip (or lid) is nearer along
-/// the surface through the pair's slit, the pair's span, and the slit.
+/// the surface, which does not pass the slit (empty where a hole parts them).
 fn pair_sides(
     mesh: &Mesh,
     topo: &Topology,
-    set: &MarkerSet,
-    names: &[String],
     marker_vertex: &[u32],
-    pair: (&[u32], &[u32], bool),
-) -> (Vec<i8>, f32, Vec<u32>) {
-    let (upper, lower, _) = pair;
-    let at = |m: u32| Vec3::from(mesh.positions[marker_vertex[m as usize] as usize]);
+    (upper, lower): (&[u32], &[u32]),
+    span: f32,
+    slit: &[u32],
+) -> Vec<i8> {
     // Search as far as the pair's own size times five: beyond, no marker of the pair holds
     // weight worth restricting.
-    let span = upper
-        .iter()
-        .flat_map(|&a| lower.iter().map(move |&b| (a, b)))
-        .map(|(a, b)| at(a).distance(at(b)))
-        .fold(0.0f32, f32::max);
     let limit = 5.0 * span.max(1e-6);
     let src = |g: &[u32]| {
         g.iter()
             .map(|&m| marker_vertex[m as usize])
             .collect::<Vec<_>>()
     };
-    let slit = slit(mesh, topo, set, names, marker_vertex, pair);
     let cut = (!slit.is_empty()).then(|| {
         let mut mask = vec![false; mesh.vertex_count()];
-        for &v in &slit {
+        for &v in slit {
             mask[v as usize] = true;
         }
         mask
     });
     let du = surface_distances(mesh, topo, &src(upper), limit, cut.as_deref());
     let dl = surface_distances(mesh, topo, &src(lower), limit, cut.as_deref());
-    let side = du
-        .iter()
+    du.iter()
         .zip(&dl)
         .map(|(u, l)| match (u.is_finite(), l.is_finite()) {
             (false, false) => FAR,
             _ if u <= l => UPPER,
             _ => LOWER,
         })
-        .collect();
-    (side, span, slit)
+        .collect()
+}
+
+/// The pair's size: the largest distance from an upper to a lower marker.
+fn pair_span(upper: &[u32], lower: &[u32], at: &dyn Fn(u32) -> Vec3) -> f32 {
+    upper
+        .iter()
+        .flat_map(|&a| lower.iter().map(move |&b| (a, b)))
+        .map(|(a, b)| at(a).distance(at(b)))
+        .fold(0.0f32, f32::max)
 }
 
 /// The two markers at the ends of the pair's slit: the mouth's corners (mouth markers in
@@ -290,32 +308,39 @@ fn corners(
     (c.len() >= 2).then(|| (c[0], c[1]))
 }
 
-/// Whether the mesh has a hole between the pair's markers (a boundary loop whose centre is
-/// nearer the pair than its size), for the binding's notes.
-fn hole_note(
+/// The skin's hole between the pair's markers, if it has one (a boundary loop of a part in
+/// `skin` whose centre is nearer the pair than its size): its number of boundary vertices.
+fn hole_between(
     mesh: &Mesh,
     topo: &Topology,
-    name: &str,
-    upper: &[u32],
-    lower: &[u32],
+    skin: &[bool],
+    (upper, lower): (&[u32], &[u32]),
     at: &dyn Fn(u32) -> Vec3,
     span: f32,
-) -> String {
+) -> Option<usize> {
     let all: Vec<Vec3> = upper.iter().chain(lower).map(|&m| at(m)).collect();
     let centre = all.iter().copied().sum::<Vec3>() / all.len() as f32;
-    let hole = topo.boundary_loops().iter().find(|l| {
-        let c = l
-            .iter()
-            .map(|&v| Vec3::from(mesh.positions[v as usize]))
-            .sum::<Vec3>()
-            / l.len().max(1) as f32;
-        c.distance(centre) < span
-    });
+    topo.boundary_loops()
+        .iter()
+        .filter(|l| {
+            l.first()
+                .is_some_and(|&v| skin[topo.weld[v as usize] as usize])
+        })
+        .find(|l| {
+            let c = l
+                .iter()
+                .map(|&v| Vec3::from(mesh.positions[v as usize]))
+                .sum::<Vec3>()
+                / l.len().max(1) as f32;
+            c.distance(centre) < span
+        })
+        .map(|l| l.len())
+}
+
+/// What splits the pair's two sides, for the binding's notes.
+fn hole_note(name: &str, hole: Option<usize>) -> String {
     match hole {
-        Some(l) => format!(
-            "{name}: hole of {} boundary vertices splits the surface",
-            l.len()
-        ),
+        Some(n) => format!("{name}: hole of {n} boundary vertices splits the surface"),
         None => format!(
             "{name}: no hole in the mesh here (closed scan); the surface is cut along the \
              shortest path between the corners instead"
