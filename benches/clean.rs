@@ -8,17 +8,11 @@ use markerskin::clean::evaluate::evaluate;
 use markerskin::clean::label::Reference;
 use markerskin::clean::{clean_take, CleanOptions};
 use markerskin::markerset::{MarkerDef, MarkerSet};
-use markerskin::mocap::{read_take, Take};
+use markerskin::mocap::Take;
 use std::hint::black_box;
-use std::path::Path;
 
 fn asset(name: &str) -> Take {
-    read_take(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/takes")
-            .join(name),
-    )
-    .unwrap()
+    markerskin::defaults::take(name).unwrap()
 }
 
 /// 3000 frames (the take played forth and back) × 80 markers (the 41 plus a copy of 39 of them

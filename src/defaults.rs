@@ -21,12 +21,23 @@ pub fn asset(relative: &str) -> PathBuf {
 
 /// The embedded head and take, retargeted with the default options.
 pub struct DefaultScene {
+    /// The LeePerrySmith head, subdivided when `default_scene` was asked for more vertices.
     pub mesh: Mesh,
+    /// The head's correspondence: which mesh vertex each marker sits on.
     pub correspondence: Correspondence,
+    /// Where the correspondence was read from (`assets/correspondences/LeePerrySmith.toml`).
     pub correspondence_path: PathBuf,
+    /// The AnimFace take, as read (head motion still in it).
     pub take: Take,
+    /// The animface41 marker set.
     pub set: MarkerSet,
+    /// The take's markers retargeted onto the head with the default options.
     pub retarget: Retarget,
+}
+
+/// The embedded AnimFace take `name` of `assets/takes/`, read.
+pub fn take(name: &str) -> Result<Take> {
+    read_take(&asset(&format!("assets/takes/{name}")))
 }
 
 /// The head (subdivided to at least `vertices` when given; subdivision keeps the original
@@ -39,7 +50,7 @@ pub fn default_scene(take: &str, vertices: Option<usize>) -> Result<DefaultScene
     };
     let correspondence_path = asset("assets/correspondences/LeePerrySmith.toml");
     let correspondence = Correspondence::load(&correspondence_path)?;
-    let take = read_take(&asset(&format!("assets/takes/{take}")))?;
+    let take = self::take(take)?;
     let set = MarkerSet::preset("animface41")
         .ok_or_else(|| Error::Invalid("the animface41 preset is missing".into()))?;
     let retarget = retarget(

@@ -2,42 +2,81 @@
 
 use std::path::{Path, PathBuf};
 
+/// Everything the library can fail with. New kinds may be added: match with a `_` arm.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// The file could not be opened, read or written.
     #[error("{}: {source}", file.display())]
     Io {
+        /// The file.
         file: PathBuf,
+        /// What the operating system said.
         #[source]
         source: std::io::Error,
     },
     /// The file was read but its content is wrong; `at` names the field, byte offset or line.
     #[error("{}: {at}: {message}", file.display())]
     Format {
+        /// The file.
         file: PathBuf,
+        /// Where in it: a field, byte offset or line.
         at: String,
+        /// What is wrong there.
         message: String,
     },
     /// A glTF file needs an extension markerskin does not implement.
     #[error("{}: requires unsupported glTF extension {extension}", file.display())]
-    UnsupportedExtension { file: PathBuf, extension: String },
+    UnsupportedExtension {
+        /// The glTF file.
+        file: PathBuf,
+        /// The extension's name, as in `extensionsRequired`.
+        extension: String,
+    },
     /// Input that is well-formed but cannot be used (missing markers, bad indices, ...).
     #[error("{0}")]
     Invalid(String),
-    /// No usable GPU, or a GPU operation failed.
-    #[error("gpu: {0}")]
-    Gpu(String),
+    /// No usable GPU, or a GPU operation failed; `fault` says which, so a caller can retry
+    /// on a lost device, shrink work that ran out of memory, or fall back to the CPU path.
+    #[error("gpu: {message}")]
+    Gpu {
+        /// What went wrong.
+        fault: GpuFault,
+        /// The adapter and operation, as wgpu reported them.
+        message: String,
+    },
 }
 
+/// How a GPU operation failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum GpuFault {
+    /// No adapter, or none could be opened as a device.
+    NoDevice,
+    /// The device was lost (driver reset, removal, or destroyed) and nothing it made is valid.
+    DeviceLost,
+    /// The device ran out of memory.
+    OutOfMemory,
+    /// The work does not fit the device's limits (a storage binding, a buffer size).
+    LimitsExceeded,
+    /// wgpu rejected a call, in an error scope or outside one.
+    Validation,
+    /// Results could not be read back from the device.
+    Readback,
+}
+
+/// The library's result.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
+    /// An I/O error on `file`.
     pub fn io(file: impl AsRef<Path>, source: std::io::Error) -> Self {
         Error::Io {
             file: file.as_ref().to_path_buf(),
             source,
         }
     }
+    /// Wrong content in `file` at `at` (a field, byte offset or line).
     pub fn format(
         file: impl AsRef<Path>,
         at: impl Into<String>,
@@ -47,6 +86,22 @@ impl Error {
             file: file.as_ref().to_path_buf(),
             at: at.into(),
             message: message.into(),
+        }
+    }
+
+    /// A GPU failure of kind `fault`.
+    pub fn gpu(fault: GpuFault, message: impl Into<String>) -> Self {
+        Error::Gpu {
+            fault,
+            message: message.into(),
+        }
+    }
+
+    /// The GPU fault, when this is one.
+    pub fn gpu_fault(&self) -> Option<GpuFault> {
+        match self {
+            Error::Gpu { fault, .. } => Some(*fault),
+            _ => None,
         }
     }
 }

@@ -7,8 +7,10 @@ use crate::markerset::{MarkerSet, Region};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+/// A face frame: origin, up and forward axes; x of the local frame is the performer's left.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FaceFrame {
+    /// Centre of the frame, near the head centre (the spherical projection's centre).
     pub origin: DVec3,
     /// Unit vector from chin towards forehead.
     pub up: DVec3,
@@ -17,6 +19,8 @@ pub struct FaceFrame {
 }
 
 impl FaceFrame {
+    /// A frame with `up` normalised and `forward` made orthogonal to it; an error when they are
+    /// not independent directions or `origin` is not finite.
     pub fn new(origin: DVec3, up: DVec3, forward: DVec3) -> Result<FaceFrame> {
         let up = up.normalize_or_zero();
         let forward = (forward - up * forward.dot(up)).normalize_or_zero();

@@ -1,5 +1,5 @@
 //! Byte-level entry points of the readers that take a path, for the fuzz targets in `fuzz/`
-//! and the regression test over their corpus (`tests/fuzz_corpus.rs`). Each returns whether
+//! and the regression test over their corpus (`tests/pipeline/fuzz_corpus.rs`). Each returns whether
 //! the input was accepted; what matters is that none panics.
 
 use std::path::Path;

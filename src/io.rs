@@ -38,6 +38,7 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
+    /// Opens the temporary sibling of `path` for writing, creating `path`'s folder if needed.
     pub fn create(path: &Path) -> Result<AtomicFile> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -52,10 +53,12 @@ impl AtomicFile {
         })
     }
 
+    /// The final path, where `commit` puts the file.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
+    /// The buffered writer into the temporary file.
     pub fn writer(&mut self) -> &mut std::io::BufWriter<std::fs::File> {
         self.writer
             .as_mut()

@@ -4,10 +4,17 @@
 //! Stages, in the order data flows: [`mocap`] (takes in and out), [`markerset`] (layouts and
 //! correspondences), [`clean`] (raw takes to clean ones), [`mesh`] (meshes in, topology),
 //! [`retarget`] (markers onto the mesh), [`deform`] (per-frame work, CPU and GPU).
-//! [`gpu`] owns the wgpu device; [`cli`] is the command-line edge.
+//! [`gpu`] owns the wgpu device; `cli` is the command-line edge.
+//!
+//! Features: `cli` (default) builds the `markerskin` command and brings clap, indicatif and
+//! anyhow; the library needs none of them (`default-features = false`). `test-support` compiles
+//! in fault injection (`MARKERSKIN_INJECT_FAULT`) for the fault tests, which turn it on
+//! themselves.
 
 pub mod bind;
 pub mod clean;
+#[cfg(feature = "cli")]
+#[doc(hidden)]
 pub mod cli;
 pub mod defaults;
 pub mod deform;
@@ -30,4 +37,4 @@ pub mod retarget;
 pub mod shaders;
 pub mod wrinkle;
 
-pub use error::{Error, Result};
+pub use error::{Error, GpuFault, Result};

@@ -1,7 +1,13 @@
 //! The WGSL sources, embedded so the binary needs no files beside it.
 
+/// The deformation compute shaders (`deform.wgsl`): per-frame positions from the binding and
+/// head pose, face and vertex normals, and the wrinkle pairs' compression.
 pub const DEFORM: &str = include_str!("../shaders/deform.wgsl");
+/// The wrinkle-map compute shader (`wrinkle.wgsl`): region normal maps blended over the base
+/// map by their compression weights (thesis §8.6).
 pub const WRINKLE: &str = include_str!("../shaders/wrinkle.wgsl");
+/// The stimulus render shaders (`render.wgsl`): the deformed mesh with its wrinkle map as a
+/// normal map, lit by a three-point rig.
 pub const RENDER: &str = include_str!("../shaders/render.wgsl");
 
 /// Every shader with its file name, for validation.

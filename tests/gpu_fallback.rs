@@ -2,6 +2,7 @@
 //! process environment (WGPU_ADAPTER_NAME, MARKERSKIN_REQUIRE_GPU).
 
 use markerskin::gpu::{gpu_required, list_adapters, Engine, EnginePreference, REQUIRE_GPU_ENV};
+use markerskin::GpuFault;
 
 #[test]
 fn adapter_name_is_honoured_and_a_missing_adapter_falls_back_or_fails() {
@@ -13,15 +14,16 @@ fn adapter_name_is_honoured_and_a_missing_adapter_falls_back_or_fails() {
         matches!(Engine::select(EnginePreference::Auto), Ok(Engine::Cpu)),
         "no adapter: the CPU path"
     );
-    assert!(
-        Engine::select(EnginePreference::Gpu).is_err(),
-        "asking for the GPU with none is an error"
-    );
+    let none = Engine::select(EnginePreference::Gpu)
+        .err()
+        .expect("asking for the GPU with none is an error");
+    assert_eq!(none.gpu_fault(), Some(GpuFault::NoDevice), "{none}");
     std::env::set_var(REQUIRE_GPU_ENV, "1");
     let err = Engine::select(EnginePreference::Auto)
         .err()
         .expect("required GPU missing is an error");
     assert!(err.to_string().contains(REQUIRE_GPU_ENV), "{err}");
+    assert_eq!(err.gpu_fault(), Some(GpuFault::NoDevice), "{err}");
     assert!(
         err.to_string().contains("no-such-adapter-anywhere"),
         "{err}"

@@ -25,6 +25,7 @@ struct Header {
 }
 
 impl Binding {
+    /// Writes the binding as BINDING.bin (replaced atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
         let header = serde_json::to_vec(&Header {
             options: self.options.clone(),
@@ -46,6 +47,7 @@ impl Binding {
         })
     }
 
+    /// Reads a binding saved by `save`.
     pub fn load(path: &Path) -> Result<Binding> {
         let bytes = crate::io::read(path)?;
         Binding::from_bytes(path, &bytes)

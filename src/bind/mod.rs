@@ -22,8 +22,10 @@ use serde::{Deserialize, Serialize};
 use voronoi::MarkerDiagram;
 pub use weights::Method;
 
+/// Options of the bind stage; saved with the binding.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BindOptions {
+    /// How the weights are determined (§8.4.2).
     pub method: Method,
     /// Influences kept per vertex (default 8).
     pub k: usize,
@@ -60,8 +62,9 @@ pub struct BindReport {
     pub bound_vertices: usize,
     /// Vertices outside the bounding ring: moved by the head motion alone.
     pub outside_ring: usize,
-    /// Vertices that lost a cross-hole influence, and that the eyelid ellipse re-weighted.
+    /// Vertices that lost an influence from across the mouth or an eye (§8.4.3).
     pub restricted_vertices: usize,
+    /// Vertices the eyelid ellipse re-weighted (eq. 8.31).
     pub reweighted_vertices: usize,
     /// Vertices whose weights summed past 1 and were scaled down (§8.4.4).
     pub normalised_vertices: usize,
@@ -70,6 +73,7 @@ pub struct BindReport {
     pub mean_rigid_share: f64,
     /// σ per marker of the cell Gaussian (gauss-voronoi), radians.
     pub cell_sigma_rad: Vec<f64>,
+    /// Remarks for the user on what restriction, the method and the jaw did, one line each.
     pub notes: Vec<String>,
     /// Markers left out of the binding, each with why (outside the mesh's angular range).
     #[serde(default)]
@@ -79,10 +83,15 @@ pub struct BindReport {
 /// The artifact of the bind stage.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Binding {
+    /// The options the binding was made with.
     pub options: BindOptions,
+    /// The markers the influences index: the bound retargeted markers, then any jaw markers.
     pub marker_names: Vec<String>,
+    /// Path of the mesh file, as the retarget recorded it.
     pub mesh: String,
+    /// `k` (marker, weight) slots per vertex, in mesh vertex order; markers index `marker_names`.
     pub influences: Influences,
+    /// What the binding did.
     pub report: BindReport,
     /// `mesh::content_hash` of the mesh it was made for, so a saved binding is never applied
     /// to another mesh.
@@ -90,6 +99,7 @@ pub struct Binding {
 }
 
 impl Binding {
+    /// Number of vertices the binding covers.
     pub fn vertex_count(&self) -> usize {
         self.influences.vertex_count()
     }

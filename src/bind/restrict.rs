@@ -37,18 +37,23 @@ struct Eyelid {
     peak: f64,
 }
 
+/// The surface restriction of one binding (§8.4.3): the side of the mouth and of each eye
+/// every vertex lies on, and the eyelid ellipses.
 pub struct Restriction {
     pairs: Vec<Pair>,
     /// Per marker: (pair, side) of its group, if any.
     group: Vec<Option<(usize, i8)>>,
     eyelids: Vec<Eyelid>,
+    /// One line per mouth or eye saying how it was split, or why it was not restricted.
     pub notes: Vec<String>,
 }
 
 /// What restriction did to one vertex.
 #[derive(Default, Clone, Copy)]
 pub struct Effect {
+    /// Candidates from across the mouth or an eye were dropped.
     pub restricted: bool,
+    /// An eyelid marker's ellipse re-weighted the vertex.
     pub reweighted: bool,
 }
 

@@ -25,10 +25,12 @@ impl HasPosition for Site {
 /// Sites bounding the markers: this many on a circle.
 const RING_SITES: usize = 24;
 
+/// The markers' Voronoi diagram with its bounding ring, in the spherical projection.
 pub struct MarkerDiagram {
     triangulation: DelaunayTriangulation<Site>,
     /// Markers first, then the ring.
     pub sites: Vec<[f64; 2]>,
+    /// Number of markers: the first `marker_count` sites; the rest are the ring.
     pub marker_count: usize,
     /// Centre and radius of the bounding ring.
     pub ring: ([f64; 2], f64),
@@ -145,6 +147,7 @@ impl MarkerDiagram {
     }
 }
 
+/// Euclidean distance of two points in the projection (radians).
 pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }

@@ -4,9 +4,9 @@
 use super::voronoi::{dist, MarkerDiagram};
 use serde::{Deserialize, Serialize};
 
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+/// How a binding's weights are determined (thesis §8.4.2).
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     /// Biharmonic fields on the surface, cut open along the lip and lid lines (not in the
@@ -23,6 +23,7 @@ pub enum Method {
 }
 
 impl Method {
+    /// Every method, the default first.
     pub const ALL: [Method; 4] = [
         Method::Biharmonic,
         Method::NaturalNeighbour,
@@ -30,6 +31,7 @@ impl Method {
         Method::GaussVoronoi,
     ];
 
+    /// The method's name as the CLI and binding files spell it (kebab-case).
     pub fn name(self) -> &'static str {
         match self {
             Method::Biharmonic => "biharmonic",
@@ -66,8 +68,11 @@ pub fn cell_sigmas(diagram: &MarkerDiagram) -> Vec<f64> {
 
 /// What each method needs, computed once.
 pub struct Weighting<'a> {
+    /// The method to evaluate.
     pub method: Method,
+    /// The markers' 2D spherical coordinates (radians), in binding order.
     pub markers: &'a [[f64; 2]],
+    /// The markers' Voronoi diagram, for cells and Sibson coordinates.
     pub diagram: &'a MarkerDiagram,
     /// σ of eq. 8.26 (radians).
     pub sigma: f64,

@@ -11,6 +11,7 @@ use glam::{DQuat, DVec3};
 /// What to break and how much. Everything is deterministic from `seed`.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CorruptionSpec {
+    /// Seed of the random draws; the same seed gives the same raw take.
     pub seed: u64,
     /// Fraction of all samples that drop out.
     pub dropout_fraction: f64,
@@ -50,10 +51,13 @@ impl Default for CorruptionSpec {
 /// A contiguous run of one raw marker's present samples and the clean marker it came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Segment {
+    /// Raw marker (column of the corrupted take).
     pub raw: usize,
+    /// First frame of the run.
     pub first_frame: usize,
     /// Inclusive.
     pub last_frame: usize,
+    /// Clean marker (column of the input take) the run belongs to.
     pub clean: usize,
 }
 
@@ -116,6 +120,7 @@ impl Truth {
 pub struct Rng(u64);
 
 impl Rng {
+    /// A generator for `seed`; the same seed gives the same stream.
     pub fn new(seed: u64) -> Rng {
         Rng(seed ^ 0x5DEE_CE66_D1CE_4E5B)
     }
@@ -123,6 +128,7 @@ impl Rng {
     pub fn from_state(state: u64) -> Rng {
         Rng(state)
     }
+    /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;

@@ -14,18 +14,22 @@ use serde::Serialize;
 /// Fill-error buckets by gap length, in milliseconds (upper bounds, inclusive).
 pub const GAP_BUCKETS_MS: [f64; 3] = [250.0, 500.0, f64::INFINITY];
 
+/// How well a cleaning recovered a corrupted take's truth.
 #[derive(Debug, Clone, Serialize)]
 pub struct Evaluation {
     /// Share of present (measured or merged) samples whose marker got the right name.
     pub labelled_correctly: f64,
     /// RMS error of filled samples against the truth, metres, per bucket of GAP_BUCKETS_MS.
     pub fill_rms_m: Vec<Option<f64>>,
+    /// Filled samples scored per bucket of GAP_BUCKETS_MS (the counts behind `fill_rms_m`).
     pub filled_samples: Vec<usize>,
     /// Head rotation error of the estimated track, degrees.
     pub head_rotation_error_max_deg: f64,
+    /// Mean head rotation error over frames, degrees (0 when no frame was scored).
     pub head_rotation_error_mean_deg: f64,
     /// 95th percentile over frames.
     pub head_rotation_error_p95_deg: f64,
+    /// Number of problems the pipeline left unresolved.
     pub unresolved: usize,
 }
 

@@ -9,6 +9,7 @@ use std::f64::consts::PI;
 
 /// The default (ARCHITECTURE.md "Conventions"): order 2, cut-off 0.08 of Nyquist (2.4 Hz at 60 Hz).
 pub const DEFAULT_ORDER: usize = 2;
+/// The default normalised cut-off (0.08 of Nyquist).
 pub const DEFAULT_WN: f64 = 0.08;
 
 /// Highest supported order: beyond it the transfer-function (b, a) form loses precision.
@@ -167,8 +168,11 @@ pub fn filtfilt(b: &[f64], a: &[f64], x: &[f64]) -> Option<Vec<f64>> {
 /// (its three axes are filtered together).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct FilterReport {
+    /// Butterworth order.
     pub order: usize,
+    /// Normalised cut-off, a fraction of Nyquist in (0, 1).
     pub wn: f64,
+    /// Runs long enough to be filtered.
     pub runs_filtered: usize,
     /// Runs no longer than filtfilt's pad length (or every run, for a rejected design): left as
     /// they were.

@@ -1,7 +1,7 @@
 //! Gap filling (thesis §7.3.1 "Fill Gaps"): a missing stretch of a marker is rebuilt from the
 //! motion of 3–10 neighbours within a radius, so that as much recorded motion as possible ends
 //! up in the fill. With at least three neighbours the marker moves with their rigid motion
-//! (SVD/Kabsch fit [AHB87]); with one or two it moves by their average displacement; with none
+//! (SVD/Kabsch fit \[AHB87\]); with one or two it moves by their average displacement; with none
 //! it is interpolated linearly. Leading and trailing gaps are extrapolated from the one good end
 //! the same way, and held at it only when no neighbour exists.
 
@@ -10,6 +10,7 @@ use super::pattern::{learn_gap, Span};
 use crate::mocap::{Provenance, Take};
 use glam::{DMat3, DVec3};
 
+/// Options of [`fill_gaps`].
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct FillOptions {
     /// Fewest neighbours for a rigid fit (the SVD needs three, §7.3.1).
@@ -40,12 +41,15 @@ impl Default for FillOptions {
 /// One filled gap.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Fill {
+    /// Label of the filled marker.
     pub marker: String,
+    /// First missing frame of the gap (0-based).
     pub first_frame: usize,
     /// Inclusive.
     pub last_frame: usize,
-    /// "rigid", "neighbours", "linear" or "hold".
+    /// "rigid", "rigid-per-frame", "neighbours", "linear", "hold" or "pattern".
     pub method: String,
+    /// Labels of the neighbours found for the fill, nearest first; empty when there were none.
     pub neighbours: Vec<String>,
     /// Longer than `long_gap_s`: its samples are `FilledLong`.
     pub long: bool,
@@ -54,16 +58,22 @@ pub struct Fill {
 /// A gap left missing.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Gap {
+    /// Label of the marker.
     pub marker: String,
+    /// First missing frame of the gap (0-based).
     pub first_frame: usize,
     /// Inclusive.
     pub last_frame: usize,
+    /// Why the gap was not filled.
     pub reason: String,
 }
 
+/// What [`fill_gaps`] did.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct FillReport {
+    /// Every gap filled, by marker then frame.
     pub fills: Vec<Fill>,
+    /// Gaps left missing.
     pub unresolved: Vec<Gap>,
 }
 

@@ -15,6 +15,7 @@ use glam::DVec3;
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation};
 use std::collections::HashSet;
 
+/// Options of [`label_take`].
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct LabelOptions {
     /// Label from every n-th frame only; the thesis found one in 300 stable (§7.4.3), 10 is
@@ -33,7 +34,9 @@ impl Default for LabelOptions {
 /// Named marker positions of a neutral pose (the thesis's per-actor reference file).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Reference {
+    /// Marker names; `validate` requires them unique and in the marker set.
     pub labels: Vec<String>,
+    /// Neutral position of each labelled marker, metres.
     pub positions: Vec<[f64; 3]>,
 }
 
@@ -99,19 +102,23 @@ impl Reference {
     }
 }
 
+/// A take marker and the reference label it took.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LabelHit {
     /// The take's name of the marker.
     pub marker: String,
+    /// The reference label it took.
     pub label: String,
     /// Share of sampled frames in which the marker hit that label's cell.
     pub frequency: f64,
 }
 
+/// What [`label_take`] decided.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Labelling {
     /// The reference label of every take marker, `None` where unresolved.
     pub names: Vec<Option<String>>,
+    /// One entry per named take marker, with how often it hit its cell.
     pub hits: Vec<LabelHit>,
     /// Take markers left without a name: no majority, a tie, or no cell of their own.
     pub unresolved: Vec<String>,

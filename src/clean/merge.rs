@@ -51,7 +51,9 @@ impl Default for MergeOptions {
 /// One merge: the trajectory `from` continued the trajectory `into` at frame `at_frame`.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct MergeRecord {
+    /// Label of the trajectory that continues.
     pub into: String,
+    /// Label of the trajectory merged into it (erased afterwards).
     pub from: String,
     /// 0-based frame where `from` appeared.
     pub at_frame: usize,
@@ -64,8 +66,11 @@ pub struct MergeRecord {
 /// What [`merge_trajectories`] did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct MergeReport {
+    /// Number of raw markers in the take.
     pub markers_in: usize,
+    /// Number of markers after merging and erasing.
     pub markers_out: usize,
+    /// Every merge made, in order.
     pub merges: Vec<MergeRecord>,
     /// Raw markers emptied by merging, or empty from the start, and dropped.
     pub erased: Vec<String>,

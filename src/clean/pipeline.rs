@@ -17,10 +17,14 @@ use crate::markerset::MarkerSet;
 use crate::mocap::Take;
 use serde::{Deserialize, Serialize};
 
+/// Options of [`clean_take`], one set per pipeline step.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CleanOptions {
+    /// Merging of re-registered trajectories.
     pub merge: MergeOptions,
+    /// Gap filling.
     pub fill: FillOptions,
+    /// Labelling against the neutral reference.
     pub label: LabelOptions,
     /// Butterworth order and normalised cut-off (default 2, 0.08); None skips the low-pass.
     pub lowpass: Option<(usize, f64)>,
@@ -46,13 +50,21 @@ impl Default for CleanOptions {
 /// Everything the pipeline decided, for `--report`.
 #[derive(Debug, Clone, Serialize)]
 pub struct CleanReport {
+    /// Markers in the raw take.
     pub markers_in: usize,
+    /// Markers in the clean take.
     pub markers_out: usize,
+    /// Frames of the take.
     pub frames: usize,
+    /// What merging did.
     pub merge: MergeReport,
+    /// What gap filling did (marker names after labelling).
     pub fill: FillReport,
+    /// What labelling did; `None` without a reference.
     pub labels: Option<Labelling>,
+    /// What the low-pass did; `None` when it was skipped.
     pub filter: Option<FilterReport>,
+    /// The frame the head motion is referred to (0-based); `None` when it was not removed.
     pub reference_frame: Option<usize>,
     /// RMS residual of the rigid fit per frame, metres (null where no fit was possible).
     pub head_motion_residual_m: Vec<Option<f64>>,
@@ -60,13 +72,16 @@ pub struct CleanReport {
     pub unresolved: Vec<String>,
 }
 
+/// What [`clean_take`] returns: the clean take, its labelled stage and the head track.
 pub struct CleanResult {
     /// The clean take: labelled, filled, filtered and (unless switched off) head-stabilised.
     pub take: Take,
     /// After merging, filling and labelling, before filtering and stabilisation: raw sample
     /// values are untouched here, which is what ground-truth checks compare against.
     pub labelled: Take,
+    /// The rigid head motion removed; `None` when it was not estimated.
     pub head_track: Option<HeadTrack>,
+    /// What the pipeline decided.
     pub report: CleanReport,
 }
 

@@ -12,11 +12,14 @@ use std::path::Path;
 /// A rotation followed by a translation: `p ↦ R p + t`.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct RigidTransform {
+    /// Rotation R, a unit quaternion.
     pub rotation: DQuat,
+    /// Translation t, metres.
     pub translation: DVec3,
 }
 
 impl RigidTransform {
+    /// The transform that moves nothing.
     pub const IDENTITY: RigidTransform = RigidTransform {
         rotation: DQuat::IDENTITY,
         translation: DVec3::ZERO,
@@ -133,8 +136,8 @@ pub fn kabsch_weighted(from: &[DVec3], to: &[DVec3], weights: &[f64]) -> Option<
 }
 
 /// Euler angles `[θx, θy, θz]` in radians exactly as eq. 7.11 reads them off R:
-/// θx = atan2(R[2,1], R[2,2]), θy = atan2(−R[2,0], √(R[2,1]² + R[2,2]²)),
-/// θz = atan2(R[1,0], R[0,0]) (0-based row, column). That is the decomposition
+/// θx = atan2(R\[2,1\], R\[2,2\]), θy = atan2(−R\[2,0\], √(R\[2,1\]² + R\[2,2\]²)),
+/// θz = atan2(R\[1,0\], R\[0,0\]) (0-based row, column). That is the decomposition
 /// R = Rz(θz) · Ry(θy) · Rx(θx): rotate about x, then y, then z, all about fixed axes.
 pub fn euler_angles(q: DQuat) -> [f64; 3] {
     let m = DMat3::from_quat(q.normalize());
@@ -150,7 +153,9 @@ pub fn euler_angles(q: DQuat) -> [f64; 3] {
 /// Per-frame head motion: `p_f ≈ R p_ref + t` for the rigid markers.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct HeadTrack {
+    /// Frame rate of the take, Hz.
     pub rate_hz: f64,
+    /// The frame every pose is referred to (0-based); its pose is the identity.
     pub reference_frame: usize,
     /// None where fewer than 3 rigid markers are present in both this and the reference frame
     /// (or they are collinear).
@@ -312,6 +317,7 @@ pub fn best_reference_frame(
     best
 }
 
+/// Header line of the head track CSV (`write_head_track_csv`, `read_head_track_csv`).
 pub const HEAD_TRACK_HEADER: &str = "frame,time,qw,qx,qy,qz,rx,ry,rz,tx,ty,tz";
 const COLUMNS: [&str; 12] = [
     "frame", "time", "qw", "qx", "qy", "qz", "rx", "ry", "rz", "tx", "ty", "tz",

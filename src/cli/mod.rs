@@ -1,5 +1,5 @@
 //! The command-line edge: argument parsing, exit codes (0 ok, 2 bad input, one line naming the
-//! file and what is wrong) and human or JSON output. The work itself lives in the stage modules.
+//! file and what is wrong; 3 a GPU fault: no device, lost, out of memory, past its limits) and human or JSON output. The work itself lives in the stage modules.
 
 mod animate;
 mod bench;
@@ -10,6 +10,7 @@ mod demo;
 mod fidelity;
 mod inspect;
 mod morph;
+mod progress;
 mod propose;
 mod render;
 mod retarget;
@@ -73,6 +74,7 @@ pub struct EngineFlags {
 }
 
 impl EngineFlags {
+    /// The engine preference the flags ask for (`Auto` when neither is given).
     pub fn preference(&self) -> crate::gpu::EnginePreference {
         use crate::gpu::EnginePreference as P;
         match (self.cpu, self.gpu) {
@@ -131,8 +133,21 @@ pub fn main() -> i32 {
         Err(e) => {
             // One line: the chain of causes joined, naming the file and field.
             eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
-            2
+            exit_code(&e)
         }
+    }
+}
+
+/// 3 when the device failed (a script may retry elsewhere or with `--cpu`), 2 for the input.
+fn exit_code(e: &anyhow::Error) -> i32 {
+    let gpu = e.chain().any(|c| {
+        c.downcast_ref::<crate::Error>()
+            .is_some_and(|e| e.gpu_fault().is_some())
+    });
+    if gpu {
+        3
+    } else {
+        2
     }
 }
 

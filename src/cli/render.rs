@@ -136,7 +136,7 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
     )?;
     let preference = args.engine.preference();
     let summary = render_batch(&exp, &args.output, args.shard, preference)?;
-    finish(&summary)
+    finish(summary)
 }
 
 /// Runs `exp` on the engine `preference` picks and prints what happened.
@@ -147,7 +147,7 @@ pub fn render_batch(
     preference: EnginePreference,
 ) -> Result<Summary> {
     let mut engine = Engine::select(preference)?;
-    let summary = run_experiment(exp, out, shard, &mut engine)?;
+    let summary = run_experiment(exp, out, shard, &mut engine, &super::progress::Bars::new())?;
     let fps = if summary.seconds > 0.0 {
         summary.frames as f64 / summary.seconds
     } else {
@@ -172,15 +172,22 @@ pub fn render_batch(
     Ok(summary)
 }
 
-fn finish(summary: &Summary) -> Result<()> {
+/// An error when any stimulus failed, carrying the first GPU fault among them (else the first
+/// error) as its cause, so the exit code tells a device's failure from the input's.
+fn finish(summary: Summary) -> Result<()> {
     if summary.failed.is_empty() {
         return Ok(());
     }
-    let names: Vec<&str> = summary.failed.iter().map(|(id, _)| id.as_str()).collect();
-    bail!(
-        "{} stimuli failed ({}); run again to retry them: {}",
+    let names: Vec<String> = summary.failed.iter().map(|(id, _)| id.clone()).collect();
+    let mut failed = summary.failed;
+    let first = failed
+        .iter()
+        .position(|(_, e)| e.gpu_fault().is_some())
+        .unwrap_or(0);
+    let (_, cause) = failed.swap_remove(first);
+    Err(anyhow::Error::new(cause).context(format!(
+        "{} stimuli failed ({}); run again to retry them",
         names.len(),
-        names.join(", "),
-        summary.failed[0].1
-    )
+        names.join(", ")
+    )))
 }

@@ -36,7 +36,10 @@ pub unsafe fn tile(job: &Job, b: &Block, v0: usize, at: usize, stride: usize, ro
         Rows([[0.0; LANES]; TILE16]),
         Rows([[0.0; LANES]; TILE16]),
     );
-    let load = |a: &[f32; LANES]| _mm512_loadu_ps(a.as_ptr());
+    debug_assert!((v0 + TILE16) * k <= weights.len().min(markers.len()));
+    debug_assert!(b.frames == 0 || (b.frames - 1) * stride + 3 * (v0 + TILE16 - at) <= rows.len());
+    // SAFETY: reads the 16 floats of a 16-float array.
+    let load = |a: &[f32; LANES]| unsafe { _mm512_loadu_ps(a.as_ptr()) };
     for i in 0..TILE16 {
         let v = v0 + i;
         let (mut ax, mut ay, mut az) = (
@@ -45,11 +48,20 @@ pub unsafe fn tile(job: &Job, b: &Block, v0: usize, at: usize, stride: usize, ro
             _mm512_setzero_ps(),
         );
         for s in v * k..(v + 1) * k {
-            let w = _mm512_set1_ps(*weights.get_unchecked(s));
-            let m = *markers.get_unchecked(s) as usize * LANES;
-            ax = _mm512_fmadd_ps(w, _mm512_loadu_ps(b.dx.as_ptr().add(m)), ax);
-            ay = _mm512_fmadd_ps(w, _mm512_loadu_ps(b.dy.as_ptr().add(m)), ay);
-            az = _mm512_fmadd_ps(w, _mm512_loadu_ps(b.dz.as_ptr().add(m)), az);
+            // SAFETY: slot s of the tile exists and names a marker of `b` (the caller checked
+            // both), whose deltas are LANES floats from m in each of dx, dy and dz.
+            let (w, x, y, z) = unsafe {
+                let m = *markers.get_unchecked(s) as usize * LANES;
+                (
+                    _mm512_set1_ps(*weights.get_unchecked(s)),
+                    _mm512_loadu_ps(b.dx.as_ptr().add(m)),
+                    _mm512_loadu_ps(b.dy.as_ptr().add(m)),
+                    _mm512_loadu_ps(b.dz.as_ptr().add(m)),
+                )
+            };
+            ax = _mm512_fmadd_ps(w, x, ax);
+            ay = _mm512_fmadd_ps(w, y, ay);
+            az = _mm512_fmadd_ps(w, z, az);
         }
         let p = job.base[v];
         ax = _mm512_fmadd_ps(amp, ax, _mm512_set1_ps(p[0]));
@@ -68,17 +80,22 @@ pub unsafe fn tile(job: &Job, b: &Block, v0: usize, at: usize, stride: usize, ro
             ay = _mm512_fmadd_ps(h, _mm512_sub_ps(my, ay), ay);
             az = _mm512_fmadd_ps(h, _mm512_sub_ps(mz, az), az);
         }
-        _mm512_store_ps(xs.0[i].as_mut_ptr(), ax);
-        _mm512_store_ps(ys.0[i].as_mut_ptr(), ay);
-        _mm512_store_ps(zs.0[i].as_mut_ptr(), az);
+        // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
+        unsafe {
+            _mm512_store_ps(xs.0[i].as_mut_ptr(), ax);
+            _mm512_store_ps(ys.0[i].as_mut_ptr(), ay);
+            _mm512_store_ps(zs.0[i].as_mut_ptr(), az);
+        }
     }
     let (cx, cy, cz) = (transpose(&xs), transpose(&ys), transpose(&zs));
     let (pick_xy, pick_z) = interleave_indices();
     for f in 0..b.frames {
-        let dst = rows.as_mut_ptr().add(f * stride + 3 * (v0 - at));
+        let start = f * stride + 3 * (v0 - at);
         for (j, (ixy, iz)) in pick_xy.iter().zip(&pick_z).enumerate() {
             let xy = _mm512_permutex2var_ps(cx[f], *ixy, cy[f]);
-            _mm512_storeu_ps(dst.add(16 * j), _mm512_permutex2var_ps(xy, *iz, cz[f]));
+            let xyz = _mm512_permutex2var_ps(xy, *iz, cz[f]);
+            // SAFETY: the caller's rows hold the tile's 48 floats of frame f from `start`.
+            unsafe { _mm512_storeu_ps(rows.as_mut_ptr().add(start + 16 * j), xyz) };
         }
     }
 }
@@ -86,8 +103,9 @@ pub unsafe fn tile(job: &Job, b: &Block, v0: usize, at: usize, stride: usize, ro
 /// Column f of `m` (frame f of the tile's sixteen vertices) as register f: unpack pairs,
 /// shuffle quads inside 128-bit lanes, then exchange lanes twice.
 #[target_feature(enable = "avx512f")]
-unsafe fn transpose(m: &Rows) -> [__m512; 16] {
-    let r: [__m512; 16] = std::array::from_fn(|i| _mm512_load_ps(m.0[i].as_ptr()));
+fn transpose(m: &Rows) -> [__m512; 16] {
+    // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
+    let r: [__m512; 16] = std::array::from_fn(|i| unsafe { _mm512_load_ps(m.0[i].as_ptr()) });
     let mut t = [_mm512_setzero_ps(); 16];
     for i in 0..8 {
         t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
@@ -120,7 +138,7 @@ unsafe fn transpose(m: &Rows) -> [__m512; 16] {
 /// Permutation indices that turn sixteen x, y and z into 48 floats x0 y0 z0 x1 …: first x and
 /// y into place (z lanes left for later), then z.
 #[target_feature(enable = "avx512f")]
-unsafe fn interleave_indices() -> ([__m512i; 3], [__m512i; 3]) {
+fn interleave_indices() -> ([__m512i; 3], [__m512i; 3]) {
     let mut xy = [[0i32; 16]; 3];
     let mut z = [[0i32; 16]; 3];
     for j in 0..3 {
@@ -135,7 +153,8 @@ unsafe fn interleave_indices() -> ([__m512i; 3], [__m512i; 3]) {
             z[j][l] = if c == 2 { 16 + v } else { l as i32 };
         }
     }
-    let load = |a: &[i32; 16]| _mm512_loadu_si512(a.as_ptr().cast());
+    // SAFETY: reads the 64 bytes of a 16-integer array.
+    let load = |a: &[i32; 16]| unsafe { _mm512_loadu_si512(a.as_ptr().cast()) };
     (
         [load(&xy[0]), load(&xy[1]), load(&xy[2])],
         [load(&z[0]), load(&z[1]), load(&z[2])],

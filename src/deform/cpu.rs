@@ -84,13 +84,15 @@ thread_local! {
 struct Out(*mut f32);
 // SAFETY: each task writes only rows f * V + v of its own vertex chunk; no two tasks share one.
 unsafe impl Send for Out {}
+// SAFETY: as for Send: shared, the pointer is only offset and written through disjointly.
 unsafe impl Sync for Out {}
 
 impl Out {
     /// # Safety
     /// `i` lies inside the output.
     unsafe fn at(self, i: usize) -> *mut f32 {
-        self.0.add(i)
+        // SAFETY: the caller keeps `i` inside the output, one allocation.
+        unsafe { self.0.add(i) }
     }
 }
 
@@ -196,23 +198,32 @@ unsafe fn write_row(dst: *mut f32, src: &[f32]) {
         // by plain stores (the neighbouring tile's) would flush its write-combining buffer early.
         let n = src.len();
         let mut i = 0;
-        while i < n && !(dst.add(i) as usize).is_multiple_of(64) {
-            *dst.add(i) = src[i];
+        // The caller made `dst` valid for n floats that no other thread writes.
+        while i < n && !(dst.wrapping_add(i) as usize).is_multiple_of(64) {
+            // SAFETY: i < n.
+            unsafe { *dst.add(i) = src[i] };
             i += 1;
         }
         while i + 16 <= n {
             for j in (i..i + 16).step_by(4) {
-                _mm_stream_ps(dst.add(j), _mm_loadu_ps(src.as_ptr().add(j)));
+                // SAFETY: j + 4 ≤ n for both `dst` and `src`; unaligned loads, and the
+                // streamed store is 16-byte aligned (dst + i is 64-byte aligned, j − i a
+                // multiple of 4).
+                unsafe { _mm_stream_ps(dst.add(j), _mm_loadu_ps(src.as_ptr().add(j))) };
             }
             i += 16;
         }
         while i < n {
-            *dst.add(i) = src[i];
+            // SAFETY: i < n.
+            unsafe { *dst.add(i) = src[i] };
             i += 1;
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len());
+    // SAFETY: the caller made `dst` valid for src.len() floats; a slice never overlaps them.
+    unsafe {
+        std::ptr::copy_nonoverlapping(src.as_ptr(), dst, src.len())
+    };
 }
 
 pub(super) struct Job<'a> {

@@ -21,6 +21,7 @@ pub struct HeadPose {
 }
 
 impl HeadPose {
+    /// No rotation and no translation: the pose of a frame without head motion.
     pub const IDENTITY: HeadPose = HeadPose {
         rotation: [0.0, 0.0, 0.0, 1.0],
         translation: [0.0; 4],
@@ -30,12 +31,16 @@ impl HeadPose {
 /// Frames of marker input: `deltas[f * markers + m]` in mesh units, one head pose per frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameBatch {
+    /// Markers per frame, in the binding's marker order.
     pub markers: usize,
+    /// Marker displacements from rest, `[frame][marker]`, in mesh units.
     pub deltas: Vec<[f32; 3]>,
+    /// The head pose of each frame; its length is the frame count.
     pub head: Vec<HeadPose>,
 }
 
 impl FrameBatch {
+    /// Frames in the batch.
     pub fn frames(&self) -> usize {
         self.head.len()
     }
@@ -49,6 +54,7 @@ impl FrameBatch {
         }
     }
 
+    /// Checks there are `markers` deltas for each frame.
     pub fn validate(&self) -> Result<()> {
         if self.deltas.len() != self.markers * self.head.len() {
             return Err(Error::Invalid(format!(
@@ -65,7 +71,9 @@ impl FrameBatch {
 /// Per-mesh constants of the head motion: the pivot and each vertex's head weight.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HeadRig {
+    /// The point the head rotates about, in mesh units (the face frame's origin).
     pub pivot: [f32; 3],
+    /// Per vertex, in 0..=1: how much the head pose moves it (1 on the head, 0 below the neck).
     pub weights: Vec<f32>,
 }
 

@@ -29,12 +29,16 @@ use crate::error::{Error, Result};
 /// Sparse skinning weights: `k` (marker, weight) slots per vertex; weight 0 marks an unused slot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Influences {
+    /// Slots per vertex.
     pub k: usize,
+    /// `markers[v * k + s]`: the binding's marker index in slot `s` of vertex `v`.
     pub markers: Vec<u32>,
+    /// `weights[v * k + s]`: that marker's weight (0 for an unused slot).
     pub weights: Vec<f32>,
 }
 
 impl Influences {
+    /// Vertices the slots cover (0 when `k` is 0).
     pub fn vertex_count(&self) -> usize {
         self.weights.len().checked_div(self.k).unwrap_or(0)
     }

@@ -5,11 +5,13 @@
 //! mesh would (bit-identical outputs). Each triangle is drawn by one part: the one owning its
 //! lowest vertex.
 
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFault, Result};
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use std::ops::Range;
 
+/// One part of a mesh: a contiguous range of owned vertices, their halo and the triangles
+/// they need, in local indices.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeshPart {
     /// Global vertex ids by local index: the owned range first, in order, then the halo, sorted.
@@ -20,16 +22,19 @@ pub struct MeshPart {
     pub triangles: Vec<[u32; 3]>,
     /// CSR over owned vertices into `gather`, local triangle ids in the global CSR's order.
     pub gather_offsets: Vec<u32>,
+    /// Local triangle ids each owned vertex gathers, indexed by `gather_offsets`.
     pub gather: Vec<u32>,
     /// Local vertex indices, 3 per triangle, of the triangles this part draws.
     pub drawn: Vec<u32>,
 }
 
 impl MeshPart {
+    /// Local vertices: the owned range plus the halo.
     pub fn vertex_count(&self) -> usize {
         self.vertices.len()
     }
 
+    /// Vertices this part writes.
     pub fn owned_count(&self) -> usize {
         self.owned.len()
     }
@@ -158,11 +163,14 @@ pub fn partition(
         if fits(&part) {
             parts.push(part);
         } else if range.len() == 1 {
-            return Err(Error::Gpu(format!(
-                "vertex {} alone needs {} B per frame, more than the device allows",
-                range.start,
-                part.bytes_per_frame()
-            )));
+            return Err(Error::gpu(
+                GpuFault::LimitsExceeded,
+                format!(
+                    "vertex {} alone needs {} B per frame, more than the device allows",
+                    range.start,
+                    part.bytes_per_frame()
+                ),
+            ));
         } else {
             let mid = range.start + range.len() / 2;
             todo.push(mid..range.end);

@@ -6,6 +6,7 @@
 //! opens a new device (or, failing that, goes on on the CPU path) for the rest.
 
 use super::chain::{prepare, Prepared};
+use super::progress::Progress;
 use super::spec::{Experiment, Shard, Stimulus};
 use super::stimulus::{render_stimulus, Job, StimulusRecord};
 use crate::error::{Error, Result};
@@ -18,16 +19,23 @@ use crate::wrinkle::{default_region_maps, LineOptions, RegionMaps};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+/// File name of the manifest at the top of the output tree: one row per finished stimulus.
 pub const MANIFEST: &str = "manifest.csv";
+/// File name of a finished stimulus' record (its manifest row) inside its folder.
 pub const RECORD: &str = "stimulus.json";
 
+/// What a run of `run_experiment` did, by stimulus id.
 #[derive(Debug, Default)]
 pub struct Summary {
+    /// Stimuli rendered by this run.
     pub rendered: Vec<String>,
+    /// Stimuli already finished by an earlier run, left as they were.
     pub skipped: Vec<String>,
-    pub failed: Vec<(String, String)>,
-    /// Frames rendered and the seconds they took, for a frames-per-second figure.
+    /// Stimuli that failed, with the error (a GPU fault says which: `Error::gpu_fault`).
+    pub failed: Vec<(String, Error)>,
+    /// Frames rendered, for a frames-per-second figure.
     pub frames: usize,
+    /// Seconds the rendered stimuli took, all told.
     pub seconds: f64,
 }
 
@@ -38,7 +46,9 @@ pub fn run_experiment(
     out: &Path,
     shard: Shard,
     engine: &mut Engine,
+    progress: &dyn Progress,
 ) -> Result<Summary> {
+    #[cfg(feature = "test-support")]
     crate::gpu::fault::injected()?;
     let partial = out.join(".partial");
     std::fs::create_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
@@ -49,17 +59,7 @@ pub fn run_experiment(
         .filter(|(k, _)| shard.owns(*k))
         .map(|(_, s)| s)
         .collect();
-    let bars = indicatif::MultiProgress::new();
-    let overall = bars.add(indicatif::ProgressBar::new(owned.len() as u64));
-    overall.set_style(
-        indicatif::ProgressStyle::with_template("{pos}/{len} stimuli {wide_bar} {elapsed}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let frames_bar = bars.add(indicatif::ProgressBar::new(0));
-    frames_bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg} {pos}/{len} frames {wide_bar} {per_sec}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    progress.batch(owned.len());
     // Prepared meshes and region maps, shared by the stimuli that differ only in conditions
     // applied per frame (amplification, wrinkles, head motion).
     type Key = (usize, usize, crate::bind::Method, String);
@@ -67,7 +67,7 @@ pub fn run_experiment(
     let mut regions: HashMap<Key, Option<RegionMaps>> = HashMap::new();
     let mut summary = Summary::default();
     for s in owned {
-        overall.inc(1);
+        progress.stimulus(&s.id);
         let done = out.join(&s.id);
         if done.join(RECORD).is_file() {
             summary.skipped.push(s.id.clone());
@@ -75,16 +75,12 @@ pub fn run_experiment(
         }
         let work = partial.join(&s.id);
         remove_dir(&work)?;
-        frames_bar.set_message(s.id.clone());
         let result = (|| -> Result<StimulusRecord> {
             let key = (s.mesh, s.take, s.method, s.morph.clone());
             if !prepared.contains_key(&key) {
                 let entry = prepare_entry(exp, s)?;
                 for left in &entry.0.binding.report.left_out {
-                    say(
-                        &bars,
-                        &format!("warning: {}: {left}", exp.meshes[s.mesh].name),
-                    );
+                    progress.say(&format!("warning: {}: {left}", exp.meshes[s.mesh].name));
                 }
                 prepared.insert(key.clone(), entry);
             }
@@ -116,7 +112,7 @@ pub fn run_experiment(
                 Engine::Gpu(ctx) => Some(ctx),
                 Engine::Cpu => None,
             };
-            let record = render_stimulus(&job, ctx, &work, &frames_bar)?;
+            let record = render_stimulus(&job, ctx, &work, progress)?;
             let json =
                 serde_json::to_vec_pretty(&record).map_err(|e| Error::Invalid(e.to_string()))?;
             crate::io::write_atomic(&work.join(RECORD), &json)?;
@@ -132,29 +128,19 @@ pub fn run_experiment(
             }
             Err(e) => {
                 remove_dir(&work).ok();
-                say(&bars, &format!("stimulus {} failed: {e}", s.id));
-                summary.failed.push((s.id.clone(), e.to_string()));
+                progress.say(&format!("stimulus {} failed: {e}", s.id));
+                summary.failed.push((s.id.clone(), e));
                 if let Some(note) = replace_lost_device(engine) {
-                    say(&bars, &note);
+                    progress.say(&note);
                 }
             }
         }
         write_manifest(out, &all)?;
     }
     write_manifest(out, &all)?;
-    overall.finish_and_clear();
-    frames_bar.finish_and_clear();
+    progress.finish();
     std::fs::remove_dir(&partial).ok();
     Ok(summary)
-}
-
-/// A line above the progress bars, or on stderr when they are hidden (not a terminal).
-fn say(bars: &indicatif::MultiProgress, line: &str) {
-    if bars.is_hidden() {
-        eprintln!("{line}");
-    } else {
-        bars.println(line).ok();
-    }
 }
 
 /// After a failure: when the engine's device is lost (or raised an error no scope caught), a

@@ -16,14 +16,19 @@ use std::path::Path;
 
 /// A mesh ready to be animated by a take.
 pub struct Prepared {
+    /// The mesh at rest, as bound.
     pub mesh: Mesh,
+    /// Adjacency of `mesh`, shared by binding, deformation and drawing.
     pub topo: Topology,
     /// The take with its head motion removed: the expression alone.
     pub take: Take,
     /// The head motion, put back onto the mesh as a whole-head pose (§8.5).
     pub head: HeadTrack,
+    /// The markers retargeted onto the mesh (computed, or the saved one).
     pub retarget: Retarget,
+    /// The mesh bound to the retargeted markers (computed, or the saved one).
     pub binding: Binding,
+    /// The head motion's pivot and each vertex's head weight.
     pub rig: HeadRig,
     /// What the chain had to make up, for the caller to show (markers missing in some frames).
     pub notes: Vec<String>,
@@ -32,7 +37,9 @@ pub struct Prepared {
 /// How each stage of the chain runs; a saved stage replaces its computation.
 #[derive(Clone, Debug, Default)]
 pub struct ChainOptions {
+    /// How the markers are retargeted onto the mesh.
     pub retarget: RetargetOptions,
+    /// How the mesh is bound to the markers (the method among them).
     pub bind: BindOptions,
     /// Take the head's rigid motion off the take from its rigid markers (§7.3.2). Off for a
     /// take known to hold none: expression moves the rigid markers a little, and a fit to them

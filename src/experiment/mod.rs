@@ -4,8 +4,10 @@
 
 pub mod batch;
 pub mod chain;
+pub mod progress;
 pub mod spec;
 pub mod stimulus;
 
 pub use batch::{run_experiment, Summary};
+pub use progress::{Lines, Progress};
 pub use spec::{Experiment, Shard, Stimulus};

@@ -36,11 +36,15 @@ use crate::error::{Error, Result};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
+/// One head of the experiment (`[[meshes]]`).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshEntry {
+    /// Mesh name, the first part of its stimuli's ids.
     pub name: String,
+    /// The mesh file (.glb, .gltf or .obj).
     pub mesh: PathBuf,
+    /// The correspondence file: which mesh vertex each marker sits on.
     pub correspondence: PathBuf,
     /// A saved RETARGET.json for this mesh, used instead of retargeting each take.
     #[serde(default)]
@@ -54,9 +58,13 @@ pub struct MeshEntry {
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ChainSettings {
+    /// Radial function of the retargeting network.
     pub kernel: Option<crate::retarget::rbf::Kernel>,
+    /// Retargeting as the thesis writes it or improved.
     pub mode: Option<crate::retarget::Mode>,
+    /// How the marker displacements are scaled onto the mesh.
     pub scaling: Option<crate::retarget::motion::MotionScaling>,
+    /// Marker influences kept per vertex by the binding (at least 1).
     pub k: Option<usize>,
 }
 
@@ -81,10 +89,13 @@ impl ChainSettings {
     }
 }
 
+/// One take of the experiment (`[[takes]]`).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TakeEntry {
+    /// Take name, the second part of its stimuli's ids.
     pub name: String,
+    /// The labelled marker take (.c3d, .trc or .csv).
     pub take: PathBuf,
     /// [start, end) in seconds of the take; the whole take when absent.
     pub seconds: Option<[f64; 2]>,
@@ -103,15 +114,20 @@ fn default_morph() -> Vec<String> {
     vec!["none".into()]
 }
 
+/// The condition lists (`[conditions]`): every combination of their values is one stimulus.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Conditions {
+    /// Binding methods by name (thesis §8.4.2); the default method when absent.
     #[serde(default = "default_methods")]
     pub method: Vec<String>,
+    /// Factors on the marker displacements (thesis §12; 1 = as captured, non-negative).
     #[serde(default = "default_amplify")]
     pub amplify: Vec<f64>,
+    /// Wrinkle maps on or off (thesis §8.6); on for a mesh without UVs draws none.
     #[serde(default = "default_on")]
     pub wrinkles: Vec<bool>,
+    /// Rigid head motion of the take put back onto the mesh, or the head held still.
     #[serde(default = "default_on")]
     pub head_motion: Vec<bool>,
     /// Geometric modification presets (thesis §8.2.2, `markerskin morph`); "none" leaves the
@@ -132,11 +148,14 @@ impl Default for Conditions {
     }
 }
 
+/// How stimuli are rendered (`[render]`).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RenderSettings {
+    /// Frame width, pixels (1…8192, default 1280).
     #[serde(default = "RenderSettings::default_width")]
     pub width: u32,
+    /// Frame height, pixels (1…8192, default 720).
     #[serde(default = "RenderSettings::default_height")]
     pub height: u32,
     /// Stimulus frame rate: the take is stepped by round(rate / fps) frames.
@@ -180,16 +199,23 @@ impl Default for RenderSettings {
     }
 }
 
+/// An experiment file: meshes × takes × conditions, and how its stimuli are made.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Experiment {
+    /// Experiment name (letters, digits, '-', '_' or '.').
     pub name: String,
+    /// The heads, at least one.
     pub meshes: Vec<MeshEntry>,
+    /// The takes, at least one.
     pub takes: Vec<TakeEntry>,
+    /// The condition lists; an absent list holds its one default value.
     #[serde(default)]
     pub conditions: Conditions,
+    /// The retargeting and binding knobs.
     #[serde(default)]
     pub chain: ChainSettings,
+    /// The render settings.
     #[serde(default)]
     pub render: RenderSettings,
 }
@@ -197,13 +223,21 @@ pub struct Experiment {
 /// One stimulus: a mesh, a take and one value of every condition.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stimulus {
+    /// The stimulus' name from its mesh, take and conditions, used as its folder name.
     pub id: String,
+    /// Index into `Experiment::meshes`.
     pub mesh: usize,
+    /// Index into `Experiment::takes`.
     pub take: usize,
+    /// Binding method.
     pub method: Method,
+    /// Factor on the marker displacements (1 = as captured).
     pub amplify: f64,
+    /// Whether wrinkle maps are drawn.
     pub wrinkles: bool,
+    /// Whether the take's rigid head motion moves the head.
     pub head_motion: bool,
+    /// Geometric modification preset ("none" for the mesh as it is).
     pub morph: String,
 }
 
@@ -259,6 +293,8 @@ impl Experiment {
         Ok(e)
     }
 
+    /// Checks names, spans, conditions, chain and render settings; an error names `file` and
+    /// the field at fault.
     pub fn validate(&self, file: &Path) -> Result<()> {
         checked_name("name", &self.name, file)?;
         if self.meshes.is_empty() || self.takes.is_empty() {
@@ -402,7 +438,9 @@ impl Experiment {
 /// `--shard I/N`: stimulus k belongs to shard k mod N (1-based I in the text).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shard {
+    /// 0-based shard number (I − 1).
     pub index: usize,
+    /// Number of shards N (at least 1).
     pub count: usize,
 }
 
@@ -431,8 +469,10 @@ impl std::str::FromStr for Shard {
 }
 
 impl Shard {
+    /// The one shard that owns every stimulus.
     pub const ALL: Shard = Shard { index: 0, count: 1 };
 
+    /// Whether stimulus `k` (its index in `Experiment::stimuli`) belongs to this shard.
     pub fn owns(&self, k: usize) -> bool {
         k % self.count == self.index
     }

@@ -4,6 +4,7 @@
 //! engine's buffers in place; without an adapter the CPU path draws the same frames.
 
 use super::chain::Prepared;
+use super::progress::Progress;
 use super::spec::{RenderSettings, Stimulus};
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
 use crate::deform::frames::FrameBatch;
@@ -22,40 +23,63 @@ use std::path::Path;
 /// What a finished stimulus is: one row of the manifest.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StimulusRecord {
+    /// The stimulus id, also its folder name.
     pub id: String,
+    /// Name of the mesh entry.
     pub mesh: String,
+    /// Name of the take entry.
     pub take: String,
+    /// Name of the binding method.
     pub method: String,
+    /// Factor on the marker displacements (1 = as captured).
     pub amplify: f64,
+    /// Whether wrinkle maps were drawn (false when asked for on a mesh without UVs).
     pub wrinkles: bool,
+    /// Whether the take's rigid head motion moved the head.
     pub head_motion: bool,
+    /// Geometric modification preset ("none" for the mesh as it is).
     pub morph: String,
+    /// Number of frames rendered.
     pub frames: usize,
+    /// Stimulus frame rate, frames per second.
     pub fps: f64,
+    /// Length of the stimulus, seconds (`frames / fps`).
     pub duration_s: f64,
+    /// Frame width, pixels.
     pub width: u32,
+    /// Frame height, pixels.
     pub height: u32,
-    /// "gpu (<adapter>)" or "cpu".
+    /// `gpu (<adapter>)` or `cpu`.
     pub engine: String,
     /// Frame files, relative to the stimulus folder: frames/frame_00000.png, ...
     pub frames_dir: String,
+    /// The contact sheet's file, relative to the stimulus folder (contact_sheet.png).
     pub contact_sheet: String,
     /// stimulus.mp4, or empty when none was made (`video_note` says why).
     pub video: String,
+    /// How the video came about: "ffmpeg", or why there is none.
     pub video_note: String,
     /// SHA-256 over the frame PNGs in order, then the contact sheet.
     pub sha256: String,
+    /// Wall-clock seconds the rendering took.
     pub render_seconds: f64,
 }
 
 /// Everything one stimulus needs besides its conditions.
 pub struct Job<'a> {
+    /// The stimulus' mesh prepared for its take.
     pub prepared: &'a Prepared,
+    /// The marker set the mesh's correspondence names.
     pub set: &'a MarkerSet,
+    /// The stimulus: its id and conditions.
     pub stimulus: &'a Stimulus,
+    /// Name of the mesh entry, for the record.
     pub mesh_name: &'a str,
+    /// Name of the take entry, for the record.
     pub take_name: &'a str,
+    /// [start, end) of the take to render, seconds; the whole take when None.
     pub seconds: Option<[f64; 2]>,
+    /// Size, frame rate, wrinkle resolution and video switch.
     pub settings: &'a RenderSettings,
     /// The default region maps of this mesh and take (when wrinkles are on and it has UVs).
     pub regions: Option<&'a RegionMaps>,
@@ -126,7 +150,7 @@ pub fn render_stimulus(
     job: &Job,
     ctx: Option<&GpuContext>,
     dir: &Path,
-    progress: &indicatif::ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<StimulusRecord> {
     let started = std::time::Instant::now();
     let p = job.prepared;
@@ -163,8 +187,7 @@ pub fn render_stimulus(
         tiles: Vec::new(),
         written: 0,
     };
-    progress.set_length(n as u64);
-    progress.set_position(0);
+    progress.frames(n);
     let (w, h) = (job.settings.width, job.settings.height);
     let work = Work {
         job,
@@ -232,12 +255,7 @@ struct Work<'a> {
     wrinkles: Option<&'a Wrinkles<'a>>,
 }
 
-fn gpu_frames(
-    ctx: &GpuContext,
-    w: &Work,
-    out: &mut Output,
-    progress: &indicatif::ProgressBar,
-) -> Result<()> {
+fn gpu_frames(ctx: &GpuContext, w: &Work, out: &mut Output, progress: &dyn Progress) -> Result<()> {
     let Work {
         job,
         batch,
@@ -285,6 +303,7 @@ fn gpu_frames(
         let part = batch.slice(first..(first + engine.capacity()).min(batch.frames()));
         engine.run(ctx, &part, opts)?;
         for i in 0..part.frames() {
+            #[cfg(feature = "test-support")]
             crate::gpu::fault::at_frame(ctx, &job.stimulus.id, first + i)?;
             let map = match (&blender, wrinkles) {
                 (Some(b), Some((track, _))) => {
@@ -296,14 +315,14 @@ fn gpu_frames(
             renderer.draw(ctx, &engine, i, &framing, map)?;
             let picture = image::DynamicImage::ImageRgba8(renderer.read(ctx)?).to_rgb8();
             out.frame(picture)?;
-            progress.inc(1);
+            progress.frame_done();
         }
         first += part.frames();
     }
     Ok(())
 }
 
-fn cpu_frames(w: &Work, out: &mut Output, progress: &indicatif::ProgressBar) -> Result<()> {
+fn cpu_frames(w: &Work, out: &mut Output, progress: &dyn Progress) -> Result<()> {
     let Work {
         job,
         batch,
@@ -357,7 +376,7 @@ fn cpu_frames(w: &Work, out: &mut Output, progress: &indicatif::ProgressBar) -> 
                 job.settings.height,
             );
             out.frame(picture.image)?;
-            progress.inc(1);
+            progress.frame_done();
         }
         first += part.frames();
     }

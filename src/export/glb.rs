@@ -11,6 +11,7 @@ use std::path::Path;
 /// Keyframes played as morph targets: target f holds frame f's position offsets from the
 /// mesh, and the animation blends from each to the next (LINEAR weights).
 pub struct MorphAnimation<'a> {
+    /// Time of each keyframe, seconds.
     pub times_s: &'a [f32],
     /// One offset per vertex per keyframe, keyframe-major.
     pub offsets: &'a [[f32; 3]],

@@ -21,6 +21,7 @@ pub struct NpyWriter {
 }
 
 impl NpyWriter {
+    /// Starts the file at `path` for an array of `shape`, writing its header.
     pub fn create(path: &Path, shape: &[usize]) -> Result<NpyWriter> {
         let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
         let shape_text = if dims.len() == 1 {

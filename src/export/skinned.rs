@@ -22,11 +22,15 @@ use std::path::Path;
 
 /// Joints and per-vertex influences (joint, weight), largest first, summing to 1.
 pub struct Skin {
+    /// Joint names: `body`, `head`, then the markers, then their `_static` copies.
     pub names: Vec<String>,
+    /// Each joint's parent (None for `body`); parents come before their children.
     pub parents: Vec<Option<usize>>,
     /// Bind-pose world translation of each joint (no joint is rotated at rest).
     pub bind: Vec<Vec3>,
+    /// Per vertex, its (joint, weight) pairs, largest first, summing to 1.
     pub influences: Vec<Vec<(u16, f32)>>,
+    /// Influences kept per vertex (1…8).
     pub max_influences: usize,
     markers: usize,
 }
@@ -98,6 +102,7 @@ impl Skin {
         })
     }
 
+    /// Number of joints: 2 + twice the markers.
     pub fn joint_count(&self) -> usize {
         self.names.len()
     }
@@ -181,7 +186,9 @@ impl Skin {
 /// How far the exported skin is from the full deformation (mesh units and the face's size).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SkinReport {
+    /// Largest distance of a skinned vertex from its full position, mesh units.
     pub max_error: f32,
+    /// Mean distance of the skinned vertices from their full positions, mesh units.
     pub mean_error: f32,
     /// The diagonal of the markers' box, the scale errors are read against.
     pub face_size: f32,
@@ -234,6 +241,7 @@ impl SkinErrors {
         }
     }
 
+    /// The errors gathered so far, with `skin`'s face size to read them against.
     pub fn report(&self, skin: &Skin) -> SkinReport {
         let (lo, hi) = skin.bind[2..2 + skin.markers].iter().fold(
             (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
@@ -249,9 +257,13 @@ impl SkinErrors {
 
 /// What the skinned file plays.
 pub struct SkinnedAnimation<'a> {
+    /// Time of each keyframe, seconds; one per frame of `batch`.
     pub times_s: &'a [f32],
+    /// The marker displacements and head poses of the keyframes.
     pub batch: &'a FrameBatch,
+    /// Factor on the marker displacements (1 = as captured).
     pub amplify: f32,
+    /// Whether the head joint follows the take's head motion; off, it stays at rest.
     pub head_motion: bool,
     /// Rest-pose tangents (TANGENT), for the normal map.
     pub tangents: Option<&'a [[f32; 4]]>,

@@ -16,9 +16,11 @@ use glam::Vec3;
 /// A face's motion with the truth for every vertex.
 #[derive(Clone, Debug)]
 pub struct Performance {
+    /// Name of the performance (the animation's or the synthetic motion's), as reports show it.
     pub name: String,
     /// The rest (bind) mesh the chain binds.
     pub mesh: Mesh,
+    /// Frame rate of `frames`, Hz.
     pub rate_hz: f64,
     /// True positions per frame, `frames[f][v]`, mesh units.
     pub frames: Vec<Vec<[f32; 3]>>,
@@ -45,6 +47,7 @@ impl Performance {
         })
     }
 
+    /// Number of frames of truth.
     pub fn frame_count(&self) -> usize {
         self.frames.len()
     }

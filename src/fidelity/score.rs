@@ -15,6 +15,7 @@ use std::path::Path;
 /// What to measure.
 #[derive(Clone, Debug)]
 pub struct FidelityOptions {
+    /// Binding methods to score, each bound and deformed in turn.
     pub methods: Vec<Method>,
     /// Amplifications tried with each method (the first is the headline figure).
     pub amplify: Vec<f32>,
@@ -28,14 +29,18 @@ pub struct FidelityOptions {
 /// One region's share of the error.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct RegionScore {
+    /// Number of mesh vertices in the region.
     pub vertices: usize,
     /// Relative RMS error within the region.
     pub error: f64,
-    /// The region's share of the whole error and of the whole true motion (sums of squares).
+    /// The region's share of the whole error (sums of squares, 0…1).
     pub share_of_error: f64,
+    /// The region's share of the whole true motion (sums of squares, 0…1).
     pub share_of_motion: f64,
 }
 
+/// How faithful one run was: relative RMS errors (0 is exact, 1 as bad as standing still) over
+/// the face and its parts.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Score {
     /// Relative RMS error over every vertex and frame.
@@ -54,24 +59,37 @@ pub struct Score {
     /// At the frame where the lower lip is lowest: RMS error of the upper-lip vertices over
     /// the lower lip's true displacement there (None without lip markers).
     pub lips_open: Option<f64>,
+    /// The frame `lips_open` is measured at (None without lip markers).
     pub lips_open_frame: Option<usize>,
 }
 
+/// One pass of the chain: a method at one amplification, with or without head motion.
 #[derive(Clone, Debug, Serialize)]
 pub struct Run {
+    /// Name of the binding method.
     pub method: String,
+    /// Factor on the marker displacements (1 = as captured).
     pub amplify: f32,
+    /// Whether the head motion was estimated off the take and put back onto the mesh.
     pub head_motion: bool,
+    /// How faithful the run was.
     pub score: Score,
 }
 
+/// The result of `evaluate`: every run's score on one performance.
 #[derive(Clone, Debug, Serialize)]
 pub struct FidelityReport {
+    /// Name of the performance.
     pub performance: String,
+    /// Vertex count of the performance's mesh.
     pub vertices: usize,
+    /// Frame count of the performance.
     pub frames: usize,
+    /// Virtual markers sampled into the take (the correspondence's markers of the set).
     pub markers: usize,
+    /// Metres per mesh unit of the sampled take (see `take_scale`).
     pub metres_per_unit: f64,
+    /// Every run, in method order: each amplification, then the head-motion run when asked.
     pub runs: Vec<Run>,
     /// The amplification with the lowest overall error, per method (no head motion).
     pub best_amplify: BTreeMap<String, f32>,

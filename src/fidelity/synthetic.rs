@@ -15,17 +15,23 @@ use glam::{DMat3, DVec3};
 /// Amplitudes and timings of the field. `face height` is forehead top to chin.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Motion {
+    /// Name of the motion, as `Motion::named` finds it and the performance is called.
     pub name: &'static str,
+    /// Number of frames; frame 0 is the rest pose.
     pub frames: usize,
+    /// Frame rate, Hz.
     pub rate_hz: f64,
-    /// Peak jaw opening, degrees, and its period, seconds.
+    /// Peak jaw opening, degrees.
     pub jaw_deg: f64,
+    /// Period of the jaw's opening and closing (sin² of π·t / period), seconds.
     pub jaw_period_s: f64,
-    /// Peak brow raise, share of the face height, per side (left, right), and the period.
+    /// Peak brow raise, share of the face height, per side (left, right).
     pub brow: [f64; 2],
+    /// Period of the brow raise, seconds.
     pub brow_period_s: f64,
-    /// Peak pull of each mouth corner (left, right), share of the face height, and the period.
+    /// Peak pull of each mouth corner (left, right), share of the face height.
     pub smile: [f64; 2],
+    /// Period of the smile (and of the sneer), seconds.
     pub smile_period_s: f64,
     /// Peak raise of the upper lip on the left (a sneer), share of the face height.
     pub sneer: f64,
@@ -58,8 +64,10 @@ impl Motion {
         smile_period_s: 1.1,
         sneer: 0.02,
     };
+    /// Every predefined motion.
     pub const ALL: [Motion; 2] = [Motion::JAW_BROWS_SMILE, Motion::ASYMMETRIC];
 
+    /// The predefined motion called `name`, if any.
     pub fn named(name: &str) -> Option<Motion> {
         Motion::ALL.into_iter().find(|m| m.name == name)
     }

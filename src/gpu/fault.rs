@@ -5,26 +5,35 @@
 //! refused would, since no portable call makes a device run out of memory on demand.
 
 use super::GpuContext;
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFault, Result};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
+/// The environment variable that asks for an injected fault (`KIND:STIMULUS:FRAME`).
 pub const FAULT_ENV: &str = "MARKERSKIN_INJECT_FAULT";
 
+/// What an injected fault does to the GPU.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FaultKind {
+    /// `device-lost`: the device is destroyed, so wgpu reports it lost.
     DeviceLost,
+    /// `out-of-memory`: the frame fails as a refused allocation would.
     OutOfMemory,
 }
 
+/// One fault to inject, as parsed from [`FAULT_ENV`].
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Fault {
+    /// What the fault does.
     pub kind: FaultKind,
+    /// A substring of the stimulus id; the first stimulus containing it is hit.
     pub stimulus: String,
+    /// The frame index (0-based) of that stimulus at which the fault fires.
     pub frame: usize,
 }
 
 impl Fault {
+    /// Parses `KIND:STIMULUS:FRAME`; a malformed spec is an `Error::Invalid` naming [`FAULT_ENV`].
     pub fn parse(text: &str) -> Result<Fault> {
         let bad = |why: &str| {
             Error::Invalid(format!(
@@ -81,10 +90,13 @@ pub fn at_frame(ctx: &GpuContext, stimulus: &str, frame: usize) -> Result<()> {
             ctx.device.destroy();
             Ok(())
         }
-        FaultKind::OutOfMemory => Err(Error::Gpu(format!(
-            "out of memory on '{}' at frame {frame} (injected by {FAULT_ENV})",
-            ctx.report.name
-        ))),
+        FaultKind::OutOfMemory => Err(Error::gpu(
+            GpuFault::OutOfMemory,
+            format!(
+                "out of memory on '{}' at frame {frame} (injected by {FAULT_ENV})",
+                ctx.report.name
+            ),
+        )),
     }
 }
 

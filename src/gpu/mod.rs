@@ -4,15 +4,17 @@
 //! GPU passes live with their stage (`deform::engine`, `wrinkle::gpu`, `render::gpu`); this
 //! module only owns the device.
 
+#[cfg(feature = "test-support")]
 pub mod fault;
 
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFault, Result};
 use serde::Serialize;
 use std::sync::{Arc, Mutex};
 
 /// Set to `1` to make a missing adapter an error instead of a fallback (CI sets it).
 pub const REQUIRE_GPU_ENV: &str = "MARKERSKIN_REQUIRE_GPU";
 
+/// Whether [`REQUIRE_GPU_ENV`] is set to `1`.
 pub fn gpu_required() -> bool {
     std::env::var(REQUIRE_GPU_ENV).is_ok_and(|v| v.trim() == "1")
 }
@@ -20,15 +22,25 @@ pub fn gpu_required() -> bool {
 /// What an adapter is and the limits our passes are sized by.
 #[derive(Clone, Debug, Serialize)]
 pub struct AdapterReport {
+    /// The adapter's name, as `WGPU_ADAPTER_NAME` matches it.
     pub name: String,
+    /// The wgpu backend (Vulkan, Metal, Dx12, Gl, ...).
     pub backend: String,
+    /// Discrete, integrated, virtual, CPU or other.
     pub device_type: String,
+    /// The driver's name; empty where the backend does not say.
     pub driver: String,
+    /// The driver's version text; empty where the backend does not say.
     pub driver_info: String,
+    /// Bytes one storage binding may hold: what frame batches and parts are sized by.
     pub max_storage_buffer_binding_size: u64,
+    /// Bytes one buffer may hold.
     pub max_buffer_size: u64,
+    /// Workgroups a dispatch may have per dimension (dispatches are laid out 2D to stay under).
     pub max_compute_workgroups_per_dimension: u32,
+    /// Invocations one workgroup may have.
     pub max_compute_invocations_per_workgroup: u32,
+    /// Storage buffers one shader stage may bind.
     pub max_storage_buffers_per_shader_stage: u32,
 }
 
@@ -73,8 +85,11 @@ fn one_line(e: &wgpu::Error) -> String {
 
 /// A wgpu device and queue, made here or handed in by an embedding application.
 pub struct GpuContext {
+    /// The device, opened with the adapter's full limits.
     pub device: wgpu::Device,
+    /// The device's queue.
     pub queue: wgpu::Queue,
+    /// The adapter the device was opened on and its limits.
     pub report: AdapterReport,
     /// Why the device was lost, and the first error raised outside an error scope, once
     /// wgpu reports them (devices this module opened only).
@@ -109,10 +124,13 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
             .into_iter()
             .find(|a| a.get_info().name.to_lowercase().contains(&wanted_lc))
             .ok_or_else(|| {
-                Error::Gpu(format!(
-                    "WGPU_ADAPTER_NAME='{wanted}' matches no adapter (available: {})",
-                    names.join(", ")
-                ))
+                Error::gpu(
+                    GpuFault::NoDevice,
+                    format!(
+                        "WGPU_ADAPTER_NAME='{wanted}' matches no adapter (available: {})",
+                        names.join(", ")
+                    ),
+                )
             });
     }
     instance
@@ -124,7 +142,7 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
             apply_limit_buckets: false,
         })
         .await
-        .map_err(|e| Error::Gpu(format!("no GPU adapter: {e}")))
+        .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("no GPU adapter: {e}")))
 }
 
 impl GpuContext {
@@ -142,10 +160,10 @@ impl GpuContext {
                 })
                 .await
                 .map_err(|e| {
-                    Error::Gpu(format!(
-                        "cannot open device on '{}': {e}",
-                        adapter.get_info().name
-                    ))
+                    Error::gpu(
+                        GpuFault::NoDevice,
+                        format!("cannot open device on '{}': {e}", adapter.get_info().name),
+                    )
                 })?;
             // A lost device fails its later calls silently (wgpu hands back invalid objects,
             // whose use is an error no scope catches, and wgpu's default is to panic), so the
@@ -195,18 +213,26 @@ impl GpuContext {
 
     /// Why the device can no longer be trusted: lost, or an error raised outside a scope.
     pub fn unusable(&self) -> Option<String> {
+        self.fault().map(|(_, why)| why)
+    }
+
+    /// As `unusable`, with the kind of fault.
+    fn fault(&self) -> Option<(GpuFault, String)> {
         let h = self.health.lock().ok()?;
-        h.lost.clone().or_else(|| h.uncaught.clone())
+        h.lost
+            .clone()
+            .map(|why| (GpuFault::DeviceLost, why))
+            .or_else(|| h.uncaught.clone().map(|why| (GpuFault::Validation, why)))
     }
 
     /// An error when the device is lost or raised an error outside a scope: what it made may
     /// be invalid, so nothing more is done with it.
     pub fn alive(&self) -> Result<()> {
-        match self.unusable() {
-            Some(why) => Err(Error::Gpu(format!(
-                "GPU device '{}' unusable: {why}",
-                self.report.name
-            ))),
+        match self.fault() {
+            Some((fault, why)) => Err(Error::gpu(
+                fault,
+                format!("GPU device '{}' unusable: {why}", self.report.name),
+            )),
             None => Ok(()),
         }
     }
@@ -220,38 +246,46 @@ impl GpuContext {
         let value = f();
         let v = pollster::block_on(validation.pop());
         let o = pollster::block_on(oom.pop());
-        match v.or(o) {
-            Some(e) => Err(Error::Gpu(format!("{what}: {e}"))),
-            None => self.alive().map(|_| value),
+        match (v, o) {
+            (Some(e), _) => Err(Error::gpu(GpuFault::Validation, format!("{what}: {e}"))),
+            (None, Some(e)) => Err(Error::gpu(GpuFault::OutOfMemory, format!("{what}: {e}"))),
+            (None, None) => self.alive().map(|_| value),
         }
     }
 }
 
 /// Which path does the per-frame work.
 pub enum Engine {
+    /// The CPU reference path.
     Cpu,
+    /// The WGSL compute passes on this device.
     Gpu(GpuContext),
 }
 
+/// Which path the user asked for (`--cpu`, `--gpu` or neither).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum EnginePreference {
     /// GPU when an adapter exists, else the CPU path with a warning (an error when
     /// MARKERSKIN_REQUIRE_GPU=1).
     Auto,
+    /// The CPU reference path.
     Cpu,
+    /// The GPU, or an error when no adapter opens.
     Gpu,
 }
 
 impl Engine {
+    /// Opens the engine `preference` asks for, falling back to the CPU only under `Auto`.
     pub fn select(preference: EnginePreference) -> Result<Engine> {
         match preference {
             EnginePreference::Cpu => Ok(Engine::Cpu),
             EnginePreference::Gpu => GpuContext::new().map(Engine::Gpu),
             EnginePreference::Auto => match GpuContext::new() {
                 Ok(ctx) => Ok(Engine::Gpu(ctx)),
-                Err(e) if gpu_required() => Err(Error::Gpu(format!(
-                    "{e} ({REQUIRE_GPU_ENV}=1, so no CPU fallback)"
-                ))),
+                Err(Error::Gpu { fault, message }) if gpu_required() => Err(Error::gpu(
+                    fault,
+                    format!("{message} ({REQUIRE_GPU_ENV}=1, so no CPU fallback)"),
+                )),
                 Err(e) => {
                     eprintln!("warning: {e}; using the CPU path");
                     Ok(Engine::Cpu)
@@ -259,6 +293,7 @@ impl Engine {
             },
         }
     }
+    /// `"cpu"` or `"gpu"`, as reports and timings name the path.
     pub fn name(&self) -> &'static str {
         match self {
             Engine::Cpu => "cpu",
@@ -300,14 +335,22 @@ pub fn read_texture(ctx: &GpuContext, texture: &wgpu::Texture, padded_row: u32) 
     });
     ctx.device
         .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| Error::Gpu(format!("waiting for the GPU: {e}")))?;
+        .map_err(|e| Error::gpu(GpuFault::Readback, format!("waiting for the GPU: {e}")))?;
     if rx.recv() != Ok(true) {
         ctx.alive()?;
-        return Err(Error::Gpu("mapping a texture readback failed".into()));
+        return Err(Error::gpu(
+            GpuFault::Readback,
+            "mapping a texture readback failed",
+        ));
     }
     let bytes = staging
         .get_mapped_range(..)
-        .map_err(|e| Error::Gpu(format!("reading the mapped buffer: {e}")))?
+        .map_err(|e| {
+            Error::gpu(
+                GpuFault::Readback,
+                format!("reading the mapped buffer: {e}"),
+            )
+        })?
         .to_vec();
     Ok(bytes)
 }

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// Which mesh vertex each marker sits on, for one mesh and one marker set.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Correspondence {
@@ -16,20 +17,24 @@ pub struct Correspondence {
     /// glTF node whose mesh the indices refer to, when not the default (largest) one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mesh_node: Option<String>,
+    /// Name of the marker set the names belong to (informational).
     #[serde(default)]
     pub markerset: String,
     /// A point on the jaw's hinge line, mesh units (`retarget::jaw`), where the placement from
     /// the markers does not fit this head's jaw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jaw_hinge: Option<[f64; 3]>,
+    /// Marker name → vertex index into the mesh.
     pub vertices: BTreeMap<String, u32>,
 }
 
 impl Correspondence {
+    /// Reads a correspondence TOML file; indices are checked later by [`Correspondence::validate`].
     pub fn load(path: &Path) -> Result<Correspondence> {
         Correspondence::from_toml(&crate::io::read_text(path)?, path)
     }
 
+    /// Parses correspondence TOML text; `path` only names the source in errors.
     pub fn from_toml(text: &str, path: &Path) -> Result<Correspondence> {
         let c: Correspondence = toml::from_str(text).map_err(|e| toml_error(path, &e))?;
         if c.jaw_hinge
@@ -44,6 +49,7 @@ impl Correspondence {
         Ok(c)
     }
 
+    /// The correspondence as TOML text, as [`Correspondence::load`] reads it.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
     }

@@ -16,22 +16,35 @@ use std::path::Path;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Region {
+    /// Forehead, above the brows.
     Forehead,
+    /// Eyebrows.
     Brows,
+    /// Eye corners.
     Eyes,
+    /// Upper and lower eyelids.
     Eyelids,
+    /// Cheeks.
     Cheeks,
+    /// Nose bridge and tip.
     Nose,
+    /// Lips and mouth corners.
     Mouth,
+    /// Chin and jaw line.
     Chin,
+    /// Markers on the ears.
     Ears,
+    /// Markers on the head rig (hair-band, diadem or hat), not on the skin.
     HeadRig,
 }
 
+/// One marker of a set: its name in the takes and the facial region it sits in.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MarkerDef {
+    /// The marker's label, as the takes name it.
     pub name: String,
+    /// The facial region the marker sits in.
     pub region: Region,
     /// Moves only with the skull: used to estimate rigid head motion.
     #[serde(default)]
@@ -42,16 +55,22 @@ pub struct MarkerDef {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SurfaceGroups {
+    /// Markers on the upper lip (mouth corners may belong to both lips).
     #[serde(default)]
     pub upper_lip: Vec<String>,
+    /// Markers on the lower lip.
     #[serde(default)]
     pub lower_lip: Vec<String>,
+    /// Markers on the performer's left upper eyelid.
     #[serde(default)]
     pub left_upper_eyelid: Vec<String>,
+    /// Markers on the performer's left lower eyelid.
     #[serde(default)]
     pub left_lower_eyelid: Vec<String>,
+    /// Markers on the performer's right upper eyelid.
     #[serde(default)]
     pub right_upper_eyelid: Vec<String>,
+    /// Markers on the performer's right lower eyelid.
     #[serde(default)]
     pub right_lower_eyelid: Vec<String>,
 }
@@ -75,21 +94,29 @@ impl SurfaceGroups {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WrinklePair {
+    /// Identifies the pair, e.g. `forehead_L`.
     pub name: String,
     /// The wrinkle-map area it drives (forehead, brow_ridge, frown_lines, crows_feet, ...).
     pub area: String,
+    /// The two markers whose distance, against the take's reference frame, gives the compression.
     pub markers: [String; 2],
 }
 
+/// A marker layout: its markers, their surface groups and wrinkle pairs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MarkerSet {
+    /// Identifies the set (a preset name such as `animface41`); correspondence files refer to it.
     pub name: String,
+    /// Free text about the layout (empty when not given).
     #[serde(default)]
     pub description: String,
+    /// Every marker of the layout; names are unique.
     pub markers: Vec<MarkerDef>,
+    /// Lip and eyelid membership for the surface restriction (thesis §8.4.3).
     #[serde(default)]
     pub surface: SurfaceGroups,
+    /// Compression pairs driving the wrinkle maps (empty: no wrinkle maps).
     #[serde(default)]
     pub wrinkle_pairs: Vec<WrinklePair>,
 }
@@ -105,6 +132,7 @@ impl MarkerSet {
         PRESETS.iter().map(|(n, _)| *n)
     }
 
+    /// The built-in preset of that name; None when there is none.
     pub fn preset(name: &str) -> Option<MarkerSet> {
         let (_, text) = PRESETS.iter().find(|(n, _)| *n == name)?;
         // Presets are validated by a unit test, so this parse cannot fail at run time.
@@ -123,10 +151,12 @@ impl MarkerSet {
         }
     }
 
+    /// Reads and validates a marker-set TOML file.
     pub fn load(path: &Path) -> Result<MarkerSet> {
         MarkerSet::from_toml(&crate::io::read_text(path)?, path)
     }
 
+    /// Parses and validates marker-set TOML text; `path` only names the source in errors.
     pub fn from_toml(text: &str, path: &Path) -> Result<MarkerSet> {
         let set: MarkerSet = toml::from_str(text).map_err(|e| toml_error(path, &e))?;
         set.validate(path)?;
@@ -182,18 +212,22 @@ impl MarkerSet {
         Ok(())
     }
 
+    /// Marker names, in the set's order.
     pub fn names(&self) -> impl Iterator<Item = &str> {
         self.markers.iter().map(|m| m.name.as_str())
     }
+    /// The marker of that name; None when the set has none.
     pub fn get(&self, name: &str) -> Option<&MarkerDef> {
         self.markers.iter().find(|m| m.name == name)
     }
+    /// Names of the rigid markers, which carry the head motion.
     pub fn rigid_markers(&self) -> impl Iterator<Item = &str> {
         self.markers
             .iter()
             .filter(|m| m.rigid)
             .map(|m| m.name.as_str())
     }
+    /// Names of the markers in one facial region.
     pub fn in_region(&self, region: Region) -> impl Iterator<Item = &str> {
         self.markers
             .iter()

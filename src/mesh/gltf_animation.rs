@@ -11,14 +11,18 @@ use std::path::Path;
 /// Morph-target weights per key: `weights[key * targets + t]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MorphAnimation {
+    /// The animation's name in the file; "animation" when it has none.
     pub name: String,
     /// Key times, seconds, increasing.
     pub times_s: Vec<f32>,
+    /// Morph targets weighted per key (the mesh's target count).
     pub targets: usize,
+    /// Target weights, `frames() × targets`, key-major.
     pub weights: Vec<f32>,
 }
 
 impl MorphAnimation {
+    /// Number of keys.
     pub fn frames(&self) -> usize {
         self.times_s.len()
     }

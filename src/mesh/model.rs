@@ -3,7 +3,9 @@
 /// A morph target (blendshape): per-vertex position deltas in world space.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MorphTarget {
+    /// Target name from `mesh.extras.targetNames`, else "target{i}".
     pub name: String,
+    /// Position change of each vertex at full weight, in mesh vertex order.
     pub position_deltas: Vec<[f32; 3]>,
 }
 
@@ -13,18 +15,26 @@ pub struct MorphTarget {
 /// (node transforms applied).
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct Mesh {
+    /// Node or mesh name (glTF), `o` name or file stem (OBJ).
     pub name: String,
+    /// Vertex positions in world space, in file order.
     pub positions: Vec<[f32; 3]>,
+    /// Per-vertex normals in world space; `None` unless every vertex has one.
     pub normals: Option<Vec<[f32; 3]>>,
+    /// Per-vertex texture coordinates; `None` unless every vertex has one.
     pub uvs: Option<Vec<[f32; 2]>>,
+    /// Triangles as indices into `positions`.
     pub triangles: Vec<[u32; 3]>,
+    /// Morph targets (blendshapes) of the mesh; empty if it has none.
     pub morph_targets: Vec<MorphTarget>,
 }
 
 impl Mesh {
+    /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
     }
+    /// Number of triangles.
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
     }

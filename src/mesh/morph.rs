@@ -20,12 +20,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Term {
+    /// Coefficient k: relative change of R where the term is 1 (negative shrinks, 0 turns it off).
     #[serde(default)]
     pub k: f64,
+    /// Exponent n on cos(θ − α).
     #[serde(default = "one")]
     pub n: f64,
+    /// Exponent m on cos(φ); unused by the whole-head term.
     #[serde(default = "one")]
     pub m: f64,
+    /// Shift α of the polar angle, degrees; unused by the whole-head term.
     #[serde(default)]
     pub alpha_deg: f64,
 }
@@ -35,6 +39,7 @@ fn one() -> f64 {
 }
 
 impl Term {
+    /// The term that changes nothing (k = 0).
     pub const NONE: Term = Term {
         k: 0.0,
         n: 1.0,
@@ -63,12 +68,16 @@ impl Term {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MorphParams {
+    /// Whole-head term (eq. 8.5): only `k` and `n` are used.
     #[serde(default = "no_term")]
     pub head: Term,
+    /// Nose bridge term (eq. 8.6).
     #[serde(default = "no_term")]
     pub nose_bridge: Term,
+    /// Nose tip term (eq. 8.7).
     #[serde(default = "no_term")]
     pub nose_tip: Term,
+    /// Cheeks term (eq. 8.8).
     #[serde(default = "no_term")]
     pub cheeks: Term,
 }
@@ -78,6 +87,7 @@ fn no_term() -> Term {
 }
 
 impl MorphParams {
+    /// Parameters that leave every vertex where it is.
     pub const IDENTITY: MorphParams = MorphParams {
         head: Term::NONE,
         nose_bridge: Term::NONE,
@@ -90,6 +100,7 @@ impl MorphParams {
     pub const PRESETS: &'static [&'static str] =
         &["none", "child", "toddler", "round", "long", "alien"];
 
+    /// The parameters of a preset named in `PRESETS`; `None` for any other name.
     pub fn preset(name: &str) -> Option<MorphParams> {
         let t = |k, n, m, alpha_deg| Term { k, n, m, alpha_deg };
         let p = |head, nose_bridge, nose_tip, cheeks| MorphParams {

@@ -10,6 +10,7 @@ use super::Mesh;
 use crate::error::{Error, Result};
 use std::path::Path;
 
+/// Loads an OBJ file as a mesh in its own vertex order.
 pub fn load_obj(path: &Path) -> Result<Mesh> {
     let bytes = crate::io::read(path)?;
     let text = String::from_utf8_lossy(&bytes);
@@ -26,6 +27,8 @@ struct Face {
     seen: [usize; 3],
 }
 
+/// Parses OBJ text; `path` names the file in errors and gives the mesh its name when
+/// there is no `o` line.
 pub fn parse_obj(path: &Path, text: &str) -> Result<Mesh> {
     let mut positions: Vec<[f32; 3]> = Vec::new();
     let mut texcoords: Vec<[f32; 2]> = Vec::new();

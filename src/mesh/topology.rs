@@ -16,6 +16,7 @@ pub struct Topology {
     /// They are the triangles of every vertex welded to `v`, so normals summed over them agree
     /// on both sides of a UV seam.
     pub vertex_triangle_offsets: Vec<u32>,
+    /// Triangle indices of that CSR, grouped by vertex.
     pub vertex_triangles: Vec<u32>,
     /// Canonical vertex -> compact id (row of the neighbour CSR); `u32::MAX` if not canonical.
     compact: Vec<u32>,
@@ -68,6 +69,7 @@ fn csr(rows: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> (Vec<u32
 }
 
 impl Topology {
+    /// Welds `mesh` and computes its adjacency, boundary loops and edge counts.
     pub fn new(mesh: &Mesh) -> Topology {
         let n = mesh.vertex_count();
         let weld = weld_map(&mesh.positions);
@@ -195,6 +197,7 @@ impl Topology {
         &self.loops
     }
 
+    /// Whether the mesh has no boundary edges (after welding).
     pub fn is_closed(&self) -> bool {
         self.boundary_edges.is_empty()
     }

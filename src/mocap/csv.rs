@@ -8,6 +8,7 @@ use super::{ReadOptions, Take, Units};
 use crate::error::{Error, Result};
 use std::path::Path;
 
+/// Reads a CSV file into a take in metres.
 pub fn read_csv(path: &Path) -> Result<Take> {
     read_csv_with(path, &ReadOptions::default())
 }
@@ -34,6 +35,7 @@ fn split_axis(column: &str) -> Option<(&str, usize)> {
     (!stem.is_empty()).then_some((stem, axis))
 }
 
+/// Parses CSV text; `path` names the file in errors.
 pub fn parse_csv(text: &str, path: &Path) -> Result<Take> {
     parse_csv_with(text, path, &ReadOptions::default())
 }

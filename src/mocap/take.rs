@@ -8,7 +8,9 @@ use crate::error::{Error, Result};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum Provenance {
+    /// A sample the capture system recorded.
     Measured = 0,
+    /// No sample: the marker was lost (position is NaN).
     Missing = 1,
     /// Taken over from a re-registered trajectory (thesis §7.3.1).
     Merged = 2,
@@ -33,9 +35,13 @@ pub enum Provenance {
 /// Length unit a file declared. Readers convert to metres and fail on anything else.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Units {
+    /// Metres (m).
     Metres,
+    /// Centimetres (cm).
     Centimetres,
+    /// Millimetres (mm).
     Millimetres,
+    /// Inches (in).
     Inches,
 }
 
@@ -54,6 +60,7 @@ impl Units {
             _ => None,
         }
     }
+    /// The short symbol files write for the unit ("m", "cm", "mm", "in").
     pub fn symbol(self) -> &'static str {
         match self {
             Units::Metres => "m",
@@ -76,7 +83,9 @@ impl Units {
 /// A marker take: `frames × markers` samples, frame-major.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Take {
+    /// Marker labels, one per marker, in column order; markers are found by label.
     pub labels: Vec<String>,
+    /// Capture rate in frames per second (Hz), finite and positive.
     pub rate_hz: f64,
     /// Frame number of the first frame as the file numbered it (C3D and TRC start at 1).
     pub first_frame: u32,
@@ -149,9 +158,11 @@ impl Take {
             .find(|&f| (0..m).all(|k| self.position(f, k).iter().all(|v| v.is_finite())))
     }
 
+    /// Number of markers (labels).
     pub fn markers(&self) -> usize {
         self.labels.len()
     }
+    /// Number of frames; 0 for a take without markers.
     pub fn frames(&self) -> usize {
         if self.labels.is_empty() {
             0
@@ -159,9 +170,11 @@ impl Take {
             self.positions.len() / self.labels.len()
         }
     }
+    /// Length of the take in seconds (frames / rate).
     pub fn duration_s(&self) -> f64 {
         self.frames() as f64 / self.rate_hz
     }
+    /// Index of the marker with this label; `None` if the take has no such marker.
     pub fn marker_index(&self, label: &str) -> Option<usize> {
         self.labels.iter().position(|l| l == label)
     }
@@ -169,9 +182,11 @@ impl Take {
     pub fn position(&self, frame: usize, marker: usize) -> [f64; 3] {
         self.positions[frame * self.markers() + marker]
     }
+    /// Where the sample of `marker` at `frame` came from.
     pub fn provenance(&self, frame: usize, marker: usize) -> Provenance {
         self.provenance[frame * self.markers() + marker]
     }
+    /// Whether `marker` has no sample at `frame`.
     pub fn is_missing(&self, frame: usize, marker: usize) -> bool {
         self.provenance(frame, marker) == Provenance::Missing
     }
@@ -184,6 +199,7 @@ impl Take {
     pub fn samples(&self) -> &[[f64; 3]] {
         &self.positions
     }
+    /// Provenance of all samples, frame-major like `samples`.
     pub fn provenances(&self) -> &[Provenance] {
         &self.provenance
     }

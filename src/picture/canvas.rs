@@ -5,30 +5,37 @@ use crate::error::{Error, Result};
 use font8x8::UnicodeFonts;
 use std::path::Path;
 
+/// An RGB picture to draw on: pixel (0, 0) is the top-left corner.
 #[derive(Clone)]
 pub struct Canvas {
+    /// The pixels, row-major from the top row.
     pub image: image::RgbImage,
 }
 
 impl Canvas {
+    /// A `width × height` canvas filled with `background`.
     pub fn new(width: u32, height: u32, background: [u8; 3]) -> Canvas {
         Canvas {
             image: image::RgbImage::from_pixel(width, height, image::Rgb(background)),
         }
     }
+    /// Width in pixels.
     pub fn width(&self) -> u32 {
         self.image.width()
     }
+    /// Height in pixels.
     pub fn height(&self) -> u32 {
         self.image.height()
     }
 
+    /// Sets one pixel; a pixel outside the canvas is ignored.
     pub fn put(&mut self, x: i32, y: i32, colour: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as u32) < self.width() && (y as u32) < self.height() {
             self.image.put_pixel(x as u32, y as u32, image::Rgb(colour));
         }
     }
 
+    /// A filled disc `radius` pixels round (x, y), clipped to the canvas.
     pub fn dot(&mut self, x: f32, y: f32, radius: f32, colour: [u8; 3]) {
         let r = radius.ceil() as i32;
         for dy in -r..=r {
@@ -40,6 +47,7 @@ impl Canvas {
         }
     }
 
+    /// A one-pixel line from `a` to `b` (pixel coordinates), clipped to the canvas.
     pub fn line(&mut self, a: (f32, f32), b: (f32, f32), colour: [u8; 3]) {
         let steps = (b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil().max(1.0) as i32;
         for i in 0..=steps {

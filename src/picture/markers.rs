@@ -148,8 +148,11 @@ pub fn draw_correspondence(
 
 /// A named point on (or near) a mesh.
 pub struct SurfacePoint<'a> {
+    /// Label drawn next to the point, usually a marker name.
     pub name: &'a str,
+    /// Where it lies, in the mesh's coordinates.
     pub position: Vec3,
+    /// Facial region that picks its colour (`region_colour`); None draws it black.
     pub region: Option<Region>,
     /// Drawn with a dark ring (e.g. placed by the network rather than given).
     pub ringed: bool,

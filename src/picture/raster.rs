@@ -8,7 +8,9 @@ use glam::Vec3;
 /// picture's up. Screen right is `up × forward` (the performer's left for a front view).
 #[derive(Clone, Copy, Debug)]
 pub struct View {
+    /// From the face towards the viewer; need not be unit length.
     pub forward: Vec3,
+    /// The picture's up; made orthogonal to `forward` when drawn.
     pub up: Vec3,
 }
 
@@ -83,6 +85,7 @@ pub fn crop(mesh: &Mesh, lo: Vec3, hi: Vec3) -> Mesh {
 
 /// A rendered mesh: the shaded picture plus what lies under every pixel.
 pub struct MeshPicture {
+    /// The shaded picture, white where no triangle lies.
     pub canvas: Canvas,
     /// Triangle index under each pixel (row-major), `u32::MAX` for background.
     pub triangle_ids: Vec<u32>,

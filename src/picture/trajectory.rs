@@ -3,8 +3,11 @@
 
 use super::Canvas;
 
+/// One named, coloured trajectory to plot, e.g. a marker over a take.
 pub struct Series<'a> {
+    /// Label in the legend.
     pub name: &'a str,
+    /// Colour of its lines and legend label.
     pub colour: [u8; 3],
     /// Samples per frame, one array per axis (x, y, z); NaN where missing.
     pub values: &'a [[f64; 3]],

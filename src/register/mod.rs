@@ -25,9 +25,13 @@ pub use crate::retarget::propose::MIN_LANDMARKS;
 
 /// A head with a full correspondence to fit onto new meshes.
 pub struct Template<'a> {
+    /// The template head.
     pub mesh: &'a Mesh,
+    /// The template mesh's topology (welded vertices, neighbours).
     pub topo: &'a Topology,
+    /// The template's full correspondence: marker name → template vertex.
     pub correspondence: &'a Correspondence,
+    /// Where the correspondence was read from, to name it in errors.
     pub correspondence_path: &'a Path,
 }
 
@@ -35,8 +39,11 @@ pub struct Template<'a> {
 /// cosine of the angle between the fitted template's and the surface's normals).
 #[derive(Clone, Debug, Serialize)]
 pub struct Thresholds {
+    /// Flag a marker farther than this from the surface, marker spacings.
     pub distance: f64,
+    /// Flag a marker whose normals agree less than this, a cosine.
     pub normal: f64,
+    /// Flag a marker the non-rigid fit moved farther than this, marker spacings.
     pub moved: f64,
 }
 
@@ -50,16 +57,21 @@ impl Default for Thresholds {
     }
 }
 
+/// Settings of template registration.
 #[derive(Clone, Debug, Default)]
 pub struct RegisterOptions {
+    /// The non-rigid ICP fit.
     pub nicp: NicpOptions,
+    /// When a carried marker gets a warning.
     pub thresholds: Thresholds,
 }
 
 /// How much to trust one marker of the proposal.
 #[derive(Clone, Debug, Serialize)]
 pub struct MarkerConfidence {
+    /// The marker's name.
     pub name: String,
+    /// Its proposed vertex on the new mesh.
     pub vertex: u32,
     /// Given by the user, not carried.
     pub landmark: bool,
@@ -79,14 +91,18 @@ pub struct MarkerConfidence {
 /// A whole correspondence proposed by registration, with its confidence.
 #[derive(Clone, Debug, Serialize)]
 pub struct Proposal {
+    /// The proposed correspondence for the new mesh.
     #[serde(skip)]
     pub correspondence: Correspondence,
+    /// One confidence per marker, in name order.
     pub markers: Vec<MarkerConfidence>,
     /// Median distance between neighbouring markers on the new mesh (mesh units).
     pub marker_spacing: f64,
+    /// Non-rigid ICP rounds the fit ran.
     pub icp_rounds: usize,
     /// Share of template vertices matched to the surface in the last round.
     pub matched: f64,
+    /// Wall-clock time of the whole registration, seconds.
     pub seconds: f64,
 }
 

@@ -53,14 +53,19 @@ impl Default for NicpOptions {
 /// The template graph the fit runs on: compact vertices, their rest positions (after the
 /// landmark similarity, normalised), edges and triangles.
 pub struct TemplateGraph {
+    /// Rest position of each compact vertex, normalised.
     pub rest: Vec<DVec3>,
+    /// Edges between compact vertices, each once; the stiffness term runs over them.
     pub edges: Vec<(u32, u32)>,
+    /// Triangles over compact vertices, for the normals.
     pub triangles: Vec<[u32; 3]>,
 }
 
 /// Where the fit ended.
 pub struct Fit {
+    /// Fitted position of each compact template vertex, normalised like `TemplateGraph::rest`.
     pub positions: Vec<DVec3>,
+    /// Unit area-weighted normals at the fitted positions (zero for a vertex in no triangle).
     pub normals: Vec<DVec3>,
     /// ICP rounds run over the whole schedule.
     pub rounds: usize,

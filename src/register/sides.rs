@@ -12,9 +12,11 @@ use glam::DVec3;
 
 /// One lip or lid line and the markers that must stay on either side of it.
 pub struct Line {
+    /// Which line: "mouth", "left eye" or "right eye".
     pub name: &'static str,
-    /// Marker indices (into the names given) above and below.
+    /// Marker indices (into the names given) that must stay above the line.
     pub upper: Vec<u32>,
+    /// Marker indices (into the names given) that must stay below the line.
     pub lower: Vec<u32>,
     /// The line in the frontal plane (x left, y up), sorted by x.
     points: Vec<[f64; 2]>,

@@ -29,6 +29,7 @@ pub fn parts_holding(mesh: &Mesh, topo: &Topology, seeds: &[u32]) -> Vec<bool> {
 /// The closest point of the surface to a query.
 #[derive(Clone, Copy, Debug)]
 pub struct Hit {
+    /// The closest point on the surface, mesh units.
     pub point: DVec3,
     /// Unit normal of the triangle the point lies on.
     pub normal: DVec3,

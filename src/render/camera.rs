@@ -10,27 +10,42 @@ use glam::{DVec3, Mat4, Vec3};
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SceneUniform {
+    /// Clip-from-world matrix, column-major (`Framing::view_proj`).
     pub view_proj: [[f32; 4]; 4],
+    /// Camera position in world space; w is 1.
     pub eye: [f32; 4],
+    /// Unit vector towards the key light; w unused.
     pub key: [f32; 4],
+    /// Unit vector towards the fill light; w unused.
     pub fill: [f32; 4],
+    /// Unit vector towards the rim light; w unused.
     pub rim: [f32; 4],
     /// Linear skin albedo; w unused.
     pub albedo: [f32; 4],
 }
 
+/// A perspective camera on the face and its three-point light rig, in world space.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Framing {
+    /// Camera position, on the face's forward axis.
     pub eye: Vec3,
+    /// Point the camera looks at: the centre of the markers' box.
     pub target: Vec3,
+    /// Camera up: the face's up axis.
     pub up: Vec3,
+    /// Vertical field of view, in radians.
     pub fov_y: f32,
+    /// Picture width per unit of height.
     pub aspect: f32,
+    /// Distance from the eye to the near clipping plane, in world units.
     pub near: f32,
+    /// Distance from the eye to the far clipping plane, in world units.
     pub far: f32,
-    /// Lights, unit vectors towards them.
+    /// Key light from the viewer's upper left: unit vector towards it.
     pub key: Vec3,
+    /// Fill light from the viewer's right: unit vector towards it.
     pub fill: Vec3,
+    /// Rim light from behind the face: unit vector towards it.
     pub rim: Vec3,
 }
 
@@ -77,6 +92,7 @@ impl Framing {
         }
     }
 
+    /// Clip-from-world matrix in wgpu's clip space (y up, depth 0…1).
     pub fn view_proj(&self) -> Mat4 {
         // wgpu's clip space is D3D's: y up, depth 0…1.
         let view = glam::camera::rh::view::look_at_mat4(self.eye, self.target, self.up);
@@ -89,6 +105,7 @@ impl Framing {
         proj * view
     }
 
+    /// The uniform block for shaders/render.wgsl, with `SKIN` as the albedo.
     pub fn uniform(&self) -> SceneUniform {
         let v = |x: Vec3| [x.x, x.y, x.z, 0.0];
         SceneUniform {

@@ -4,7 +4,7 @@
 
 use super::camera::Framing;
 use crate::deform::engine::DeformEngine;
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFault, Result};
 use crate::gpu::GpuContext;
 use crate::mesh::Mesh;
 use wgpu::util::DeviceExt;
@@ -19,6 +19,8 @@ struct PartDraw {
     count: u32,
 }
 
+/// The wgpu stimulus renderer for one deformation engine's mesh: pictures of a fixed size,
+/// drawn straight from the engine's buffers with a wrinkle map.
 pub struct StimulusRenderer {
     pipeline: wgpu::RenderPipeline,
     width: u32,
@@ -338,6 +340,6 @@ impl StimulusRenderer {
             out.extend_from_slice(&r[..row as usize]);
         }
         image::RgbaImage::from_raw(self.width, self.height, out)
-            .ok_or_else(|| Error::Gpu("render readback: wrong size".into()))
+            .ok_or_else(|| Error::gpu(GpuFault::Readback, "render readback: wrong size"))
     }
 }

@@ -9,18 +9,23 @@ use serde::{Deserialize, Serialize};
 /// `p ↦ scale · R p + t`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Similarity {
+    /// Uniform scale, target units per source unit (positive).
     pub scale: f64,
+    /// Rotation R, applied before the scale.
     pub rotation: DQuat,
+    /// Translation t, in target units.
     pub translation: DVec3,
 }
 
 impl Similarity {
+    /// The map that leaves every point where it is.
     pub const IDENTITY: Similarity = Similarity {
         scale: 1.0,
         rotation: DQuat::IDENTITY,
         translation: DVec3::ZERO,
     };
 
+    /// Maps one point: `scale · R p + t`.
     pub fn apply(&self, p: DVec3) -> DVec3 {
         self.rotation * p * self.scale + self.translation
     }

@@ -13,43 +13,62 @@ use glam::DVec3;
 use serde::Serialize;
 use std::path::Path;
 
+/// How the leave-out rounds are run.
 #[derive(Clone, Debug)]
 pub struct HoldoutOptions {
     /// Fraction of the pairs hidden in each round.
     pub fraction: f64,
+    /// Seed of the random splits: the same seed gives the same rounds.
     pub seed: u64,
     /// Rounds, each with a fresh random split; every marker's error is averaged over the rounds
     /// that hid it.
     pub rounds: usize,
+    /// Kernels to compare; each is trained on the same splits.
     pub kernels: Vec<Kernel>,
+    /// How the network is set up.
     pub mode: Mode,
+    /// L in metres of the take.
     pub length_unit_m: f64,
+    /// The take frame whose marker positions are the rest pose.
     pub rest_frame: usize,
+    /// Snap each retargeted marker onto the mesh surface before measuring its error.
     pub snap: bool,
 }
 
 /// Per-marker errors, one column per kernel, in mesh units.
 #[derive(Clone, Debug, Serialize)]
 pub struct HoldoutRow {
+    /// The correspondence marker.
     pub marker: String,
+    /// How many rounds hid it (at least 1).
     pub hidden_rounds: usize,
+    /// Mean distance from its own vertex over the rounds that hid it, per kernel, mesh units.
     pub error: Vec<f64>,
 }
 
+/// The result of the leave-out rounds, like thesis Table 8.1.
 #[derive(Clone, Debug, Serialize)]
 pub struct HoldoutReport {
+    /// The network set-up evaluated.
     pub mode: Mode,
+    /// The kernels compared, in the order of the error columns.
     pub kernels: Vec<Kernel>,
+    /// Fraction of the pairs hidden in each round, as asked.
     pub fraction: f64,
+    /// Pairs hidden in each round.
     pub hidden_per_round: usize,
+    /// Rounds run (at least 1).
     pub rounds: usize,
+    /// Seed of the random splits.
     pub seed: u64,
     /// Mesh units per metre of the take (the similarity fit of all pairs): converts the errors
     /// to millimetres on the performer's scale.
     pub mesh_units_per_metre: f64,
+    /// One row per marker hidden in at least one round.
     pub rows: Vec<HoldoutRow>,
     /// Mean over all hidden samples, per kernel, mesh units.
     pub mean: Vec<f64>,
+    /// `mean` in millimetres on the performer's scale.
     pub mean_mm: Vec<f64>,
 }
 

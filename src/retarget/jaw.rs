@@ -27,6 +27,7 @@ pub const JAW_MARKERS: [&str; 3] = ["Jaw_A", "Jaw_B", "Jaw_C"];
 /// The hinge, the markers that drive it and the virtual markers that carry it (mesh units).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Jaw {
+    /// The hinge axis: the face frame's lateral (left) axis, a unit vector.
     pub axis: [f64; 3],
     /// A point on the hinge line.
     pub centre: [f64; 3],
@@ -34,10 +35,11 @@ pub struct Jaw {
     pub drivers: Vec<String>,
     /// Rest positions of `JAW_MARKERS`: a triangle across the axis around the whole mesh.
     pub markers: [[f64; 3]; 3],
-    /// The face frame's up axis, and the angles below its forward axis about the hinge
-    /// between which the inside of the mouth goes from the jaw (below the line to the mouth
-    /// corners) to the head (above the line to the upper lip).
+    /// The face frame's up axis, a unit vector.
     pub up: [f64; 3],
+    /// The angles (radians) below the forward axis about the hinge between which the inside of
+    /// the mouth goes from the jaw (below the line to the mouth corners) to the head (above the
+    /// line to the upper lip).
     pub share_angles: [f64; 2],
 }
 

@@ -22,7 +22,8 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// How the network is set up.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     /// Exactly as the thesis writes it: the kernel sum alone on the raw marker positions.
@@ -32,9 +33,12 @@ pub enum Mode {
     Improved,
 }
 
+/// Settings of the retarget stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RetargetOptions {
+    /// The network's radial function.
     pub kernel: Kernel,
+    /// How the network is set up.
     pub mode: Mode,
     /// L in metres of the take (default 0.1 m, the decimetre scale of the thesis' scenes).
     pub length_unit_m: f64,
@@ -42,6 +46,7 @@ pub struct RetargetOptions {
     /// every marker is present (a saved retarget records the frame it used).
     #[serde(default)]
     pub rest_frame: Option<usize>,
+    /// How marker displacements are scaled into the mesh's range of motion (§8.3.2).
     pub scaling: MotionScaling,
     /// Move network-placed markers onto the nearest point of the mesh surface.
     pub snap: bool,
@@ -73,14 +78,18 @@ pub enum Placement {
     Network,
 }
 
+/// One marker of the take placed on the mesh, with the map that scales its motion.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RetargetedMarker {
+    /// The marker's label in the take.
     pub name: String,
+    /// Its facial region; None when the marker set does not list it.
     pub region: Option<Region>,
     /// Rest position on the mesh, mesh units (world space).
     pub position: [f64; 3],
     /// The correspondence vertex, or the vertex nearest the snapped position.
     pub vertex: Option<u32>,
+    /// Whether the correspondence or the network placed it.
     pub placement: Placement,
     /// Where the network put a marker before it was snapped onto the surface: far from the
     /// surface means the mesh does not reach that part of the face.
@@ -106,19 +115,29 @@ pub enum MarkerSource {
 /// The artifact of the retarget stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Retarget {
+    /// Path of the mesh file it was made for, as given (empty until the caller sets it).
     pub mesh: String,
+    /// glTF node of the mesh, from the correspondence; None for the default (largest) one.
     pub mesh_node: Option<String>,
+    /// Path of the take it was made from, as given (empty until the caller sets it).
     pub take: String,
+    /// Name of the marker set.
     pub markerset: String,
+    /// The options used, with `rest_frame` always set to the frame actually used.
     pub options: RetargetOptions,
     /// The improved mode's pre-alignment, take metres → mesh units.
     pub similarity: Option<Similarity>,
     /// Condition number of the trained system (largest / smallest kept singular value).
     pub condition: f64,
+    /// The face frame of the take's rest markers, metres.
     pub take_frame: FaceFrame,
+    /// The face frame of the retargeted markers on the mesh, mesh units.
     pub mesh_frame: FaceFrame,
+    /// The global box of eq. 8.18; None when the marker set lacks a region it needs.
     pub global_box: Option<GlobalBox>,
+    /// The oriented area boxes (eq. 8.19–8.24); empty unless scaling is `regions`.
     pub region_boxes: Vec<RegionBox>,
+    /// Every marker of the take, in the take's order.
     pub markers: Vec<RetargetedMarker>,
     /// The jaw hinge and its virtual markers (none when the marker set lacks chin or mouth).
     #[serde(default)]
@@ -131,7 +150,9 @@ pub struct Retarget {
 
 /// A network ready to map take positions (metres) onto the mesh.
 pub struct Mapping {
+    /// The improved mode's pre-alignment, applied before the network; None in thesis mode.
     pub similarity: Option<Similarity>,
+    /// The trained RBF network (on aligned positions when there is a pre-alignment).
     pub network: RbfNetwork,
 }
 
@@ -174,6 +195,7 @@ impl Mapping {
         }
     }
 
+    /// Maps a take position (metres) onto the mesh (mesh units).
     pub fn map(&self, p: DVec3) -> DVec3 {
         let p = self.similarity.map_or(p, |s| s.apply(p));
         self.network.eval(p)
@@ -405,6 +427,7 @@ fn rows(m: &DMat3) -> [[f64; 3]; 3] {
 }
 
 impl RetargetedMarker {
+    /// `motion` as a matrix M: take displacement (metres) → mesh displacement (mesh units).
     pub fn motion_matrix(&self) -> DMat3 {
         DMat3::from_cols_array_2d(&self.motion).transpose()
     }
@@ -500,12 +523,14 @@ impl Retarget {
         crate::mesh::check_recorded_hash("the retarget", self.mesh_hash.as_deref(), mesh, hash)
     }
 
+    /// Writes the retarget as pretty JSON (RETARGET.json), atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| Error::Invalid(format!("retarget: cannot serialise: {e}")))?;
         crate::io::write_atomic(path, text.as_bytes())
     }
 
+    /// Reads a retarget saved by [`Retarget::save`].
     pub fn load(path: &Path) -> Result<Retarget> {
         let text = crate::io::read_text(path)?;
         serde_json::from_str(&text).map_err(|e| {

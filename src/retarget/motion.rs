@@ -9,7 +9,8 @@ use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
 /// How displacements are scaled.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum MotionScaling {
     /// The global face box of eq. 8.18 for every marker.
@@ -29,8 +30,11 @@ pub enum MotionScaling {
 /// face frame's left, up and forward axes, and their ratios.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GlobalBox {
+    /// Extents in the take along left, up, forward, metres.
     pub before: [f64; 3],
+    /// Extents on the mesh along left, up, forward, mesh units.
     pub after: [f64; 3],
+    /// `after / before` per axis: the scaling factors s_x, s_y, s_z, mesh units per metre.
     pub factors: [f64; 3],
     /// Which markers span each axis, e.g. "cheeks x".
     pub spans: [String; 3],
@@ -39,12 +43,17 @@ pub struct GlobalBox {
 /// One area's oriented box (eq. 8.19–8.24).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RegionBox {
+    /// The area it scales: "mouth", "eyes" or "forehead".
     pub area: String,
+    /// The markers it was measured from, and whose displacements it scales.
     pub markers: Vec<String>,
     /// Principal axes of the take's markers in the take's face frame, by decreasing spread.
     pub axes: [[f64; 3]; 3],
+    /// Spread of the take's markers along each axis, metres.
     pub before: [f64; 3],
+    /// Spread of the mesh's markers along the matching mesh axis, mesh units.
     pub after: [f64; 3],
+    /// Scale per axis, mesh units per metre: `after / before`, or the global box's for a thin axis.
     pub factors: [f64; 3],
     /// Axes too thin to measure (fewer than 4 markers, or a spread under 10 % of the widest)
     /// take the global box's factor along them instead.
@@ -60,8 +69,11 @@ const AREAS: [(&str, &[Region]); 3] = [
 
 /// Markers named on both sides with their rest positions: take (metres) and mesh (mesh units).
 pub struct RestPairs<'a> {
+    /// Marker names; the two position slices are in this order.
     pub names: &'a [String],
+    /// Rest positions in the take, metres.
     pub take: &'a [DVec3],
+    /// Rest positions on the mesh, mesh units.
     pub mesh: &'a [DVec3],
 }
 

@@ -9,7 +9,8 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 /// Radial functions of the thesis.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Kernel {
     /// exp(−r² / 2h²), eq. 8.12.
@@ -21,8 +22,10 @@ pub enum Kernel {
 }
 
 impl Kernel {
+    /// Every kernel, e.g. to compare them all in a leave-out evaluation.
     pub const ALL: [Kernel; 3] = [Kernel::Gaussian, Kernel::Multiquadric, Kernel::Polynomial];
 
+    /// The kernel's name as the CLI and saved options spell it (`multiquadric`).
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Gaussian => "gaussian",
@@ -47,9 +50,11 @@ impl Kernel {
 /// A trained network: F(s) = Σ w_i φ_i(s) (+ a·[1 s] with the affine term).
 #[derive(Clone, Debug)]
 pub struct RbfNetwork {
+    /// The radial function φ of every centre.
     pub kernel: Kernel,
     /// Length unit L, in the units of the source points.
     pub length_unit: f64,
+    /// The centres s_i: the training source points, in source units.
     pub centres: Vec<DVec3>,
     /// Per-centre width h_i, in units of L.
     pub widths: Vec<f64>,

@@ -16,12 +16,14 @@ use std::path::Path;
 /// s of eq. 8.33 (default 6, ARCHITECTURE.md "Conventions"; the thesis recommends 5–8).
 pub const DEFAULT_SCALE: f64 = crate::deform::COMPRESSION_SCALE as f64;
 
+/// How `compression_track` measures p: the neutral frame, s and the amplification.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CompressionOptions {
     /// The take frame taken as neutral (the thesis used the first).
     pub reference_frame: usize,
     /// s of eq. 8.33.
     pub scale: f64,
+    /// Amplification A of the markers' motion away from the reference frame (1: as captured).
     pub amplify: f64,
 }
 
@@ -40,8 +42,11 @@ impl Default for CompressionOptions {
 pub struct CompressionTrack {
     /// Pair names, in the marker set's order.
     pub pairs: Vec<String>,
+    /// Each pair's wrinkle-map area (forehead, crows_feet, …), in the order of `pairs`.
     pub areas: Vec<String>,
+    /// Frame rate of the take, in Hz.
     pub rate_hz: f64,
+    /// The options the track was measured with.
     pub options: CompressionOptions,
     /// d_0 per pair, metres.
     pub reference_distance: Vec<f64>,
@@ -50,6 +55,7 @@ pub struct CompressionTrack {
 }
 
 impl CompressionTrack {
+    /// Number of frames (0 for a marker set without wrinkle pairs).
     pub fn frames(&self) -> usize {
         self.p.len() / self.pairs.len().max(1)
     }
@@ -80,6 +86,7 @@ impl CompressionTrack {
         out
     }
 
+    /// Writes `to_csv` to `path`, atomically.
     pub fn write_csv(&self, path: &Path) -> Result<()> {
         crate::io::write_atomic(path, self.to_csv().as_bytes())
     }

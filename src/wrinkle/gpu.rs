@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use wgpu::util::DeviceExt;
 
+/// The wrinkle blend on the GPU for one base map and its region maps, all of one size.
 pub struct WrinkleBlender {
     pipeline: wgpu::ComputePipeline,
     group: wgpu::BindGroup,
@@ -56,6 +57,7 @@ fn texture(
 }
 
 impl WrinkleBlender {
+    /// Uploads `base` and `regions` (one size, `base` not empty) and builds the blend pipeline.
     pub fn new(
         ctx: &GpuContext,
         base: &NormalMap,

@@ -14,10 +14,13 @@ use glam::Vec2;
 /// One region map per wrinkle pair, in the marker set's order.
 #[derive(Clone, Debug)]
 pub struct RegionMaps {
+    /// Wrinkle pair names, one per mask and map.
     pub pairs: Vec<String>,
+    /// Width and height of every mask and map, in pixels.
     pub resolution: u32,
     /// Line darkness per pair (0…1, row-major), what the normal maps were made from.
     pub masks: Vec<Vec<f32>>,
+    /// Normal map per pair, made from its mask.
     pub maps: Vec<NormalMap>,
 }
 

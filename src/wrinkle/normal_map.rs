@@ -10,14 +10,18 @@
 use crate::error::{Error, Result};
 use std::path::Path;
 
+/// A tangent-space normal map (a wrinkle map or a region map), RGBA8 as the module describes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NormalMap {
+    /// Width in texels.
     pub width: u32,
+    /// Height in texels.
     pub height: u32,
     /// Row-major from the top row, RGBA8 (alpha 255).
     pub texels: Vec<[u8; 4]>,
 }
 
+/// A flat texel: the normal (0, 0, 1), no wrinkle.
 pub const FLAT: [u8; 4] = [128, 128, 255, 255];
 
 /// A component in [−1, 1] as a byte.
@@ -25,10 +29,12 @@ pub fn encode(c: f32) -> u8 {
     (c * 127.0 + 128.0).round().clamp(0.0, 255.0) as u8
 }
 
+/// A byte as a component in [−1, 1]; 128 is exactly 0.
 pub fn decode(b: u8) -> f32 {
     ((b as f32 - 128.0) / 127.0).clamp(-1.0, 1.0)
 }
 
+/// A unit normal as a texel (alpha 255).
 pub fn encode_normal(n: [f32; 3]) -> [u8; 4] {
     [encode(n[0]), encode(n[1]), encode(n[2]), 255]
 }
@@ -62,6 +68,7 @@ impl Default for LineOptions {
 }
 
 impl NormalMap {
+    /// A `width × height` map of flat texels: no wrinkle anywhere.
     pub fn flat(width: u32, height: u32) -> NormalMap {
         NormalMap {
             width,
@@ -70,6 +77,7 @@ impl NormalMap {
         }
     }
 
+    /// Reads a normal map stored as an image file (PNG or another format the `image` crate reads).
     pub fn load(path: &Path) -> Result<NormalMap> {
         let img = image::load_from_memory(&crate::io::read(path)?)
             .map_err(|e| Error::format(path, "image", e.to_string()))?
@@ -81,6 +89,7 @@ impl NormalMap {
         })
     }
 
+    /// The map as an RGB image, alpha dropped.
     pub fn to_image(&self) -> image::RgbImage {
         image::RgbImage::from_fn(self.width, self.height, |x, y| {
             let t = self.texels[(y * self.width + x) as usize];
@@ -88,6 +97,7 @@ impl NormalMap {
         })
     }
 
+    /// Writes the map as an RGB PNG, atomically.
     pub fn save_png(&self, path: &Path) -> Result<()> {
         crate::picture::Canvas {
             image: self.to_image(),

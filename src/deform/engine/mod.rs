@@ -47,7 +47,9 @@ struct Params {
 /// What a run computes.
 #[derive(Clone, Copy, Debug)]
 pub struct RunOptions {
+    /// Scale of the marker displacements (1 as captured): rest + amplify · delta.
     pub amplify: f32,
+    /// Apply each frame's head pose, blended by the head weights (false: face motion only).
     pub head_motion: bool,
     /// Normals and tangents (positions only when false).
     pub normals: bool,
@@ -63,11 +65,11 @@ struct Pipelines {
 /// One part's outputs, `[frame][local vertex]` with `layout.vertex_count()` vertices per frame:
 /// a viewer binds them as vertex buffers and draws `layout.drawn`.
 pub struct PartBuffers {
-    /// vec3<f32> (tightly packed floats), VERTEX | STORAGE.
+    /// `vec3<f32>` (tightly packed floats), VERTEX | STORAGE.
     pub positions: wgpu::Buffer,
-    /// vec3<f32>, VERTEX | STORAGE; meaningful for the owned vertices.
+    /// `vec3<f32>`, VERTEX | STORAGE; meaningful for the owned vertices.
     pub normals: wgpu::Buffer,
-    /// vec4<f32>, VERTEX | STORAGE; meaningful for the owned vertices.
+    /// `vec4<f32>`, VERTEX | STORAGE; meaningful for the owned vertices.
     pub tangents: wgpu::Buffer,
     face_normals: wgpu::Buffer,
     face_tangents: wgpu::Buffer,
@@ -75,8 +77,10 @@ pub struct PartBuffers {
 
 /// A part of the mesh on the device: its layout, what is uploaded once, its outputs.
 pub struct EnginePart {
+    /// Which vertices and triangles the part holds, in local indices.
     pub layout: MeshPart,
     statics: Vec<wgpu::Buffer>,
+    /// The part's output buffers.
     pub buffers: PartBuffers,
 }
 
@@ -91,6 +95,8 @@ struct Shared {
     compression: wgpu::Buffer,
 }
 
+/// The mesh and its binding on the device, ready to deform frame batches of up to `capacity`
+/// frames; outputs stay on the device until read back.
 pub struct DeformEngine {
     pipelines: Pipelines,
     vertex_count: usize,
@@ -119,15 +125,21 @@ const GATHER: usize = 7;
 
 /// The mesh side of the engine: what is uploaded once.
 pub struct MeshSetup<'a> {
+    /// The rest mesh: positions, triangles, UVs (zero without them).
     pub mesh: &'a Mesh,
+    /// The mesh's vertex → triangle CSR, which normals gather over.
     pub topology: &'a Topology,
+    /// The binding's influences, one row per vertex.
     pub influences: &'a Influences,
+    /// The head pivot and per-vertex head weights.
     pub rig: &'a HeadRig,
+    /// Markers per frame in every batch run (the binding's marker count).
     pub marker_count: usize,
     /// Marker rest positions and wrinkle pairs (a, b) for the compression pass: eq. 8.33 on the
     /// markers the engine is given (rest + amplify · delta), for an embedder streaming markers
     /// without a take. The pipeline's wrinkle weights come from `wrinkle::compression`, on the take.
     pub marker_rest: &'a [[f32; 3]],
+    /// Wrinkle pairs as marker indices into `marker_rest`; empty: no compression pass.
     pub pairs: &'a [[u32; 2]],
 }
 
@@ -188,11 +200,12 @@ impl DeformEngine {
         let layouts = partition(mesh, setup.topology, |p| {
             p.bytes_per_frame() <= limit && p.static_bytes(k) <= limit
         })
-        .map_err(|e| {
-            Error::Gpu(format!(
-                "'{}' ({limit} B per binding): {e}",
-                ctx.report.name
-            ))
+        .map_err(|e| match e {
+            Error::Gpu { fault, message } => Error::gpu(
+                fault,
+                format!("'{}' ({limit} B per binding): {message}", ctx.report.name),
+            ),
+            other => other,
         })?;
         let capacity = layouts
             .iter()
@@ -221,6 +234,7 @@ impl DeformEngine {
         })
     }
 
+    /// Vertices of the whole mesh (all parts' owned vertices).
     pub fn vertex_count(&self) -> usize {
         self.vertex_count
     }

@@ -3,16 +3,20 @@
 //! the mesh's global `[frame][vertex]` order.
 
 use super::DeformEngine;
-use crate::error::{Error, Result};
+use crate::error::{Error, GpuFault, Result};
 use crate::gpu::GpuContext;
 use std::ops::Range;
 
 /// Results copied out: `[frame][vertex]`.
 #[derive(Clone, Debug, Default)]
 pub struct Frames {
+    /// Deformed positions in mesh units.
     pub positions: Vec<[f32; 3]>,
+    /// Unit vertex normals; empty when normals were not read.
     pub normals: Vec<[f32; 3]>,
+    /// Unit vertex tangents, w = +1 (right-handed); empty when normals were not read.
     pub tangents: Vec<[f32; 4]>,
+    /// `[frame][pair]` compression rates (eq. 8.33); empty without wrinkle pairs.
     pub compression: Vec<f32>,
 }
 
@@ -121,16 +125,20 @@ impl DeformEngine {
             ctx.alive()?;
             ctx.device
                 .poll(wgpu::PollType::wait_indefinitely())
-                .map_err(|e| Error::Gpu(format!("waiting for the GPU: {e}")))?;
+                .map_err(|e| Error::gpu(GpuFault::Readback, format!("waiting for the GPU: {e}")))?;
         }
     }
 }
 
 impl Readback {
+    /// The results once every buffer has mapped, else None (poll the device and try again).
     pub fn try_take(&mut self) -> Result<Option<Frames>> {
         while let Ok((i, ok)) = self.rx.try_recv() {
             if !ok {
-                return Err(Error::Gpu(format!("mapping readback buffer {i} failed")));
+                return Err(Error::gpu(
+                    GpuFault::Readback,
+                    format!("mapping readback buffer {i} failed"),
+                ));
             }
             self.pending -= 1;
         }
@@ -141,10 +149,12 @@ impl Readback {
         let mut global: [Vec<u8>; 3] = [Vec::new(), Vec::new(), Vec::new()];
         let mut compression = Vec::new();
         for s in &self.staged {
-            let bytes = s
-                .buffer
-                .get_mapped_range(..)
-                .map_err(|e| Error::Gpu(format!("reading the mapped buffer: {e}")))?;
+            let bytes = s.buffer.get_mapped_range(..).map_err(|e| {
+                Error::gpu(
+                    GpuFault::Readback,
+                    format!("reading the mapped buffer: {e}"),
+                )
+            })?;
             if s.output == COMPRESSION {
                 compression = bytes[..f * self.pair_count * 4].to_vec();
             } else {

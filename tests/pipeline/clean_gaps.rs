@@ -3,19 +3,13 @@
 
 use markerskin::clean::corrupt::{corrupt, CorruptionSpec, Truth};
 use markerskin::clean::gaps::{fill_gaps, FillOptions};
-use markerskin::mocap::{read_take, Provenance, Take};
-use std::path::Path;
+use markerskin::mocap::{Provenance, Take};
 
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 const BUCKETS: [&str; 3] = ["<=250ms", "250-500ms", ">500ms"];
 
 fn take(name: &str) -> Take {
-    read_take(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/takes")
-            .join(name),
-    )
-    .unwrap()
+    markerskin::defaults::take(name).unwrap()
 }
 
 /// Dropouts only: no jitter, head motion, re-registration or shuffling, so raw indices are

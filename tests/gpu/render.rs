@@ -1,7 +1,7 @@
 //! Stimulus rendering end to end through the CLI: the demo on the embedded data, experiment
 //! batches (shards, resuming, a killed run), and the CPU fallback without an adapter.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

@@ -2,22 +2,14 @@
 //! destroyed) or out of memory mid-stimulus fails that stimulus alone, the batch goes on (on a
 //! new device after a loss), nothing half-written is left, and a rerun renders what failed.
 
-mod common;
+use crate::common;
 
-use markerskin::gpu::{gpu_required, GpuContext};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Whether a GPU adapter is there; with MARKERSKIN_REQUIRE_GPU=1 its absence fails the test.
-fn have_gpu() -> bool {
-    match GpuContext::new() {
-        Ok(_) => true,
-        Err(e) if gpu_required() => panic!("MARKERSKIN_REQUIRE_GPU=1 but {e}"),
-        Err(e) => {
-            eprintln!("skipped: {e}");
-            false
-        }
-    }
+fn have_gpu(what: &str) -> bool {
+    crate::device(what).is_some()
 }
 
 fn render(spec: &Path, out: &Path, fault: Option<&str>) -> Output {
@@ -59,7 +51,8 @@ fn fails_one_and_resumes(name: &str, fault: &str, says: &[&str]) {
     let (spec, out) = setup(name);
     let o = render(&spec, &out, Some(fault));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
+    // 3: the device failed, not the input.
+    assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     assert!(err.contains(&format!("stimulus {VICTIM} failed")), "{err}");
     for s in says {
@@ -101,7 +94,7 @@ fn fails_one_and_resumes(name: &str, fault: &str, says: &[&str]) {
 
 #[test]
 fn a_device_lost_mid_batch_fails_that_stimulus_and_the_batch_goes_on_on_a_new_device() {
-    if have_gpu() {
+    if have_gpu("faults: device lost mid-batch") {
         fails_one_and_resumes(
             "lost",
             &format!("device-lost:{VICTIM}:3"),
@@ -112,7 +105,7 @@ fn a_device_lost_mid_batch_fails_that_stimulus_and_the_batch_goes_on_on_a_new_de
 
 #[test]
 fn out_of_memory_mid_batch_fails_that_stimulus_and_the_batch_goes_on() {
-    if have_gpu() {
+    if have_gpu("faults: out of memory mid-batch") {
         fails_one_and_resumes(
             "oom",
             &format!("out-of-memory:{VICTIM}:2"),

@@ -8,9 +8,7 @@ use markerskin::Error;
 use std::path::{Path, PathBuf};
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets")
-        .join(name)
+    markerskin::defaults::asset(&format!("assets/{name}"))
 }
 
 fn shared(rel: &str) -> Option<PathBuf> {

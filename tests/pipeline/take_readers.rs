@@ -2,12 +2,10 @@
 
 use markerskin::markerset::MarkerSet;
 use markerskin::mocap::{read_take, trc, Units};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/takes")
-        .join(name)
+    markerskin::defaults::asset(&format!("assets/takes/{name}"))
 }
 
 #[test]

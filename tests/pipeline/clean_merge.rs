@@ -4,18 +4,12 @@
 
 use markerskin::clean::corrupt::Rng;
 use markerskin::clean::merge::{merge_trajectories, MergeOptions};
-use markerskin::mocap::{read_take, Provenance, Take};
+use markerskin::mocap::{Provenance, Take};
 use std::collections::HashMap;
-use std::path::Path;
 use std::time::Instant;
 
 fn asset(name: &str) -> Take {
-    read_take(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/takes")
-            .join(name),
-    )
-    .unwrap()
+    markerskin::defaults::take(name).unwrap()
 }
 
 /// The corrupted take and, per raw marker, the index of the true marker it holds.

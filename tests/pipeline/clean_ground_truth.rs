@@ -7,18 +7,11 @@ use markerskin::clean::evaluate::{evaluate, Evaluation};
 use markerskin::clean::label::Reference;
 use markerskin::clean::{clean_take, rigid_indices, CleanOptions};
 use markerskin::markerset::MarkerSet;
-use markerskin::mocap::read_take;
-use std::path::Path;
 
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 
 fn take(name: &str) -> markerskin::mocap::Take {
-    read_take(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/takes")
-            .join(name),
-    )
-    .unwrap()
+    markerskin::defaults::take(name).unwrap()
 }
 
 /// Corrupts, cleans and scores one take; `rigid` first makes its rigid markers exactly rigid.

@@ -1,7 +1,6 @@
 //! Wrinkles: the compression CSV against an independent reading of the TRC file, and the GPU
 //! blend (shaders/wrinkle.wgsl) against its CPU reference on the head's default region maps.
 
-use markerskin::gpu::{gpu_required, GpuContext};
 use markerskin::markerset::MarkerSet;
 use markerskin::wrinkle::blend::blend;
 use markerskin::wrinkle::gpu::WrinkleBlender;
@@ -137,13 +136,8 @@ fn amplified_compression_measures_the_amplified_markers() {
 
 #[test]
 fn gpu_blend_equals_cpu_and_zero_weights_give_the_base_exactly() {
-    let ctx = match GpuContext::new() {
-        Ok(ctx) => ctx,
-        Err(e) if gpu_required() => panic!("MARKERSKIN_REQUIRE_GPU=1 but {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU blend: {e}");
-            return;
-        }
+    let Some(ctx) = crate::device("wrinkle: GPU blend against the CPU") else {
+        return;
     };
     let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
     let size = 512;

@@ -10,20 +10,13 @@ use markerskin::clean::rigid_indices;
 use markerskin::deform::engine::{DeformEngine, Frames, MeshSetup, RunOptions};
 use markerskin::deform::frames::{frame_batch, head_rig, FrameBatch, HeadPose, HeadRig};
 use markerskin::deform::{cpu, synthetic_influences, Influences};
-use markerskin::gpu::{gpu_required, GpuContext};
+use markerskin::gpu::GpuContext;
 use markerskin::mesh::{load_mesh, subdivide::subdivide_to, topology::Topology, Mesh};
 use std::path::Path;
 
-/// The GPU context, or None (the test passes vacuously) only when the GPU is not required.
-fn context() -> Option<GpuContext> {
-    match GpuContext::new() {
-        Ok(ctx) => Some(ctx),
-        Err(e) if gpu_required() => panic!("MARKERSKIN_REQUIRE_GPU=1 but {e}"),
-        Err(e) => {
-            eprintln!("skipping GPU comparison: {e}");
-            None
-        }
-    }
+/// The GPU context for test `what`, or None (said as skipped) only when the GPU is not required.
+fn context(what: &str) -> Option<GpuContext> {
+    crate::device(&format!("gpu_deform::{what}"))
 }
 
 /// |a − b| / max(|b|, floor) over paired vectors.
@@ -197,7 +190,9 @@ fn lee_scene_with(teeth: bool) -> LeeScene {
 
 #[test]
 fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
-    let Some(ctx) = context() else { return };
+    let Some(ctx) = context("gpu_equals_cpu_on_lee_perry_smith_with_a_real_take") else {
+        return;
+    };
     eprintln!("adapter: {} ({})", ctx.report.name, ctx.report.backend);
     let s = lee_scene();
     assert!(s.rig.weights.contains(&0.0), "the shoulders stay");
@@ -208,7 +203,9 @@ fn gpu_equals_cpu_on_lee_perry_smith_with_a_real_take() {
 
 #[test]
 fn gpu_equals_cpu_with_teeth_on_the_jaw_hinge() {
-    let Some(ctx) = context() else { return };
+    let Some(ctx) = context("gpu_equals_cpu_with_teeth_on_the_jaw_hinge") else {
+        return;
+    };
     let s = lee_scene_with(true);
     assert!(s.batch.markers > 41, "the jaw's virtual markers are bound");
     let worst = s.compare(&ctx);
@@ -248,7 +245,10 @@ fn joined(batches: Vec<Frames>) -> Frames {
 
 #[test]
 fn a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results() {
-    let Some(ctx) = context() else { return };
+    let Some(ctx) = context("a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results")
+    else {
+        return;
+    };
     let s = lee_scene();
     let setup = MeshSetup {
         mesh: &s.mesh,
@@ -295,7 +295,9 @@ fn a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results() {
 
 #[test]
 fn gpu_equals_cpu_on_a_million_vertices() {
-    let Some(ctx) = context() else { return };
+    let Some(ctx) = context("gpu_equals_cpu_on_a_million_vertices") else {
+        return;
+    };
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let head = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
     let mesh = subdivide_to(&head, 1_000_000);

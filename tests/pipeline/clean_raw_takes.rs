@@ -16,9 +16,7 @@ use std::path::{Path, PathBuf};
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/takes")
-        .join(name)
+    markerskin::defaults::asset(&format!("assets/takes/{name}"))
 }
 
 fn dir() -> PathBuf {
