@@ -1,6 +1,7 @@
 //! Byte-level entry points of the readers that take a path, for the fuzz targets in `fuzz/`
 //! and the regression test over their corpus (`tests/pipeline/fuzz_corpus.rs`). Each returns whether
-//! the input was accepted; what matters is that none panics.
+//! the input was accepted; none may panic, and a take that reads must come back the same
+//! through the writer of its format.
 
 use std::path::Path;
 
@@ -26,8 +27,8 @@ pub fn reader(name: &str, bytes: &[u8]) -> bool {
     let text = String::from_utf8_lossy(bytes);
     let path = Path::new("fuzz");
     match name {
-        "c3d" => crate::mocap::c3d::parse_c3d(bytes, path).is_ok(),
-        "trc" => crate::mocap::trc::parse_trc(&text, path).is_ok(),
+        "c3d" => c3d_round_trip(bytes),
+        "trc" => trc_round_trip(&text),
         "csv" => crate::mocap::csv::parse_csv(&text, path).is_ok(),
         "gltf" => gltf(bytes),
         "obj" => obj(&text),
@@ -37,4 +38,61 @@ pub fn reader(name: &str, bytes: &[u8]) -> bool {
         "binding" => binding(bytes),
         _ => false,
     }
+}
+
+/// What reads must come back the same through the writer of its format: the labels, the frame
+/// count, the rate and every sample (finite ones within the text's or float's precision,
+/// missing ones missing). Panics when not, which is what a fuzzer reports (as spade's fuzzers
+/// check `sanity_check()`).
+fn assert_round_trip(format: &str, read: &crate::mocap::Take, again: &crate::mocap::Take) {
+    assert_eq!(read.labels, again.labels, "{format}: labels changed");
+    assert_eq!(
+        read.frames(),
+        again.frames(),
+        "{format}: frame count changed"
+    );
+    let rate = (read.rate_hz - again.rate_hz).abs() <= 1e-6 * read.rate_hz.abs().max(1.0);
+    assert!(
+        rate,
+        "{format}: rate {} became {}",
+        read.rate_hz, again.rate_hz
+    );
+    for f in 0..read.frames() {
+        for (m, (a, b)) in read.frame(f).iter().zip(again.frame(f)).enumerate() {
+            let same = a.iter().zip(b).all(|(x, y)| {
+                (!x.is_finite() && !y.is_finite())
+                    || (x - y).abs() <= 1e-6 * x.abs().max(y.abs()) + 1e-9
+            });
+            assert!(same, "{format}: frame {f} marker {m}: {a:?} became {b:?}");
+        }
+    }
+}
+
+/// A TRC that reads is written and read again, and must come back the same.
+fn trc_round_trip(text: &str) -> bool {
+    use crate::mocap::{trc, Units};
+    let path = Path::new("fuzz.trc");
+    let Ok(take) = trc::parse_trc(text, path) else {
+        return false;
+    };
+    let text = trc::encode_trc(&take, "fuzz.trc", Units::Millimetres);
+    let again = trc::parse_trc(&text, path).expect("the TRC writer's output reads");
+    assert_round_trip("trc", &take, &again);
+    true
+}
+
+/// A C3D that reads is written and read again, and must come back the same.
+fn c3d_round_trip(bytes: &[u8]) -> bool {
+    use crate::mocap::c3d;
+    let path = Path::new("fuzz.c3d");
+    let Ok(take) = c3d::parse_c3d(bytes, path) else {
+        return false;
+    };
+    // A take the writer cannot represent (no markers) is refused by it, not mangled.
+    let Ok(bytes) = crate::mocap::c3d::encode_c3d(&take) else {
+        return true;
+    };
+    let again = c3d::parse_c3d(&bytes, path).expect("the C3D writer's output reads");
+    assert_round_trip("c3d", &take, &again);
+    true
 }
