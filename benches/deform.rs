@@ -33,8 +33,7 @@ fn deform(c: &mut Criterion) {
                         &b.influences,
                         &rig,
                         &batch,
-                        1.0,
-                        head_motion,
+                        markerskin::deform::RunOptions::positions(1.0, head_motion),
                         &mut out,
                     )
                 })

@@ -44,8 +44,7 @@ fn main() -> anyhow::Result<()> {
         &binding.influences,
         &rig,
         &batch,
-        amplify,
-        false,
+        markerskin::deform::RunOptions::positions(amplify, false),
         &mut positions,
     );
     let regions = wrinkle::default_region_maps(&mesh, &r, &set, 1024, &LineOptions::default())?;

@@ -98,6 +98,72 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     if !(args.amplify.is_finite() && args.amplify >= 0.0) {
         bail!("--amplify {} must be a non-negative number", args.amplify);
     }
+    let (p, set) = prepared(&args)?;
+    let wrinkles = wrinkle_stage(&args, &p.mesh, &p.take, &set, &p.retarget)?;
+    let keys: Vec<usize> = (0..p.take.frames()).step_by(args.every.max(1)).collect();
+    let batch = frame_batch(
+        &p.take,
+        &p.retarget,
+        &p.binding.marker_names,
+        Some(&p.head),
+        keys.iter().copied(),
+    )?;
+    let engine = Engine::select(args.engine.preference())?;
+    let skin = skin(&args, &p)?;
+    let streamed = stream(&args, &p, &batch, &engine, skin.as_ref())?;
+    let times: Vec<f32> = keys
+        .iter()
+        .map(|&f| f as f32 / p.take.rate_hz as f32)
+        .collect();
+    let gltf = match &skin {
+        None => {
+            write_animated_glb(&args.output, &p.mesh, &streamed.baked, &times)?;
+            "morph targets".to_string()
+        }
+        Some(skin) => write_skin(
+            &args,
+            &p,
+            &batch,
+            &times,
+            skin,
+            &streamed,
+            wrinkles.as_ref(),
+        )?,
+    };
+    eprintln!("glTF: {gltf}");
+    if let Some(path) = &args.contact_sheet {
+        let picked_keys: Vec<usize> = streamed.picked.iter().map(|&k| keys[k]).collect();
+        let sheet = Sheet {
+            mesh: &p.mesh,
+            topo: &p.topo,
+            retarget: &p.retarget,
+            positions: &streamed.sheet_positions,
+            keys: &picked_keys,
+            rate_hz: p.take.rate_hz,
+        };
+        let ctx = match &engine {
+            Engine::Gpu(ctx) => Some(ctx),
+            Engine::Cpu => None,
+        };
+        sheet.draw(wrinkles.as_ref(), ctx)?.save_png(path)?;
+    }
+    eprintln!(
+        "{} frames × {} vertices on the {}: {} ({} binding, amplify {}, head motion {}, wrinkles {})",
+        batch.frames(),
+        p.mesh.vertex_count(),
+        streamed.engine,
+        args.output.display(),
+        p.binding.options.method.name(),
+        args.amplify,
+        if args.no_head_motion { "off" } else { "on" },
+        if wrinkles.is_some() { "on" } else { "off" }
+    );
+    Ok(())
+}
+
+/// The mesh, take and correspondence read and carried through the chain (retarget, bind, head
+/// rig), with what the chain had to make up said on stderr.
+fn prepared(args: &AnimateArgs) -> Result<(Prepared, MarkerSet)> {
     let corr = Correspondence::load(&args.correspondence)?;
     let mut mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;
     if let Some(n) = args.subdivide_to {
@@ -114,16 +180,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         };
         format!("{} on {}{saved}", args.take.display(), args.mesh.display())
     };
-    let Prepared {
-        mesh,
-        topo,
-        take,
-        head: track,
-        retarget: r,
-        binding,
-        rig,
-        notes,
-    } = prepare(
+    let p = prepare(
         mesh,
         &raw,
         &corr,
@@ -132,155 +189,148 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         &args.chain.options()?,
     )
     .with_context(context)?;
-    for left in binding.report.left_out.iter().chain(&notes) {
+    for left in p.binding.report.left_out.iter().chain(&p.notes) {
         eprintln!("warning: {left}");
     }
-    let wrinkles = wrinkle_stage(&args, &mesh, &take, &set, &r)?;
-    let keys: Vec<usize> = (0..take.frames()).step_by(args.every.max(1)).collect();
-    let batch = frame_batch(
-        &take,
-        &r,
-        &binding.marker_names,
-        Some(&track),
-        keys.iter().copied(),
-    )?;
-    let v = mesh.vertex_count();
+    Ok((p, set))
+}
+
+/// The glTF skin fitted to the binding (`--gltf skinned`), or None for morph targets.
+fn skin(args: &AnimateArgs, p: &Prepared) -> Result<Option<Skin>> {
+    if args.gltf == GltfKind::Morph {
+        return Ok(None);
+    }
+    let rest: Vec<[f32; 3]> = p
+        .binding
+        .marker_names
+        .iter()
+        .map(|n| {
+            p.retarget
+                .rest_position(n)
+                .map_or([0.0; 3], |r| r.as_vec3().to_array())
+        })
+        .collect();
+    Ok(Some(Skin::new(
+        &p.binding.influences,
+        &p.rig,
+        &p.binding.marker_names,
+        &rest,
+        args.max_influences as usize,
+    )?))
+}
+
+/// What the deformation pass kept for the outputs.
+struct Streamed {
+    /// Every frame's positions, for a morph-target glTF (empty for a skin).
+    baked: Vec<[f32; 3]>,
+    /// The contact sheet's frames (indices into the batch) and their positions.
+    picked: Vec<usize>,
+    sheet_positions: Vec<[f32; 3]>,
+    /// The skin's error against the full binding, frame by frame.
+    errors: SkinErrors,
+    /// Where it ran ("GPU (…)" or "CPU").
+    engine: String,
+}
+
+/// Deforms `batch` in passes (only what an output must hold is kept: every frame for a
+/// morph-target glTF, eight frames for the contact sheet), writing `--positions` as it goes.
+fn stream(
+    args: &AnimateArgs,
+    p: &Prepared,
+    batch: &crate::deform::frames::FrameBatch,
+    engine: &Engine,
+    skin: Option<&Skin>,
+) -> Result<Streamed> {
+    let (frames, v) = (batch.frames(), p.mesh.vertex_count());
     let head_motion = !args.no_head_motion;
-    let frames = batch.frames();
-    let engine = Engine::select(args.engine.preference())?;
-    let skin = match args.gltf {
-        GltfKind::Morph => None,
-        GltfKind::Skinned => {
-            let rest: Vec<[f32; 3]> = binding
-                .marker_names
-                .iter()
-                .map(|n| {
-                    r.rest_position(n)
-                        .map_or([0.0; 3], |p| p.as_vec3().to_array())
-                })
-                .collect();
-            Some(Skin::new(
-                &binding.influences,
-                &rig,
-                &binding.marker_names,
-                &rest,
-                args.max_influences as usize,
-            )?)
-        }
-    };
-    // Positions stream through in passes: only what an output must hold is kept (every frame
-    // for a morph-target glTF, eight frames for the contact sheet).
     let mut npy = match &args.positions {
         Some(path) => Some(NpyWriter::create(path, &[frames, v, 3])?),
         None => None,
     };
-    let mut baked = Vec::new();
-    let picked: Vec<usize> = match &args.contact_sheet {
+    let picked = match &args.contact_sheet {
         Some(_) => crate::picture::sheet_indices(frames, 8),
         None => Vec::new(),
     };
-    let mut sheet_positions = Vec::with_capacity(picked.len() * v);
-    let mut errors = SkinErrors::default();
+    let mut kept = Streamed {
+        baked: Vec::new(),
+        sheet_positions: Vec::with_capacity(picked.len() * v),
+        picked,
+        errors: SkinErrors::default(),
+        engine: String::new(),
+    };
     let setup = MeshSetup {
-        mesh: &mesh,
-        topology: &topo,
-        influences: &binding.influences,
-        rig: &rig,
+        mesh: &p.mesh,
+        topology: &p.topo,
+        influences: &p.binding.influences,
+        rig: &p.rig,
         marker_count: batch.markers,
         marker_rest: &[],
         pairs: &[],
     };
-    let opts = RunOptions {
-        amplify: args.amplify,
-        head_motion,
-        normals: false,
-    };
-    let engine_name = deform_streamed(&engine, &setup, &batch, opts, PASS_BYTES, |first, out| {
+    let opts = RunOptions::positions(args.amplify, head_motion);
+    kept.engine = deform_streamed(engine, &setup, batch, opts, PASS_BYTES, |first, out| {
         if let Some(w) = &mut npy {
             w.write(bytemuck::cast_slice(out))?;
         }
-        if args.gltf == GltfKind::Morph {
-            baked.extend_from_slice(out);
+        if skin.is_none() {
+            kept.baked.extend_from_slice(out);
         }
         for (i, frame) in out.chunks_exact(v).enumerate() {
-            if picked.contains(&(first + i)) {
-                sheet_positions.extend_from_slice(frame);
+            if kept.picked.contains(&(first + i)) {
+                kept.sheet_positions.extend_from_slice(frame);
             }
         }
-        if let Some(skin) = &skin {
-            errors.add(skin, &mesh, &batch, first, out, args.amplify, head_motion);
+        if let Some(skin) = skin {
+            let errors = &mut kept.errors;
+            errors.add(skin, &p.mesh, batch, first, out, args.amplify, head_motion);
         }
         Ok(())
     })?;
     if let Some(w) = npy {
         w.finish()?;
     }
-    let times: Vec<f32> = keys
-        .iter()
-        .map(|&f| f as f32 / take.rate_hz as f32)
-        .collect();
-    let skin_note = match &skin {
-        None => {
-            write_animated_glb(&args.output, &mesh, &baked, &times)?;
-            "morph targets".to_string()
-        }
-        Some(skin) => {
-            let report = errors.report(skin);
-            let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
-            cpu::normals(&mesh, &topo, &mesh.positions, &mut normals, &mut tangents);
-            let anim = SkinnedAnimation {
-                times_s: &times,
-                batch: &batch,
-                amplify: args.amplify,
-                head_motion,
-                tangents: Some(&tangents),
-                normal_map: wrinkles.as_ref().map(|w| &w.base),
-            };
-            write_skinned_glb(&args.output, &mesh, skin, &anim)?;
-            if let Some(path) = &args.skin_positions {
-                let mut w = NpyWriter::create(path, &[frames, v, 3])?;
-                for f in 0..frames {
-                    let skinned =
-                        skin.skinned(&mesh.positions, &batch, f, args.amplify, head_motion);
-                    w.write(bytemuck::cast_slice(&skinned))?;
-                }
-                w.finish()?;
-            }
-            format!(
-                "skinned, {} joints, ≤ {} influences: {:.2e} of the face's size from the full binding at worst, {:.2e} on average",
-                skin.joint_count(),
-                skin.max_influences,
-                report.max_error / report.face_size,
-                report.mean_error / report.face_size
-            )
-        }
+    Ok(kept)
+}
+
+/// Writes the skinned glTF (and `--skin-positions`), returning what the skin costs.
+fn write_skin(
+    args: &AnimateArgs,
+    p: &Prepared,
+    batch: &crate::deform::frames::FrameBatch,
+    times: &[f32],
+    skin: &Skin,
+    streamed: &Streamed,
+    wrinkles: Option<&Wrinkles>,
+) -> Result<String> {
+    let (mesh, head_motion) = (&p.mesh, !args.no_head_motion);
+    let report = streamed.errors.report(skin);
+    let v = mesh.vertex_count();
+    let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
+    cpu::normals(mesh, &p.topo, &mesh.positions, &mut normals, &mut tangents);
+    let anim = SkinnedAnimation {
+        times_s: times,
+        batch,
+        amplify: args.amplify,
+        head_motion,
+        tangents: Some(&tangents),
+        normal_map: wrinkles.map(|w| &w.base),
     };
-    eprintln!("glTF: {skin_note}");
-    if let Some(path) = &args.contact_sheet {
-        let picked_keys: Vec<usize> = picked.iter().map(|&k| keys[k]).collect();
-        let sheet = Sheet {
-            mesh: &mesh,
-            topo: &topo,
-            retarget: &r,
-            positions: &sheet_positions,
-            keys: &picked_keys,
-            rate_hz: take.rate_hz,
-        };
-        let ctx = match &engine {
-            Engine::Gpu(ctx) => Some(ctx),
-            Engine::Cpu => None,
-        };
-        sheet.draw(wrinkles.as_ref(), ctx)?.save_png(path)?;
+    write_skinned_glb(&args.output, mesh, skin, &anim)?;
+    if let Some(path) = &args.skin_positions {
+        let mut w = NpyWriter::create(path, &[batch.frames(), v, 3])?;
+        for f in 0..batch.frames() {
+            let skinned = skin.skinned(&mesh.positions, batch, f, args.amplify, head_motion);
+            w.write(bytemuck::cast_slice(&skinned))?;
+        }
+        w.finish()?;
     }
-    eprintln!(
-        "{frames} frames × {v} vertices on the {engine_name}: {} ({} binding, amplify {}, head motion {}, wrinkles {})",
-        args.output.display(),
-        binding.options.method.name(),
-        args.amplify,
-        if head_motion { "on" } else { "off" },
-        if wrinkles.is_some() { "on" } else { "off" }
-    );
-    Ok(())
+    Ok(format!(
+        "skinned, {} joints, ≤ {} influences: {:.2e} of the face's size from the full binding at worst, {:.2e} on average",
+        skin.joint_count(),
+        skin.max_influences,
+        report.max_error / report.face_size,
+        report.mean_error / report.face_size
+    ))
 }
 
 /// The wrinkle stage's inputs for this take and mesh: the compression track and the default

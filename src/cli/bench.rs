@@ -138,8 +138,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                         &binding.influences,
                         &rig,
                         &batch,
-                        1.0,
-                        head_motion,
+                        RunOptions::positions(1.0, head_motion),
                         &mut out,
                     );
                     if i > 0 {
@@ -155,8 +154,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                 &binding.influences,
                 &rig,
                 &batch,
-                1.0,
-                true,
+                RunOptions::positions(1.0, true),
                 &mut out,
             );
             for fr in 0..f {

@@ -104,8 +104,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         &p.binding.influences,
         &p.rig,
         &batch,
-        DEMO_AMPLIFY as f32,
-        true,
+        crate::deform::RunOptions::positions(DEMO_AMPLIFY as f32, true),
         &mut positions,
     );
     let times: Vec<f32> = keys

@@ -6,7 +6,7 @@
 //! through `avx512::tile`.
 
 use super::frames::{FrameBatch, HeadRig};
-use super::Influences;
+use super::{Influences, RunOptions};
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use rayon::prelude::*;
@@ -98,40 +98,33 @@ impl Out {
 
 /// The deformed positions of every frame of `batch`: `out[f * V + v]` (shaders/deform.wgsl
 /// `positions`).
+/// `opts` as the GPU engine takes them; `normals` asks nothing here (see `normals`).
 pub fn positions(
     base: &[[f32; 3]],
     influences: &Influences,
     rig: &HeadRig,
     batch: &FrameBatch,
-    amplify: f32,
-    head_motion: bool,
+    opts: RunOptions,
     out: &mut [[f32; 3]],
 ) {
-    let kernel = Kernel::detect();
-    positions_with(
-        kernel,
-        base,
-        influences,
-        rig,
-        batch,
-        amplify,
-        head_motion,
-        out,
-    )
+    positions_with(Kernel::detect(), base, influences, rig, batch, opts, out)
 }
 
 /// `positions` through a chosen kernel (the tests hold each SIMD kernel to the portable one).
-#[allow(clippy::too_many_arguments)]
 pub(super) fn positions_with(
     kernel: Kernel,
     base: &[[f32; 3]],
     influences: &Influences,
     rig: &HeadRig,
     batch: &FrameBatch,
-    amplify: f32,
-    head_motion: bool,
+    opts: RunOptions,
     out: &mut [[f32; 3]],
 ) {
+    let RunOptions {
+        amplify,
+        head_motion,
+        ..
+    } = opts;
     let v_count = base.len();
     assert_eq!(
         out.len(),
@@ -513,8 +506,7 @@ mod tests {
                     &influences,
                     &rig,
                     &batch,
-                    1.5,
-                    head_motion,
+                    RunOptions::positions(1.5, head_motion),
                     &mut out,
                 );
                 out
@@ -579,8 +571,7 @@ mod tests {
             &influences,
             &rig,
             &batch,
-            1.0,
-            false,
+            RunOptions::positions(1.0, false),
             &mut out,
         );
     }

@@ -26,6 +26,28 @@ pub fn compression_rate(d0: f64, df: f64, scale: f64) -> f64 {
 
 use crate::error::{Error, Result};
 
+/// What a run computes.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions {
+    /// Scale of the marker displacements (1 as captured): rest + amplify · delta.
+    pub amplify: f32,
+    /// Apply each frame's head pose, blended by the head weights (false: face motion only).
+    pub head_motion: bool,
+    /// Normals and tangents (positions only when false).
+    pub normals: bool,
+}
+
+impl RunOptions {
+    /// Positions alone, at `amplify`, with or without the head's motion.
+    pub fn positions(amplify: f32, head_motion: bool) -> RunOptions {
+        RunOptions {
+            amplify,
+            head_motion,
+            normals: false,
+        }
+    }
+}
+
 /// Sparse skinning weights: `k` (marker, weight) slots per vertex; weight 0 marks an unused slot.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Influences {

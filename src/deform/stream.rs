@@ -47,8 +47,7 @@ pub fn deform_streamed(
                     setup.influences,
                     setup.rig,
                     &part,
-                    opts.amplify,
-                    opts.head_motion,
+                    RunOptions::positions(opts.amplify, opts.head_motion),
                     out,
                 );
                 sink(first, out)?;
@@ -123,8 +122,7 @@ mod tests {
             &influences,
             &rig,
             &batch,
-            1.3,
-            true,
+            RunOptions::positions(1.3, true),
             &mut whole,
         );
         for budget in [12 * v, 12 * v * 5, 12 * v * 16, 12 * v * 40] {

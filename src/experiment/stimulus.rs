@@ -351,8 +351,7 @@ fn cpu_frames(w: &Work, out: &mut Output, progress: &dyn Progress) -> Result<()>
             &p.binding.influences,
             &p.rig,
             &part,
-            job.stimulus.amplify as f32,
-            job.stimulus.head_motion,
+            RunOptions::positions(job.stimulus.amplify as f32, job.stimulus.head_motion),
             at,
         );
         for i in 0..part.frames() {

@@ -466,7 +466,14 @@ mod tests {
             assert!((inf.iter().map(|x| x.1).sum::<f32>() - 1.0).abs() < 1e-6);
         }
         let mut full = vec![[0.0f32; 3]; 3];
-        crate::deform::cpu::positions(&mesh.positions, &infl, &rig, &batch, 1.5, true, &mut full);
+        crate::deform::cpu::positions(
+            &mesh.positions,
+            &infl,
+            &rig,
+            &batch,
+            crate::deform::RunOptions::positions(1.5, true),
+            &mut full,
+        );
         let report = compare(&skin, &mesh, &batch, &full, 1.5, true);
         assert!(report.max_error < 1e-6, "{report:?}");
         // Keeping 2 influences re-fits the neck vertex (6 influences) and says by how much.

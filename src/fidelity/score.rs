@@ -292,8 +292,7 @@ fn score_prepared(
         &p.binding.influences,
         &p.rig,
         &batch,
-        amplify,
-        head_motion,
+        crate::deform::RunOptions::positions(amplify, head_motion),
         &mut out,
     );
     let d = |a: [f32; 3], b: [f32; 3]| Vec3::from(a).as_dvec3() - Vec3::from(b).as_dvec3();

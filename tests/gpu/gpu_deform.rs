@@ -76,8 +76,7 @@ fn compare(
             infl,
             rig,
             &part,
-            opts.amplify,
-            true,
+            RunOptions::positions(opts.amplify, true),
             &mut positions,
         );
         worst[0] = worst[0].max(worst_relative(&gpu.positions, &positions, 1e-3));

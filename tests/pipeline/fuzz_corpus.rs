@@ -58,14 +58,15 @@ fn takes_that_read_come_back_the_same_through_their_writer() {
             let seed = std::fs::read(seed.unwrap().path()).unwrap();
             for _ in 0..1500 {
                 let mut bytes = seed.clone();
-                match rng.range(0, 3) {
+                match rng.range(0, 2) {
                     0 => {
-                        for _ in 0..rng.range(1, 4) {
-                            let at = rng.range(0, bytes.len());
-                            bytes[at] ^= 1 << rng.range(0, 8);
+                        // `range` is inclusive at both ends.
+                        for _ in 0..rng.range(1, 3) {
+                            let at = rng.range(0, bytes.len() - 1);
+                            bytes[at] ^= 1u8 << rng.range(0, 7);
                         }
                     }
-                    1 => bytes.truncate(rng.range(0, bytes.len())),
+                    1 => bytes.truncate(rng.range(0, bytes.len() - 1)),
                     _ => {
                         let (a, b) = (rng.range(0, bytes.len()), rng.range(0, bytes.len()));
                         let piece = bytes[a.min(b)..a.max(b)].to_vec();

@@ -8,6 +8,7 @@
 
 mod readback;
 
+pub use super::RunOptions;
 pub use readback::{Frames, Readback};
 
 use super::frames::{FrameBatch, HeadPose, HeadRig};
@@ -42,17 +43,6 @@ struct Params {
     compression_scale: f32,
     owned_count: u32,
     _pad: [u32; 2],
-}
-
-/// What a run computes.
-#[derive(Clone, Copy, Debug)]
-pub struct RunOptions {
-    /// Scale of the marker displacements (1 as captured): rest + amplify · delta.
-    pub amplify: f32,
-    /// Apply each frame's head pose, blended by the head weights (false: face motion only).
-    pub head_motion: bool,
-    /// Normals and tangents (positions only when false).
-    pub normals: bool,
 }
 
 struct Pipelines {
