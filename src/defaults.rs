@@ -52,7 +52,7 @@ pub fn default_scene(take: &str, vertices: Option<usize>) -> Result<DefaultScene
     let correspondence = Correspondence::load(&correspondence_path)?;
     let take = self::take(take)?;
     let set = MarkerSet::preset("animface41")
-        .ok_or_else(|| Error::Invalid("the animface41 preset is missing".into()))?;
+        .ok_or_else(|| Error::invalid("defaults", "the animface41 preset is missing"))?;
     let retarget = retarget(
         &take,
         &mesh,

@@ -33,9 +33,16 @@ pub enum Error {
         /// The extension's name, as in `extensionsRequired`.
         extension: String,
     },
-    /// Input that is well-formed but cannot be used (missing markers, bad indices, ...).
-    #[error("{0}")]
-    Invalid(String),
+    /// Input that is well-formed but cannot be used (missing markers, bad indices, ...):
+    /// `input` names the stage or input it was given to (`bind`, `rbf`, `take`, `fidelity`,
+    /// a correspondence ...), `message` what is wrong with it.
+    #[error("{input}: {message}")]
+    Invalid {
+        /// The stage or input that refused it.
+        input: String,
+        /// What is wrong, naming the field or marker where there is one.
+        message: String,
+    },
     /// No usable GPU, or a GPU operation failed; `fault` says which, so a caller can retry
     /// on a lost device, shrink work that ran out of memory, or fall back to the CPU path.
     #[error("gpu: {message}")]
@@ -85,6 +92,14 @@ impl Error {
         Error::Format {
             file: file.as_ref().to_path_buf(),
             at: at.into(),
+            message: message.into(),
+        }
+    }
+
+    /// Input `input` (a stage's name or the input's) that cannot be used, and why.
+    pub fn invalid(input: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Invalid {
+            input: input.into(),
             message: message.into(),
         }
     }

@@ -25,8 +25,9 @@ impl FaceFrame {
         let up = up.normalize_or_zero();
         let forward = (forward - up * forward.dot(up)).normalize_or_zero();
         if up == DVec3::ZERO || forward == DVec3::ZERO || !origin.is_finite() {
-            return Err(Error::Invalid(
-                "face frame: up and forward must be independent, finite directions".into(),
+            return Err(Error::invalid(
+                "face frame",
+                "up and forward must be independent, finite directions",
             ));
         }
         Ok(FaceFrame {
@@ -88,17 +89,16 @@ impl FaceFrame {
             (!pts.is_empty()).then(|| pts.iter().copied().sum::<DVec3>() / pts.len() as f64)
         };
         let need = |region: Region| {
-            region_centroid(region)
-                .ok_or_else(|| Error::Invalid(format!("face frame: no {region:?} marker present")))
+            region_centroid(region).ok_or_else(|| {
+                Error::invalid("face frame", format!("no {region:?} marker present"))
+            })
         };
         let top = region_centroid(Region::Forehead)
             .or_else(|| region_centroid(Region::Brows))
-            .ok_or_else(|| {
-                Error::Invalid("face frame: no forehead or brow marker present".into())
-            })?;
+            .ok_or_else(|| Error::invalid("face frame", "no forehead or brow marker present"))?;
         let bottom = region_centroid(Region::Chin)
             .or_else(|| region_centroid(Region::Mouth))
-            .ok_or_else(|| Error::Invalid("face frame: no chin or mouth marker present".into()))?;
+            .ok_or_else(|| Error::invalid("face frame", "no chin or mouth marker present"))?;
         let nose = need(Region::Nose)?;
         let all: Vec<DVec3> = points
             .iter()

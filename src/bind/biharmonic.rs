@@ -233,10 +233,13 @@ impl BiharmonicField {
         let handles: Vec<u32> = marker_vertex.iter().map(|&v| g.id[v as usize]).collect();
         for (a, &h) in handles.iter().enumerate() {
             if handles[..a].contains(&h) {
-                return Err(Error::Invalid(format!(
-                    "bind: two markers share vertex {}; biharmonic weights need one vertex each",
-                    g.canon[h as usize]
-                )));
+                return Err(Error::invalid(
+                    "bind",
+                    format!(
+                        "two markers share vertex {}; biharmonic weights need one vertex each",
+                        g.canon[h as usize]
+                    ),
+                ));
             }
         }
         // Anchors: far from every marker (or never reached), held at weight 0.
@@ -428,10 +431,13 @@ fn solve(
     );
     // A part of the surface with neither a marker nor an anchor has no unique field.
     let llt = q.sp_cholesky(Side::Lower).map_err(|e| {
-        Error::Invalid(format!(
-            "bind: the biharmonic system cannot be factorised ({e:?}): a part of the mesh has \
+        Error::invalid(
+            "bind",
+            format!(
+                "the biharmonic system cannot be factorised ({e:?}): a part of the mesh has \
              no marker"
-        ))
+            ),
+        )
     })?;
     // One block of right-hand sides per thread: faer's solve of all 41 at once runs 3.6 times
     // slower than two halves side by side at 1 M vertices (README).

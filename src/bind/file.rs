@@ -35,7 +35,7 @@ impl Binding {
             report: self.report.clone(),
             mesh_hash: self.mesh_hash.clone(),
         })
-        .map_err(|e| Error::Invalid(format!("binding: cannot serialise: {e}")))?;
+        .map_err(|e| Error::invalid("binding", format!("cannot serialise: {e}")))?;
         crate::io::write_atomic_with(path, |w| {
             w.write_all(MAGIC)?;
             w.write_all(&VERSION.to_le_bytes())?;

@@ -107,12 +107,15 @@ impl Binding {
     /// Refuses a mesh other than the one this binding was made for.
     pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
         if self.vertex_count() != mesh.vertex_count() {
-            return Err(Error::Invalid(format!(
-                "the binding was made for a mesh of {} vertices, '{}' has {}",
-                self.vertex_count(),
-                mesh.name,
-                mesh.vertex_count()
-            )));
+            return Err(Error::invalid(
+                "bind",
+                format!(
+                    "the binding was made for a mesh of {} vertices, '{}' has {}",
+                    self.vertex_count(),
+                    mesh.name,
+                    mesh.vertex_count()
+                ),
+            ));
         }
         crate::mesh::check_recorded_hash("the binding", self.mesh_hash.as_deref(), mesh, hash)
     }
@@ -216,12 +219,15 @@ fn reached_markers<'a>(
         ));
     }
     if kept.len() < 3 {
-        return Err(Error::Invalid(format!(
-            "bind: only {} of {} markers lie on the mesh ({})",
-            kept.len(),
-            retarget.markers.len(),
-            left_out.join("; ")
-        )));
+        return Err(Error::invalid(
+            "bind",
+            format!(
+                "only {} of {} markers lie on the mesh ({})",
+                kept.len(),
+                retarget.markers.len(),
+                left_out.join("; ")
+            ),
+        ));
     }
     Ok((kept, left_out))
 }
@@ -253,13 +259,16 @@ pub fn bind(
     opts: &BindOptions,
 ) -> Result<Binding> {
     if opts.k == 0 {
-        return Err(Error::Invalid("bind: k must be at least 1".into()));
+        return Err(Error::invalid("bind", "k must be at least 1"));
     }
     if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
-        return Err(Error::Invalid(format!(
-            "bind: sigma {} must be a positive angle in radians",
-            opts.sigma_rad
-        )));
+        return Err(Error::invalid(
+            "bind",
+            format!(
+                "sigma {} must be a positive angle in radians",
+                opts.sigma_rad
+            ),
+        ));
     }
     let frame = &retarget.mesh_frame;
     let (kept, left_out) = reached_markers(mesh, retarget)?;
@@ -272,8 +281,9 @@ pub fn bind(
         .iter()
         .map(|m| match m.vertex {
             Some(v) if (v as usize) < mesh.vertex_count() => Ok(v),
-            _ => nearest_vertex(mesh, DVec3::from(m.position))
-                .ok_or_else(|| Error::Invalid(format!("bind: no vertex for marker '{}'", m.name))),
+            _ => nearest_vertex(mesh, DVec3::from(m.position)).ok_or_else(|| {
+                Error::invalid("bind", format!("no vertex for marker '{}'", m.name))
+            }),
         })
         .collect::<Result<_>>()?;
     let diagram = MarkerDiagram::new(&names, &marker_2d)?;

@@ -43,9 +43,10 @@ impl MarkerDiagram {
     pub fn new(names: &[String], markers: &[[f64; 2]]) -> Result<MarkerDiagram> {
         let n = markers.len();
         if n < 3 {
-            return Err(Error::Invalid(format!(
-                "bind: {n} markers; a Voronoi clustering needs at least 3"
-            )));
+            return Err(Error::invalid(
+                "bind",
+                format!("{n} markers; a Voronoi clustering needs at least 3"),
+            ));
         }
         let mut spacing = Vec::with_capacity(n);
         for i in 0..n {
@@ -59,10 +60,13 @@ impl MarkerDiagram {
                 let j = (0..n)
                     .find(|&j| j != i && dist(markers[i], markers[j]) <= 1e-12)
                     .unwrap_or(i);
-                return Err(Error::Invalid(format!(
-                    "bind: markers '{}' and '{}' project onto the same point of the face",
-                    names[i], names[j]
-                )));
+                return Err(Error::invalid(
+                    "bind",
+                    format!(
+                        "markers '{}' and '{}' project onto the same point of the face",
+                        names[i], names[j]
+                    ),
+                ));
             }
             spacing.push(nearest);
         }
@@ -87,7 +91,7 @@ impl MarkerDiagram {
                 })
                 .collect(),
         )
-        .map_err(|e| Error::Invalid(format!("bind: Voronoi diagram of the markers: {e:?}")))?;
+        .map_err(|e| Error::invalid("bind", format!("Voronoi diagram of the markers: {e:?}")))?;
         Ok(MarkerDiagram {
             triangulation,
             sites,

@@ -20,14 +20,18 @@ type C = Complex<f64>;
 /// Checks a low-pass design before use: order 1..=8, `wn` strictly inside (0, 1).
 pub fn validate_design(order: usize, wn: f64) -> Result<()> {
     if !(1..=MAX_ORDER).contains(&order) {
-        return Err(Error::Invalid(format!(
-            "low-pass order {order} is outside 1..={MAX_ORDER}"
-        )));
+        return Err(Error::invalid(
+            "filter",
+            format!("low-pass order {order} is outside 1..={MAX_ORDER}"),
+        ));
     }
     if !(wn > 0.0 && wn < 1.0) {
-        return Err(Error::Invalid(format!(
-            "low-pass cut-off {wn} must lie strictly between 0 and 1 (fraction of Nyquist)"
-        )));
+        return Err(Error::invalid(
+            "filter",
+            format!(
+                "low-pass cut-off {wn} must lie strictly between 0 and 1 (fraction of Nyquist)"
+            ),
+        ));
     }
     Ok(())
 }

@@ -46,9 +46,10 @@ pub(super) fn head_motion(
     let residual_m = skull.residuals(&shape, &frames);
     let to_reference = frames[reference_frame]
         .ok_or_else(|| {
-            Error::Invalid(format!(
-                "reference frame {reference_frame} has fewer than 3 rigid markers to fit"
-            ))
+            Error::invalid(
+                "head motion",
+                format!("reference frame {reference_frame} has fewer than 3 rigid markers to fit"),
+            )
         })?
         .inverse();
     // Referred to the reference frame, which is then exactly the identity (a written track
@@ -263,7 +264,10 @@ fn reference_frame(
                 })
                 .collect::<Option<_>>()
                 .ok_or_else(|| {
-                    Error::Invalid("the reference lacks a rigid marker of the take".into())
+                    Error::invalid(
+                        "head motion",
+                        "the reference lacks a rigid marker of the take",
+                    )
                 })?;
             let mut only_measured = take.clone();
             for f in 0..take.frames() {
@@ -282,9 +286,9 @@ fn reference_frame(
         }),
     };
     found.ok_or_else(|| {
-        Error::Invalid(
-            "no frame has all rigid markers present, so no reference frame for the head motion"
-                .into(),
+        Error::invalid(
+            "head motion",
+            "no frame has all rigid markers present, so no reference frame for the head motion",
         )
     })
 }

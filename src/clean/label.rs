@@ -44,20 +44,26 @@ impl Reference {
     /// One frame of a labelled take; every marker must be present in it.
     pub fn from_take_frame(take: &Take, frame: usize) -> Result<Reference> {
         if frame >= take.frames() {
-            return Err(Error::Invalid(format!(
-                "reference frame {frame} is past the take's {} frames",
-                take.frames()
-            )));
+            return Err(Error::invalid(
+                "labelling",
+                format!(
+                    "reference frame {frame} is past the take's {} frames",
+                    take.frames()
+                ),
+            ));
         }
         let missing: Vec<&str> = (0..take.markers())
             .filter(|&m| take.is_missing(frame, m))
             .map(|m| take.labels[m].as_str())
             .collect();
         if !missing.is_empty() {
-            return Err(Error::Invalid(format!(
-                "reference frame {frame} lacks markers: {}",
-                missing.join(", ")
-            )));
+            return Err(Error::invalid(
+                "labelling",
+                format!(
+                    "reference frame {frame} lacks markers: {}",
+                    missing.join(", ")
+                ),
+            ));
         }
         Ok(Reference {
             labels: take.labels.clone(),
@@ -68,11 +74,14 @@ impl Reference {
     /// Every label must be a unique marker of `set`, every position finite.
     pub fn validate(&self, set: &MarkerSet) -> Result<()> {
         if self.labels.len() != self.positions.len() {
-            return Err(Error::Invalid(format!(
-                "reference has {} labels but {} positions",
-                self.labels.len(),
-                self.positions.len()
-            )));
+            return Err(Error::invalid(
+                "labelling",
+                format!(
+                    "reference has {} labels but {} positions",
+                    self.labels.len(),
+                    self.positions.len()
+                ),
+            ));
         }
         let unknown: Vec<&str> = self
             .labels
@@ -81,21 +90,28 @@ impl Reference {
             .map(String::as_str)
             .collect();
         if !unknown.is_empty() {
-            return Err(Error::Invalid(format!(
-                "reference markers not in marker set '{}': {}",
-                set.name,
-                unknown.join(", ")
-            )));
+            return Err(Error::invalid(
+                "labelling",
+                format!(
+                    "reference markers not in marker set '{}': {}",
+                    set.name,
+                    unknown.join(", ")
+                ),
+            ));
         }
         let mut seen = HashSet::new();
         for (l, p) in self.labels.iter().zip(&self.positions) {
             if !seen.insert(l.as_str()) {
-                return Err(Error::Invalid(format!("reference names '{l}' twice")));
+                return Err(Error::invalid(
+                    "labelling",
+                    format!("reference names '{l}' twice"),
+                ));
             }
             if !p.iter().all(|v| v.is_finite()) {
-                return Err(Error::Invalid(format!(
-                    "reference position of '{l}' is not finite"
-                )));
+                return Err(Error::invalid(
+                    "labelling",
+                    format!("reference position of '{l}' is not finite"),
+                ));
             }
         }
         Ok(())
@@ -341,7 +357,7 @@ impl Mask {
                 at: Point2::new(at[0], at[1]),
                 label,
             })
-            .map_err(|e| Error::Invalid(format!("reference Voronoi mask: {e:?}")))
+            .map_err(|e| Error::invalid("reference Voronoi mask", format!("{e:?}")))
         };
         for (j, p) in flat.iter().enumerate() {
             insert(*p, Some(j))?;

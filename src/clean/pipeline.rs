@@ -121,7 +121,7 @@ pub fn clean_take(
         None => {
             let missing = set.missing_from(&take);
             if !missing.is_empty() {
-                return Err(Error::Invalid(format!(
+                return Err(Error::invalid("clean", format!(
                     "the take lacks markers of set '{}' ({}); give a neutral --reference to label it",
                     set.name,
                     missing.join(", ")
@@ -212,16 +212,19 @@ pub fn rigid_indices(take: &Take, set: &MarkerSet) -> Result<Vec<usize>> {
             .copied()
             .filter(|n| take.marker_index(n).is_none())
             .collect();
-        return Err(Error::Invalid(format!(
-            "head motion needs 3 rigid markers; set '{}' marks {} rigid and the take lacks {}",
-            set.name,
-            names.len(),
-            if missing.is_empty() {
-                "none, but the set marks too few".to_string()
-            } else {
-                missing.join(", ")
-            }
-        )));
+        return Err(Error::invalid(
+            "clean",
+            format!(
+                "head motion needs 3 rigid markers; set '{}' marks {} rigid and the take lacks {}",
+                set.name,
+                names.len(),
+                if missing.is_empty() {
+                    "none, but the set marks too few".to_string()
+                } else {
+                    missing.join(", ")
+                }
+            ),
+        ));
     }
     Ok(found)
 }

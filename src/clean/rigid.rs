@@ -192,31 +192,40 @@ pub fn estimate_head_motion(
     reference_frame: usize,
 ) -> Result<HeadTrack> {
     if rigid.len() < 3 {
-        return Err(Error::Invalid(format!(
-            "head motion needs at least 3 rigid markers, got {} ({})",
-            rigid.len(),
-            names(take, rigid)
-        )));
+        return Err(Error::invalid(
+            "head motion",
+            format!(
+                "head motion needs at least 3 rigid markers, got {} ({})",
+                rigid.len(),
+                names(take, rigid)
+            ),
+        ));
     }
     if let Some(&bad) = rigid.iter().find(|&&m| m >= take.markers()) {
-        return Err(Error::Invalid(format!(
-            "rigid marker index {bad} is out of range: the take has {} markers",
-            take.markers()
-        )));
+        return Err(Error::invalid(
+            "head motion",
+            format!(
+                "rigid marker index {bad} is out of range: the take has {} markers",
+                take.markers()
+            ),
+        ));
     }
     for (i, m) in rigid.iter().enumerate() {
         if rigid[..i].contains(m) {
-            return Err(Error::Invalid(format!(
-                "rigid marker {} is listed twice",
-                marker_name(take, *m)
-            )));
+            return Err(Error::invalid(
+                "head motion",
+                format!("rigid marker {} is listed twice", marker_name(take, *m)),
+            ));
         }
     }
     if reference_frame >= take.frames() {
-        return Err(Error::Invalid(format!(
-            "reference frame {reference_frame} is out of range: the take has {} frames",
-            take.frames()
-        )));
+        return Err(Error::invalid(
+            "head motion",
+            format!(
+                "reference frame {reference_frame} is out of range: the take has {} frames",
+                take.frames()
+            ),
+        ));
     }
     let reference: Vec<Option<DVec3>> = rigid
         .iter()
@@ -229,10 +238,13 @@ pub fn estimate_head_motion(
         .map(|(m, _)| *m)
         .collect();
     if rigid.len() - absent.len() < 3 {
-        return Err(Error::Invalid(format!(
-            "reference frame {reference_frame} has fewer than 3 rigid markers: missing {}",
-            names(take, &absent)
-        )));
+        return Err(Error::invalid(
+            "head motion",
+            format!(
+                "reference frame {reference_frame} has fewer than 3 rigid markers: missing {}",
+                names(take, &absent)
+            ),
+        ));
     }
     let mut frames = Vec::with_capacity(take.frames());
     let mut residual_m = Vec::with_capacity(take.frames());
@@ -480,12 +492,15 @@ pub fn with_head_points(take: &Take, track: &HeadTrack, rigid: &[usize]) -> Resu
         .filter_map(|&m| present(take, r.min(take.frames().saturating_sub(1)), m))
         .collect();
     if at_ref.is_empty() || track.frames.len() != take.frames() {
-        return Err(Error::Invalid(format!(
-            "head points: {} rigid markers at reference frame {r}, a track of {} frames for {}",
-            at_ref.len(),
-            track.frames.len(),
-            take.frames()
-        )));
+        return Err(Error::invalid(
+            "head points",
+            format!(
+                "{} rigid markers at reference frame {r}, a track of {} frames for {}",
+                at_ref.len(),
+                track.frames.len(),
+                take.frames()
+            ),
+        ));
     }
     let origin = at_ref.iter().sum::<DVec3>() / at_ref.len() as f64;
     let points = [

@@ -57,12 +57,15 @@ impl FrameBatch {
     /// Checks there are `markers` deltas for each frame.
     pub fn validate(&self) -> Result<()> {
         if self.deltas.len() != self.markers * self.head.len() {
-            return Err(Error::Invalid(format!(
-                "frame batch: {} deltas for {} frames of {} markers",
-                self.deltas.len(),
-                self.head.len(),
-                self.markers
-            )));
+            return Err(Error::invalid(
+                "frame batch",
+                format!(
+                    "{} deltas for {} frames of {} markers",
+                    self.deltas.len(),
+                    self.head.len(),
+                    self.markers
+                ),
+            ));
         }
         Ok(())
     }
@@ -136,7 +139,10 @@ pub fn frame_batch(
             source
                 .and_then(|s| Some((s, retarget.rest_of(s)?)))
                 .ok_or_else(|| {
-                    Error::Invalid(format!("binding marker '{n}' is not in the retarget"))
+                    Error::invalid(
+                        "frames",
+                        format!("binding marker '{n}' is not in the retarget"),
+                    )
                 })
         })
         .collect::<Result<_>>()?;

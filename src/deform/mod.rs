@@ -71,24 +71,30 @@ impl Influences {
             || self.markers.len() != self.weights.len()
             || !self.weights.len().is_multiple_of(self.k)
         {
-            return Err(Error::Invalid(format!(
-                "influences: {} markers and {} weights do not make whole vertices of {} slots",
-                self.markers.len(),
-                self.weights.len(),
-                self.k
-            )));
+            return Err(Error::invalid(
+                "influences",
+                format!(
+                    "{} markers and {} weights do not make whole vertices of {} slots",
+                    self.markers.len(),
+                    self.weights.len(),
+                    self.k
+                ),
+            ));
         }
         if let Some(i) = self
             .markers
             .iter()
             .position(|&m| m as usize >= marker_count)
         {
-            return Err(Error::Invalid(format!(
-                "influences: vertex {} slot {} names marker {} of {marker_count}",
-                i / self.k,
-                i % self.k,
-                self.markers[i]
-            )));
+            return Err(Error::invalid(
+                "influences",
+                format!(
+                    "vertex {} slot {} names marker {} of {marker_count}",
+                    i / self.k,
+                    i % self.k,
+                    self.markers[i]
+                ),
+            ));
         }
         Ok(())
     }

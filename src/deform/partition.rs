@@ -137,10 +137,13 @@ pub fn partition(
 ) -> Result<Vec<MeshPart>> {
     let v = mesh.vertex_count();
     if topo.vertex_triangle_offsets.len() != v + 1 {
-        return Err(Error::Invalid(format!(
-            "partition: a topology of {} vertices for a mesh of {v}",
-            topo.vertex_triangle_offsets.len().saturating_sub(1)
-        )));
+        return Err(Error::invalid(
+            "partition",
+            format!(
+                "a topology of {} vertices for a mesh of {v}",
+                topo.vertex_triangle_offsets.len().saturating_sub(1)
+            ),
+        ));
     }
     let whole = MeshPart::whole(mesh, topo);
     if fits(&whole) {

@@ -113,8 +113,8 @@ pub fn run_experiment(
                 Engine::Cpu => None,
             };
             let record = render_stimulus(&job, ctx, &work, progress)?;
-            let json =
-                serde_json::to_vec_pretty(&record).map_err(|e| Error::Invalid(e.to_string()))?;
+            let json = serde_json::to_vec_pretty(&record)
+                .map_err(|e| Error::invalid("batch", e.to_string()))?;
             crate::io::write_atomic(&work.join(RECORD), &json)?;
             remove_dir(&done)?;
             std::fs::rename(&work, &done).map_err(|e| Error::io(&done, e))?;
@@ -178,12 +178,15 @@ fn chain_options(exp: &Experiment, s: &Stimulus) -> Result<crate::experiment::ch
     if let Some(p) = &m.binding {
         let b = crate::bind::Binding::load(p)?;
         if b.options.method != s.method {
-            return Err(Error::Invalid(format!(
+            return Err(Error::invalid(
+                "batch",
+                format!(
                 "{}: the binding was made with {}, the stimulus asks for {} (conditions.method)",
                 p.display(),
                 b.options.method.name(),
                 s.method.name()
-            )));
+            ),
+            ));
         }
         o.saved_binding = Some(b);
     }
@@ -227,7 +230,10 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
     )
     .map_err(|e| match saved_stages(m) {
         saved if saved.is_empty() => e,
-        saved => Error::Invalid(format!("{e} (saved stages of mesh '{}': {saved})", m.name)),
+        saved => Error::invalid(
+            "batch",
+            format!("{e} (saved stages of mesh '{}': {saved})", m.name),
+        ),
     })?;
     // The reader's and the chain's warnings reach whoever installed a logger (the CLI prints
     // them); the library prints nothing itself.

@@ -125,9 +125,10 @@ pub fn prepare(
                 .iter()
                 .find(|n| retarget.rest_position(n).is_none())
             {
-                return Err(Error::Invalid(format!(
-                    "the saved binding's marker '{missing}' is not in the retarget"
-                )));
+                return Err(Error::invalid(
+                    "chain",
+                    format!("the saved binding's marker '{missing}' is not in the retarget"),
+                ));
             }
             b.clone()
         }

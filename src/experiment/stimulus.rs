@@ -162,10 +162,10 @@ pub fn render_stimulus(
         job.settings.fps,
     );
     if keys.is_empty() {
-        return Err(Error::Invalid(format!(
-            "stimulus {}: the take's span holds no frames",
-            s.id
-        )));
+        return Err(Error::invalid(
+            "stimulus",
+            format!("stimulus {}: the take's span holds no frames", s.id),
+        ));
     }
     let batch = p.frame_batch(&keys)?;
     let wrinkles = match (s.wrinkles, job.regions) {

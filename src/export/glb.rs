@@ -32,11 +32,14 @@ pub fn write_animated_glb(
 ) -> Result<()> {
     let v = mesh.vertex_count();
     if positions.len() != v * times_s.len() {
-        return Err(Error::Invalid(format!(
-            "animated glTF: {} positions for {} keyframes of {v} vertices",
-            positions.len(),
-            times_s.len()
-        )));
+        return Err(Error::invalid(
+            "animated glTF",
+            format!(
+                "{} positions for {} keyframes of {v} vertices",
+                positions.len(),
+                times_s.len()
+            ),
+        ));
     }
     let offsets: Vec<[f32; 3]> = positions
         .chunks(v.max(1))

@@ -54,12 +54,15 @@ impl NpyWriter {
     pub fn write(&mut self, data: &[f32]) -> Result<()> {
         self.written += data.len();
         if self.written > self.expected {
-            return Err(Error::Invalid(format!(
-                "{}: {} values for a shape of {}",
-                self.file.path().display(),
-                self.written,
-                self.expected
-            )));
+            return Err(Error::invalid(
+                "npy",
+                format!(
+                    "{}: {} values for a shape of {}",
+                    self.file.path().display(),
+                    self.written,
+                    self.expected
+                ),
+            ));
         }
         let path = self.file.path().to_path_buf();
         self.file
@@ -71,12 +74,15 @@ impl NpyWriter {
     /// Checks every value came and puts the file in place.
     pub fn finish(self) -> Result<()> {
         if self.written != self.expected {
-            return Err(Error::Invalid(format!(
-                "{}: {} values for a shape of {}",
-                self.file.path().display(),
-                self.written,
-                self.expected
-            )));
+            return Err(Error::invalid(
+                "npy",
+                format!(
+                    "{}: {} values for a shape of {}",
+                    self.file.path().display(),
+                    self.written,
+                    self.expected
+                ),
+            ));
         }
         self.file.commit()
     }

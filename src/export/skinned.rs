@@ -50,10 +50,13 @@ impl Skin {
     ) -> Result<Skin> {
         let m = marker_names.len();
         if marker_rest.len() != m || !(1..=8).contains(&max_influences) {
-            return Err(Error::Invalid(format!(
-                "skin: {} rest positions for {m} markers, {max_influences} influences (1…8)",
-                marker_rest.len()
-            )));
+            return Err(Error::invalid(
+                "skin",
+                format!(
+                    "{} rest positions for {m} markers, {max_influences} influences (1…8)",
+                    marker_rest.len()
+                ),
+            ));
         }
         influences.validate(m)?;
         let pivot = Vec3::from(rig.pivot);
@@ -280,11 +283,14 @@ pub fn write_skinned_glb(
 ) -> Result<()> {
     let (v, frames) = (mesh.vertex_count(), anim.times_s.len());
     if skin.influences.len() != v || anim.batch.frames() != frames || frames == 0 {
-        return Err(Error::Invalid(format!(
-            "skinned glTF: {v} vertices, {} skinned; {frames} keyframes for a batch of {}",
-            skin.influences.len(),
-            anim.batch.frames()
-        )));
+        return Err(Error::invalid(
+            "skinned glTF",
+            format!(
+                "{v} vertices, {} skinned; {frames} keyframes for a batch of {}",
+                skin.influences.len(),
+                anim.batch.frames()
+            ),
+        ));
     }
     let mut bin = Bin::default();
     let mut attributes = mesh_attributes(&mut bin, mesh);
@@ -315,10 +321,13 @@ pub fn write_skinned_glb(
         );
     }
     if skin.joint_count() > 256 {
-        return Err(Error::Invalid(format!(
-            "skinned glTF: {} joints do not fit 8-bit joint indices",
-            skin.joint_count()
-        )));
+        return Err(Error::invalid(
+            "skinned glTF",
+            format!(
+                "{} joints do not fit 8-bit joint indices",
+                skin.joint_count()
+            ),
+        ));
     }
     let indices = bin.add_indices(&mesh.triangles);
     let primitive = json!({ "attributes": attributes, "indices": indices, "material": 0 });

@@ -30,11 +30,14 @@ impl Performance {
     /// A mesh's own morph-target animation.
     pub fn from_morph_animation(mesh: Mesh, anim: &MorphAnimation) -> Result<Performance> {
         if anim.targets != mesh.morph_targets.len() {
-            return Err(Error::Invalid(format!(
-                "fidelity: the animation drives {} morph targets, the mesh has {}",
-                anim.targets,
-                mesh.morph_targets.len()
-            )));
+            return Err(Error::invalid(
+                "fidelity",
+                format!(
+                    "the animation drives {} morph targets, the mesh has {}",
+                    anim.targets,
+                    mesh.morph_targets.len()
+                ),
+            ));
         }
         let frames = (0..anim.frames())
             .map(|f| anim.positions(&mesh, f))
@@ -87,10 +90,13 @@ pub fn sample_take(
         .collect();
     let vertices: Vec<usize> = names.iter().map(|n| corr.vertices[n] as usize).collect();
     if let Some(&v) = vertices.iter().find(|&&v| v >= perf.mesh.vertex_count()) {
-        return Err(Error::Invalid(format!(
-            "fidelity: the correspondence names vertex {v}, the mesh has {}",
-            perf.mesh.vertex_count()
-        )));
+        return Err(Error::invalid(
+            "fidelity",
+            format!(
+                "the correspondence names vertex {v}, the mesh has {}",
+                perf.mesh.vertex_count()
+            ),
+        ));
     }
     let mut samples = Vec::with_capacity(perf.frame_count() * names.len());
     for frame in &perf.frames {

@@ -120,8 +120,9 @@ fn groups(perf: &Performance, corr: &Correspondence, set: &MarkerSet) -> Result<
         .filter(|(_, v)| *v < mesh.vertex_count())
         .collect();
     if markers.is_empty() {
-        return Err(Error::Invalid(
-            "fidelity: the correspondence has no marker".into(),
+        return Err(Error::invalid(
+            "fidelity",
+            "the correspondence has no marker",
         ));
     }
     let region_of = |name: &str| {
@@ -215,8 +216,9 @@ pub fn evaluate(
     opts: &FidelityOptions,
 ) -> Result<FidelityReport> {
     if perf.frame_count() < 2 {
-        return Err(Error::Invalid(
-            "fidelity: the performance needs 2 frames or more".into(),
+        return Err(Error::invalid(
+            "fidelity",
+            "the performance needs 2 frames or more",
         ));
     }
     let scale = take_scale(&perf.mesh, corr);

@@ -85,15 +85,16 @@ fn gauss(d: DVec3, sigma: f64) -> f64 {
 /// A correspondence marker's rest position in the mesh's face frame.
 fn local_at(mesh: &Mesh, corr: &Correspondence, frame: &FaceFrame, name: &str) -> Result<DVec3> {
     let v = corr.vertices.get(name).ok_or_else(|| {
-        Error::Invalid(format!(
-            "synthetic performance: the correspondence lacks '{name}'"
-        ))
+        Error::invalid(
+            "synthetic performance",
+            format!("the correspondence lacks '{name}'"),
+        )
     })?;
     let p = mesh.positions.get(*v as usize).ok_or_else(|| {
-        Error::Invalid(format!(
-            "synthetic performance: '{name}' names vertex {v} of {}",
-            mesh.vertex_count()
-        ))
+        Error::invalid(
+            "synthetic performance",
+            format!("'{name}' names vertex {v} of {}", mesh.vertex_count()),
+        )
     })?;
     Ok(frame.to_local(glam::Vec3::from(*p).as_dvec3()))
 }
@@ -164,8 +165,9 @@ pub fn performance(
     };
     let (upper, lower) = (lips(&set.surface.upper_lip), lips(&set.surface.lower_lip));
     if upper.is_empty() || lower.is_empty() {
-        return Err(Error::Invalid(
-            "synthetic performance: the marker set names no lip markers".into(),
+        return Err(Error::invalid(
+            "synthetic performance",
+            "the marker set names no lip markers",
         ));
     }
     let du = surface_distances(mesh, &topo, &upper, f32::INFINITY, slit.as_deref());

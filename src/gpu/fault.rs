@@ -36,9 +36,12 @@ impl Fault {
     /// Parses `KIND:STIMULUS:FRAME`; a malformed spec is an `Error::Invalid` naming [`FAULT_ENV`].
     pub fn parse(text: &str) -> Result<Fault> {
         let bad = |why: &str| {
-            Error::Invalid(format!(
-                "{FAULT_ENV}='{text}': {why} (want device-lost|out-of-memory:STIMULUS:FRAME)"
-            ))
+            Error::invalid(
+                "fault injection",
+                format!(
+                    "{FAULT_ENV}='{text}': {why} (want device-lost|out-of-memory:STIMULUS:FRAME)"
+                ),
+            )
         };
         let mut parts = text.trim().splitn(3, ':');
         let kind = match parts.next() {
@@ -71,7 +74,7 @@ pub fn injected() -> Result<Option<&'static Fault>> {
     parsed
         .as_ref()
         .map(Option::as_ref)
-        .map_err(|e| Error::Invalid(e.clone()))
+        .map_err(|e| Error::invalid("fault injection", e.clone()))
 }
 
 /// Called before each GPU frame: fires the injected fault when this is its stimulus and frame.

@@ -144,10 +144,13 @@ impl MarkerSet {
         match MarkerSet::preset(spec) {
             Some(set) => Ok(set),
             None if Path::new(spec).exists() => MarkerSet::load(Path::new(spec)),
-            None => Err(Error::Invalid(format!(
-                "marker set '{spec}' is neither a preset ({}) nor a file",
-                MarkerSet::preset_names().collect::<Vec<_>>().join(", ")
-            ))),
+            None => Err(Error::invalid(
+                "marker set",
+                format!(
+                    "marker set '{spec}' is neither a preset ({}) nor a file",
+                    MarkerSet::preset_names().collect::<Vec<_>>().join(", ")
+                ),
+            )),
         }
     }
 

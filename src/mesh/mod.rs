@@ -38,10 +38,13 @@ pub fn check_recorded_hash(
     hash: &str,
 ) -> Result<()> {
     match recorded {
-        Some(h) if h != hash => Err(Error::Invalid(format!(
-            "{what} was made for another mesh (content hash {h}, '{}' has {hash})",
-            mesh.name
-        ))),
+        Some(h) if h != hash => Err(Error::invalid(
+            "mesh",
+            format!(
+                "{what} was made for another mesh (content hash {h}, '{}' has {hash})",
+                mesh.name
+            ),
+        )),
         _ => Ok(()),
     }
 }

@@ -152,10 +152,13 @@ impl MorphParams {
         }
         let path = std::path::Path::new(name_or_path);
         if !path.exists() {
-            return Err(Error::Invalid(format!(
-                "'{name_or_path}' is neither a morph preset ({}) nor a file",
-                MorphParams::PRESETS.join(", ")
-            )));
+            return Err(Error::invalid(
+                "morph",
+                format!(
+                    "'{name_or_path}' is neither a morph preset ({}) nor a file",
+                    MorphParams::PRESETS.join(", ")
+                ),
+            ));
         }
         let text = crate::io::read_text(path)?;
         let p: MorphParams = toml::from_str(&text)
@@ -224,10 +227,10 @@ pub fn mesh_face_frame(
     let (mut names, mut points) = (Vec::new(), Vec::new());
     for (name, &v) in &correspondence.vertices {
         let p = mesh.positions.get(v as usize).ok_or_else(|| {
-            Error::Invalid(format!(
-                "correspondence: '{name}' names vertex {v} of {}",
-                mesh.vertex_count()
-            ))
+            Error::invalid(
+                "correspondence",
+                format!("'{name}' names vertex {v} of {}", mesh.vertex_count()),
+            )
         })?;
         names.push(name.clone());
         points.push(p.map(f64::from));

@@ -318,7 +318,7 @@ fn carry(
         let p = denorm(fit.positions[c as usize]);
         let hit = surface
             .closest(p)
-            .ok_or_else(|| Error::Invalid("register: the new mesh has no surface".into()))?;
+            .ok_or_else(|| Error::invalid("register", "the new mesh has no surface"))?;
         fitted.push((c, p, hit.point));
         vertex.push(match landmarks.vertices.get(name) {
             Some(&v) => v,

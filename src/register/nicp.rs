@@ -160,8 +160,9 @@ pub fn fit(
         None,
         pat.rows.clone(),
     );
-    let llt_symbolic = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower)
-        .map_err(|e| Error::Invalid(format!("register: symbolic factorisation failed ({e:?})")))?;
+    let llt_symbolic = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower).map_err(|e| {
+        Error::invalid("register", format!("symbolic factorisation failed ({e:?})"))
+    })?;
     let v4 = |i: usize| {
         let p = graph.rest[i];
         [p.x, p.y, p.z, 1.0]
@@ -242,7 +243,7 @@ pub fn fit(
             let llt =
                 Llt::try_new_with_symbolic(llt_symbolic.clone(), matrix.as_ref(), Side::Lower)
                     .map_err(|e| {
-                        Error::Invalid(format!("register: the fit cannot be factorised ({e:?})"))
+                        Error::invalid("register", format!("the fit cannot be factorised ({e:?})"))
                     })?;
             llt.solve_in_place_with_conj(Conj::No, rhs.as_mut());
             x = rhs;

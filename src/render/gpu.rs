@@ -70,9 +70,10 @@ impl StimulusRenderer {
         height: u32,
     ) -> Result<StimulusRenderer> {
         if width == 0 || height == 0 || width > 8192 || height > 8192 {
-            return Err(Error::Invalid(format!(
-                "render size {width}×{height} is outside 1…8192"
-            )));
+            return Err(Error::invalid(
+                "render",
+                format!("render size {width}×{height} is outside 1…8192"),
+            ));
         }
         let d = &ctx.device;
         ctx.checked("render setup", || {
@@ -248,11 +249,14 @@ impl StimulusRenderer {
         wrinkles: Option<&wgpu::Texture>,
     ) -> Result<()> {
         if frame >= engine.frames() || engine.parts().len() != self.parts.len() {
-            return Err(Error::Invalid(format!(
-                "render: frame {frame} of a batch of {} (this renderer was made for {} parts)",
-                engine.frames(),
-                self.parts.len()
-            )));
+            return Err(Error::invalid(
+                "render",
+                format!(
+                    "frame {frame} of a batch of {} (this renderer was made for {} parts)",
+                    engine.frames(),
+                    self.parts.len()
+                ),
+            ));
         }
         ctx.queue
             .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&framing.uniform()));

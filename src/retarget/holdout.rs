@@ -84,22 +84,24 @@ pub fn evaluate_holdout(
     let sources = rest_positions(take, &names, opts.rest_frame)?;
     let n = names.len();
     if !(opts.fraction > 0.0 && opts.fraction < 1.0) {
-        return Err(Error::Invalid(format!(
-            "--evaluate-holdout {} must lie strictly between 0 and 1",
-            opts.fraction
-        )));
+        return Err(Error::invalid(
+            "holdout",
+            format!(
+                "--evaluate-holdout {} must lie strictly between 0 and 1",
+                opts.fraction
+            ),
+        ));
     }
     let hidden = ((opts.fraction * n as f64).round() as usize).clamp(1, n.saturating_sub(4));
     if n < 5 || hidden == 0 {
-        return Err(Error::Invalid(format!(
-            "holdout needs at least 5 correspondence pairs, got {n}"
-        )));
+        return Err(Error::invalid(
+            "holdout",
+            format!("holdout needs at least 5 correspondence pairs, got {n}"),
+        ));
     }
     let scale = Similarity::fit(&sources, &targets)
         .map(|s| s.scale)
-        .ok_or_else(|| {
-            Error::Invalid("holdout: the correspondence markers are collinear".into())
-        })?;
+        .ok_or_else(|| Error::invalid("holdout", "the correspondence markers are collinear"))?;
     let k = opts.kernels.len();
     let mut sum = vec![vec![0.0; k]; n];
     let mut times = vec![0usize; n];

@@ -173,8 +173,9 @@ impl Mapping {
             }),
             Mode::Improved => {
                 let sim = Similarity::fit(source, target).ok_or_else(|| {
-                    Error::Invalid(
-                        "retarget: the correspondence markers are collinear; no alignment".into(),
+                    Error::invalid(
+                        "retarget",
+                        "the correspondence markers are collinear; no alignment",
                     )
                 })?;
                 let aligned: Vec<DVec3> = source.iter().map(|p| sim.apply(*p)).collect();
@@ -212,38 +213,45 @@ pub fn rest_frame(take: &Take, requested: Option<usize>) -> Result<usize> {
             .filter(|&m| (0..take.frames()).all(|f| take.is_missing(f, m)))
             .map(|m| take.labels[m].as_str())
             .collect();
-        Error::Invalid(if never.is_empty() {
-            "no frame of the take has every marker: name one with --rest-frame".into()
-        } else {
-            format!(
-                "no frame of the take has every marker: {} never appear",
-                never.join(", ")
-            )
-        })
+        Error::invalid(
+            "retarget",
+            if never.is_empty() {
+                "no frame of the take has every marker: name one with --rest-frame".into()
+            } else {
+                format!(
+                    "no frame of the take has every marker: {} never appear",
+                    never.join(", ")
+                )
+            },
+        )
     })
 }
 
 /// Rest positions of `names` in `take` at `frame`; a missing one is an error naming it.
 pub fn rest_positions(take: &Take, names: &[String], frame: usize) -> Result<Vec<DVec3>> {
     if frame >= take.frames() {
-        return Err(Error::Invalid(format!(
-            "rest frame {frame} is out of range: the take has {} frames",
-            take.frames()
-        )));
+        return Err(Error::invalid(
+            "retarget",
+            format!(
+                "rest frame {frame} is out of range: the take has {} frames",
+                take.frames()
+            ),
+        ));
     }
     names
         .iter()
         .map(|n| {
-            let m = take
-                .marker_index(n)
-                .ok_or_else(|| Error::Invalid(format!("marker '{n}' is not in the take")))?;
+            let m = take.marker_index(n).ok_or_else(|| {
+                Error::invalid("retarget", format!("marker '{n}' is not in the take"))
+            })?;
             let p = DVec3::from(take.position(frame, m));
             if p.is_finite() {
                 Ok(p)
             } else {
-                Err(Error::Invalid(format!(
-                    "marker '{n}' is missing at rest frame {frame}"
-                )))
+                Err(Error::invalid(
+                    "retarget",
+                    format!("marker '{n}' is missing at rest frame {frame}"),
+                ))
             }
         })
         .collect()
@@ -374,9 +382,9 @@ pub fn retarget(
                 _ => placed(false),
             };
             let fit = Similarity::fit(&from, &to).ok_or_else(|| {
-                Error::Invalid(
-                    "retarget: similarity scaling needs 3 correspondence markers not on a line"
-                        .into(),
+                Error::invalid(
+                    "retarget",
+                    "similarity scaling needs 3 correspondence markers not on a line",
                 )
             })?;
             DMat3::from_quat(fit.rotation) * fit.scale
@@ -439,10 +447,10 @@ impl Retarget {
     /// end is an error, not its last frame.
     pub fn marker_positions(&self, take: &Take, frame: usize) -> Result<Vec<DVec3>> {
         if frame >= take.frames() {
-            return Err(Error::Invalid(format!(
-                "frame {frame} is past the take's {} frames",
-                take.frames()
-            )));
+            return Err(Error::invalid(
+                "retarget",
+                format!("frame {frame} is past the take's {} frames", take.frames()),
+            ));
         }
         Ok(self
             .markers
@@ -512,13 +520,16 @@ impl Retarget {
             .iter()
             .find(|m| m.vertex.is_some_and(|v| v as usize >= mesh.vertex_count()))
         {
-            return Err(Error::Invalid(format!(
-                "the retarget puts marker '{}' at vertex {}, '{}' has {} vertices",
-                m.name,
-                m.vertex.unwrap_or_default(),
-                mesh.name,
-                mesh.vertex_count()
-            )));
+            return Err(Error::invalid(
+                "retarget",
+                format!(
+                    "the retarget puts marker '{}' at vertex {}, '{}' has {} vertices",
+                    m.name,
+                    m.vertex.unwrap_or_default(),
+                    mesh.name,
+                    mesh.vertex_count()
+                ),
+            ));
         }
         crate::mesh::check_recorded_hash("the retarget", self.mesh_hash.as_deref(), mesh, hash)
     }
@@ -526,7 +537,7 @@ impl Retarget {
     /// Writes the retarget as pretty JSON (RETARGET.json), atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self)
-            .map_err(|e| Error::Invalid(format!("retarget: cannot serialise: {e}")))?;
+            .map_err(|e| Error::invalid("retarget", format!("cannot serialise: {e}")))?;
         crate::io::write_atomic(path, text.as_bytes())
     }
 

@@ -54,7 +54,7 @@ pub fn propose_correspondence(
     let rest = rest_positions(take, &wanted, rest_frame)?;
     for (name, p) in wanted.iter().zip(rest) {
         let (_, v) = snap_to_surface(mesh, mapping.map(p))
-            .ok_or_else(|| Error::Invalid("propose: the mesh has no triangles".into()))?;
+            .ok_or_else(|| Error::invalid("propose", "the mesh has no triangles"))?;
         out.vertices.insert(name.clone(), v);
     }
     Ok(out)

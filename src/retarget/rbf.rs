@@ -83,29 +83,34 @@ impl RbfNetwork {
     ) -> Result<RbfNetwork> {
         let n = source.len();
         if n != target.len() || n != names.len() {
-            return Err(Error::Invalid(format!(
-                "rbf: {n} sources, {} targets and {} names",
-                target.len(),
-                names.len()
-            )));
+            return Err(Error::invalid(
+                "rbf",
+                format!(
+                    "{n} sources, {} targets and {} names",
+                    target.len(),
+                    names.len()
+                ),
+            ));
         }
         let need = if affine { 4 } else { 2 };
         if n < need {
-            return Err(Error::Invalid(format!(
-                "rbf: {n} correspondence pairs; at least {need} are needed"
-            )));
+            return Err(Error::invalid(
+                "rbf",
+                format!("{n} correspondence pairs; at least {need} are needed"),
+            ));
         }
         if !(length_unit.is_finite() && length_unit > 0.0) {
-            return Err(Error::Invalid(format!(
-                "rbf: length unit L = {length_unit} must be positive"
-            )));
+            return Err(Error::invalid(
+                "rbf",
+                format!("length unit L = {length_unit} must be positive"),
+            ));
         }
         for (i, (s, t)) in source.iter().zip(target).enumerate() {
             if !s.is_finite() || !t.is_finite() {
-                return Err(Error::Invalid(format!(
-                    "rbf: marker '{}' has no finite position",
-                    names[i]
-                )));
+                return Err(Error::invalid(
+                    "rbf",
+                    format!("marker '{}' has no finite position", names[i]),
+                ));
             }
         }
         let mut widths = vec![f64::INFINITY; n];
@@ -116,19 +121,25 @@ impl RbfNetwork {
                 }
                 let d = (source[i] - source[j]).length() / length_unit;
                 if d <= 1e-9 {
-                    return Err(Error::Invalid(format!(
-                        "rbf: markers '{}' and '{}' coincide (singular configuration)",
-                        names[i], names[j]
-                    )));
+                    return Err(Error::invalid(
+                        "rbf",
+                        format!(
+                            "markers '{}' and '{}' coincide (singular configuration)",
+                            names[i], names[j]
+                        ),
+                    ));
                 }
                 widths[i] = widths[i].min(d);
             }
         }
         if affine && is_flat(source) {
-            return Err(Error::Invalid(format!(
-                "rbf: the {n} source markers are coplanar or collinear; an affine term needs them \
+            return Err(Error::invalid(
+                "rbf",
+                format!(
+                    "the {n} source markers are coplanar or collinear; an affine term needs them \
                  spread in 3D (use the thesis mode)"
-            )));
+                ),
+            ));
         }
         let m = n + if affine { 4 } else { 0 };
         let mut a = DMatrix::<f64>::zeros(m, m);
@@ -162,11 +173,12 @@ impl RbfNetwork {
         let smallest = kept.iter().copied().fold(f64::INFINITY, f64::min);
         let pinv = svd
             .pseudo_inverse(RCOND * largest)
-            .map_err(|e| Error::Invalid(format!("rbf: pseudo-inverse failed: {e}")))?;
+            .map_err(|e| Error::invalid("rbf", format!("pseudo-inverse failed: {e}")))?;
         let w = pinv * t;
         if w.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Invalid(
-                "rbf: the trained weights are not finite (degenerate configuration)".into(),
+            return Err(Error::invalid(
+                "rbf",
+                "the trained weights are not finite (degenerate configuration)",
             ));
         }
         Ok(RbfNetwork {

@@ -14,21 +14,30 @@ pub fn check_maps(base: &NormalMap, regions: &[NormalMap], weights: Option<&[f32
         .iter()
         .position(|r| (r.width, r.height) != (base.width, base.height))
     {
-        return Err(Error::Invalid(format!(
-            "wrinkle region map {i} is {}×{}, the base map {}×{}",
-            regions[i].width, regions[i].height, base.width, base.height
-        )));
+        return Err(Error::invalid(
+            "wrinkle blend",
+            format!(
+                "wrinkle region map {i} is {}×{}, the base map {}×{}",
+                regions[i].width, regions[i].height, base.width, base.height
+            ),
+        ));
     }
     if let Some(w) = weights {
         if w.len() != regions.len() {
-            return Err(Error::Invalid(format!(
-                "{} wrinkle weights for {} region maps",
-                w.len(),
-                regions.len()
-            )));
+            return Err(Error::invalid(
+                "wrinkle blend",
+                format!(
+                    "{} wrinkle weights for {} region maps",
+                    w.len(),
+                    regions.len()
+                ),
+            ));
         }
         if let Some(i) = w.iter().position(|x| !x.is_finite()) {
-            return Err(Error::Invalid(format!("wrinkle weight {i} is {}", w[i])));
+            return Err(Error::invalid(
+                "wrinkle blend",
+                format!("wrinkle weight {i} is {}", w[i]),
+            ));
         }
     }
     Ok(())

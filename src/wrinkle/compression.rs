@@ -99,29 +99,39 @@ pub fn compression_track(
     opts: &CompressionOptions,
 ) -> Result<CompressionTrack> {
     if !(opts.scale.is_finite() && opts.scale >= 0.0) {
-        return Err(Error::Invalid(format!(
-            "compression scale {} must be a non-negative number",
-            opts.scale
-        )));
+        return Err(Error::invalid(
+            "compression",
+            format!(
+                "compression scale {} must be a non-negative number",
+                opts.scale
+            ),
+        ));
     }
     if !(opts.amplify.is_finite() && opts.amplify >= 0.0) {
-        return Err(Error::Invalid(format!(
-            "amplification {} must be a non-negative number",
-            opts.amplify
-        )));
+        return Err(Error::invalid(
+            "compression",
+            format!(
+                "amplification {} must be a non-negative number",
+                opts.amplify
+            ),
+        ));
     }
     let r = opts.reference_frame;
     if r >= take.frames() {
-        return Err(Error::Invalid(format!(
-            "reference frame {r} is out of range: the take has {} frames",
-            take.frames()
-        )));
+        return Err(Error::invalid(
+            "compression",
+            format!(
+                "reference frame {r} is out of range: the take has {} frames",
+                take.frames()
+            ),
+        ));
     }
     let index = |name: &str, pair: &str| {
         take.marker_index(name).ok_or_else(|| {
-            Error::Invalid(format!(
-                "wrinkle pair '{pair}': marker '{name}' is not in the take"
-            ))
+            Error::invalid(
+                "compression",
+                format!("wrinkle pair '{pair}': marker '{name}' is not in the take"),
+            )
         })
     };
     let mut ends = Vec::new();
@@ -137,16 +147,22 @@ pub fn compression_track(
         );
         let d0 = pa.distance(pb);
         if !d0.is_finite() {
-            return Err(Error::Invalid(format!(
-                "wrinkle pair '{}': a marker is missing at reference frame {r}",
-                pair.name
-            )));
+            return Err(Error::invalid(
+                "compression",
+                format!(
+                    "wrinkle pair '{}': a marker is missing at reference frame {r}",
+                    pair.name
+                ),
+            ));
         }
         if d0 <= 0.0 {
-            return Err(Error::Invalid(format!(
-                "wrinkle pair '{}': its markers coincide at reference frame {r}",
-                pair.name
-            )));
+            return Err(Error::invalid(
+                "compression",
+                format!(
+                    "wrinkle pair '{}': its markers coincide at reference frame {r}",
+                    pair.name
+                ),
+            ));
         }
         ends.push((a, b, pa, pb));
         reference_distance.push(d0);

@@ -66,7 +66,7 @@ impl WrinkleBlender {
         check_maps(base, regions, None)?;
         let (width, height) = (base.width, base.height);
         if width == 0 || height == 0 {
-            return Err(Error::Invalid("wrinkle maps: an empty base map".into()));
+            return Err(Error::invalid("wrinkle maps", "an empty base map"));
         }
         let d = &ctx.device;
         ctx.checked("wrinkle blend setup", || {
@@ -155,17 +155,20 @@ impl WrinkleBlender {
     /// Blends one frame's map into `output` (one submission).
     pub fn blend(&self, ctx: &GpuContext, weights: &[f32]) -> Result<()> {
         if weights.len() != self.regions {
-            return Err(Error::Invalid(format!(
-                "{} wrinkle weights for {} region maps",
-                weights.len(),
-                self.regions
-            )));
+            return Err(Error::invalid(
+                "wrinkle maps",
+                format!(
+                    "{} wrinkle weights for {} region maps",
+                    weights.len(),
+                    self.regions
+                ),
+            ));
         }
         if let Some(i) = weights.iter().position(|w| !w.is_finite()) {
-            return Err(Error::Invalid(format!(
-                "wrinkle weight {i} is {}",
-                weights[i]
-            )));
+            return Err(Error::invalid(
+                "wrinkle maps",
+                format!("wrinkle weight {i} is {}", weights[i]),
+            ));
         }
         if !weights.is_empty() {
             ctx.queue

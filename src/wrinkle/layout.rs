@@ -127,7 +127,10 @@ fn paint(mask: &mut [f32], size: u32, strokes: &[Stroke], sigma: f32) {
 /// A marker's texture coordinate: its correspondence vertex's, or the nearest vertex's.
 fn marker_uv(mesh: &Mesh, uvs: &[[f32; 2]], r: &Retarget, name: &str) -> Result<Vec2> {
     let m = r.markers.iter().find(|m| m.name == name).ok_or_else(|| {
-        Error::Invalid(format!("wrinkle maps: marker '{name}' was not retargeted"))
+        Error::invalid(
+            "wrinkle maps",
+            format!("marker '{name}' was not retargeted"),
+        )
     })?;
     let vertex = m.vertex.map(|v| v as usize).unwrap_or_else(|| {
         let p = glam::DVec3::from(m.position).as_vec3();
@@ -139,9 +142,10 @@ fn marker_uv(mesh: &Mesh, uvs: &[[f32; 2]], r: &Retarget, name: &str) -> Result<
             .unwrap_or(0)
     });
     uvs.get(vertex).map(|&uv| Vec2::from(uv)).ok_or_else(|| {
-        Error::Invalid(format!(
-            "wrinkle maps: marker '{name}' has vertex {vertex} beyond the mesh"
-        ))
+        Error::invalid(
+            "wrinkle maps",
+            format!("marker '{name}' has vertex {vertex} beyond the mesh"),
+        )
     })
 }
 
@@ -154,15 +158,19 @@ pub fn default_region_maps(
     opts: &LineOptions,
 ) -> Result<RegionMaps> {
     let uvs = mesh.uvs.as_ref().ok_or_else(|| {
-        Error::Invalid(format!(
-            "mesh '{}' has no texture coordinates: wrinkle maps live in UV space",
-            mesh.name
-        ))
+        Error::invalid(
+            "wrinkle maps",
+            format!(
+                "mesh '{}' has no texture coordinates: wrinkle maps live in UV space",
+                mesh.name
+            ),
+        )
     })?;
     if !(16..=8192).contains(&resolution) {
-        return Err(Error::Invalid(format!(
-            "wrinkle map resolution {resolution} is outside 16…8192"
-        )));
+        return Err(Error::invalid(
+            "wrinkle maps",
+            format!("wrinkle map resolution {resolution} is outside 16…8192"),
+        ));
     }
     let px = |uv: Vec2| uv * resolution as f32;
     let all: Vec<Vec2> = retarget

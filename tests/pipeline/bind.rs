@@ -277,3 +277,18 @@ fn the_binding_file_round_trips_and_rejects_damage() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bad_options_are_refused_with_the_stage_that_refused_them() {
+    // An embedder matches on the variant and the input, not on the wording.
+    let (mesh, topo, r, set) = setup();
+    let err = bind(&mesh, &topo, &r, &set, &with(Method::Biharmonic, true, 0)).unwrap_err();
+    match &err {
+        markerskin::Error::Invalid { input, message } => {
+            assert_eq!(input, "bind", "{err}");
+            assert!(message.contains('k'), "{message}");
+        }
+        other => panic!("not an invalid input: {other:?}"),
+    }
+    assert_eq!(err.gpu_fault(), None);
+}

@@ -162,14 +162,17 @@ impl DeformEngine {
         let v = mesh.vertex_count();
         setup.influences.validate(setup.marker_count.max(1))?;
         if setup.influences.vertex_count() != v || setup.rig.weights.len() != v {
-            return Err(Error::Invalid(format!(
-                "engine: {v} vertices but {} influence rows and {} head weights",
-                setup.influences.vertex_count(),
-                setup.rig.weights.len()
-            )));
+            return Err(Error::invalid(
+                "engine",
+                format!(
+                    "{v} vertices but {} influence rows and {} head weights",
+                    setup.influences.vertex_count(),
+                    setup.rig.weights.len()
+                ),
+            ));
         }
         if v == 0 || setup.marker_count == 0 {
-            return Err(Error::Invalid("engine: an empty mesh or no markers".into()));
+            return Err(Error::invalid("engine", "an empty mesh or no markers"));
         }
         let markers = setup.marker_rest.len().min(setup.marker_count);
         if let Some(p) = setup
@@ -177,9 +180,10 @@ impl DeformEngine {
             .iter()
             .position(|ab| ab.iter().any(|&m| m as usize >= markers))
         {
-            return Err(Error::Invalid(format!(
-                "engine: wrinkle pair {p} names a marker beyond the {markers} with rest positions"
-            )));
+            return Err(Error::invalid(
+                "engine",
+                format!("wrinkle pair {p} names a marker beyond the {markers} with rest positions"),
+            ));
         }
         let device_limit = ctx
             .report
@@ -261,10 +265,13 @@ impl DeformEngine {
         batch.validate()?;
         let f = batch.frames();
         if f == 0 || f > self.capacity || batch.markers != self.marker_count {
-            return Err(Error::Invalid(format!(
-                "engine: a batch of {f} frames of {} markers; this engine takes 1 to {} frames of {}",
-                batch.markers, self.capacity, self.marker_count
-            )));
+            return Err(Error::invalid(
+                "engine",
+                format!(
+                    "a batch of {f} frames of {} markers; this engine takes 1 to {} frames of {}",
+                    batch.markers, self.capacity, self.marker_count
+                ),
+            ));
         }
         for (i, part) in self.parts.iter().enumerate() {
             let l = &part.layout;
