@@ -54,15 +54,7 @@ impl NpyWriter {
     pub fn write(&mut self, data: &[f32]) -> Result<()> {
         self.written += data.len();
         if self.written > self.expected {
-            return Err(Error::invalid(
-                "npy",
-                format!(
-                    "{}: {} values for a shape of {}",
-                    self.file.path().display(),
-                    self.written,
-                    self.expected
-                ),
-            ));
+            return Err(self.count_error());
         }
         let path = self.file.path().to_path_buf();
         self.file
@@ -71,18 +63,23 @@ impl NpyWriter {
             .map_err(|e| Error::io(&path, e))
     }
 
+    /// More or fewer values than the shape holds.
+    fn count_error(&self) -> Error {
+        Error::invalid(
+            "npy",
+            format!(
+                "{}: {} values for a shape of {}",
+                self.file.path().display(),
+                self.written,
+                self.expected
+            ),
+        )
+    }
+
     /// Checks every value came and puts the file in place.
     pub fn finish(self) -> Result<()> {
         if self.written != self.expected {
-            return Err(Error::invalid(
-                "npy",
-                format!(
-                    "{}: {} values for a shape of {}",
-                    self.file.path().display(),
-                    self.written,
-                    self.expected
-                ),
-            ));
+            return Err(self.count_error());
         }
         self.file.commit()
     }
