@@ -7,6 +7,7 @@ pub mod filter;
 mod gap_fit;
 pub mod gaps;
 mod head;
+pub mod head_track_csv;
 pub mod label;
 pub mod merge;
 mod merge_events;

@@ -164,7 +164,7 @@ pub fn render_stimulus(
     if keys.is_empty() {
         return Err(Error::invalid(
             "stimulus",
-            format!("stimulus {}: the take's span holds no frames", s.id),
+            format!("{}: the take's span holds no frames", s.id),
         ));
     }
     let batch = p.frame_batch(&keys)?;

@@ -147,7 +147,7 @@ impl MarkerSet {
             None => Err(Error::invalid(
                 "marker set",
                 format!(
-                    "marker set '{spec}' is neither a preset ({}) nor a file",
+                    "'{spec}' is neither a preset ({}) nor a file",
                     MarkerSet::preset_names().collect::<Vec<_>>().join(", ")
                 ),
             )),

@@ -105,16 +105,13 @@ impl Take {
     pub fn new(labels: Vec<String>, rate_hz: f64, positions: Vec<[f64; 3]>) -> Result<Take> {
         let markers = labels.len();
         if markers == 0 && !positions.is_empty() {
-            return Err(Error::invalid(
-                "take",
-                "take has samples but no marker labels",
-            ));
+            return Err(Error::invalid("take", "has samples but no marker labels"));
         }
         if markers > 0 && !positions.len().is_multiple_of(markers) {
             return Err(Error::invalid(
                 "take",
                 format!(
-                    "take has {} samples, not a multiple of {markers} markers",
+                    "has {} samples, not a multiple of {markers} markers",
                     positions.len()
                 ),
             ));
@@ -122,7 +119,7 @@ impl Take {
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(Error::invalid(
                 "take",
-                format!("take rate {rate_hz} Hz is not a positive number"),
+                format!("rate {rate_hz} Hz is not a positive number"),
             ));
         }
         let provenance = positions

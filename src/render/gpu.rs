@@ -72,7 +72,7 @@ impl StimulusRenderer {
         if width == 0 || height == 0 || width > 8192 || height > 8192 {
             return Err(Error::invalid(
                 "render",
-                format!("render size {width}×{height} is outside 1…8192"),
+                format!("size {width}×{height} is outside 1…8192"),
             ));
         }
         let d = &ctx.device;

@@ -96,7 +96,7 @@ pub fn evaluate_holdout(
     if n < 5 || hidden == 0 {
         return Err(Error::invalid(
             "holdout",
-            format!("holdout needs at least 5 correspondence pairs, got {n}"),
+            format!("needs at least 5 correspondence pairs, got {n}"),
         ));
     }
     let scale = Similarity::fit(&sources, &targets)

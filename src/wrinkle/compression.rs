@@ -101,10 +101,7 @@ pub fn compression_track(
     if !(opts.scale.is_finite() && opts.scale >= 0.0) {
         return Err(Error::invalid(
             "compression",
-            format!(
-                "compression scale {} must be a non-negative number",
-                opts.scale
-            ),
+            format!("scale {} must be a non-negative number", opts.scale),
         ));
     }
     if !(opts.amplify.is_finite() && opts.amplify >= 0.0) {
