@@ -23,27 +23,28 @@ type SparseColumn = Vec<(u32, f64)>;
 /// marker. Measured on the fidelity benchmark (README).
 pub const ANCHOR_SPACINGS: f64 = 6.0;
 
-/// The same above the brows, where the scalp lies on the skull (the jaw carries the lower face
-/// far below its markers, nothing carries the cranium's skin far above them). Measured on the
-/// fidelity benchmark (README): facecap's forehead 0.72 at 6 spacings, 0.53 at 4 (0.43 at 3,
-/// where the embedded head's brows double their error).
-pub const CRANIUM_SPACINGS: f64 = 4.0;
+/// The same above the top row of markers (the forehead's, or the brows' without them), where
+/// the scalp lies on the skull: the jaw carries the lower face far below its markers, nothing
+/// carries the cranium's skin far above them. Measured on the fidelity benchmark (README):
+/// facecap's forehead 0.53 with 4 spacings above the brows' mean height, 0.38 with 2 above the
+/// highest forehead marker (1.5 to 3 all near it); the embedded head's 0.45 → 0.23.
+pub const CRANIUM_SPACINGS: f64 = 2.0;
 
 /// How far the fields reach from the markers before the surface is held to the head.
 #[derive(Clone, Copy, Debug)]
 pub struct Reach {
-    /// The face frame's up axis and the brows' height along it; `None`: the same reach
-    /// everywhere.
-    pub brows: Option<(DVec3, f64)>,
+    /// The face frame's up axis and the height along it of the top row of markers; `None`:
+    /// the same reach everywhere.
+    pub cranium: Option<(DVec3, f64)>,
 }
 
 impl Reach {
     /// Everywhere `ANCHOR_SPACINGS`.
-    pub const UNIFORM: Reach = Reach { brows: None };
+    pub const UNIFORM: Reach = Reach { cranium: None };
 
     /// Median marker spacings a field reaches at `p`.
     fn spacings(&self, p: DVec3) -> f64 {
-        match self.brows {
+        match self.cranium {
             Some((up, level)) if p.dot(up) > level => CRANIUM_SPACINGS,
             _ => ANCHOR_SPACINGS,
         }

@@ -232,21 +232,24 @@ fn reached_markers<'a>(
     Ok((kept, left_out))
 }
 
-/// The fields' reach: shorter above the brows' mean height in the face frame (none without
-/// brow markers).
+/// The fields' reach: shorter above the top row of markers in the face frame, the highest
+/// forehead marker's height (the highest brow marker's without forehead markers; none without
+/// either).
 fn reach(
     frame: &crate::face_frame::FaceFrame,
     set: &MarkerSet,
     kept: &[&crate::retarget::RetargetedMarker],
 ) -> biharmonic::Reach {
-    let brows: Vec<f64> = kept
-        .iter()
-        .filter(|m| set.get(&m.name).is_some_and(|d| d.region == Region::Brows))
-        .map(|m| DVec3::from(m.position).dot(frame.up))
-        .collect();
+    let top = |region: Region| {
+        kept.iter()
+            .filter(|m| set.get(&m.name).is_some_and(|d| d.region == region))
+            .map(|m| DVec3::from(m.position).dot(frame.up))
+            .reduce(f64::max)
+    };
     biharmonic::Reach {
-        brows: (!brows.is_empty())
-            .then(|| (frame.up, brows.iter().sum::<f64>() / brows.len() as f64)),
+        cranium: top(Region::Forehead)
+            .or_else(|| top(Region::Brows))
+            .map(|level| (frame.up, level)),
     }
 }
 
@@ -427,7 +430,7 @@ pub fn bind(
     });
     if let Some(f) = &field {
         notes.push(format!(
-            "biharmonic: {} surface vertices beyond {} marker spacings ({} above the brows) held \
+            "biharmonic: {} surface vertices beyond {} marker spacings ({} above the top markers) held \
              to the rigid head motion; {} on parts no marker reaches along the surface weighed in the projection; \
              {} vertices' fields undershoot below −{} before clipping (to {:.3} at worst)",
             f.anchored,

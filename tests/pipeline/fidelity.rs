@@ -341,3 +341,32 @@ fn only_the_skins_own_holes_open_the_mouth_and_the_eyes() {
     }
     assert!(s.skin <= 0.2, "on the skin {}", s.skin);
 }
+
+#[test]
+fn the_scalp_above_the_top_markers_stays_on_the_skull() {
+    // Above the highest forehead marker the fields reach 2 marker spacings, not 6: the
+    // synthetic brows and facecap's rig both leave the scalp there still (forehead 0.45 and
+    // 0.53 when the shorter reach began at the brows' mean height with 4).
+    let r = score(
+        &lee(&Motion::JAW_BROWS_SMILE),
+        &[Method::Biharmonic],
+        ChainOptions::default(),
+    );
+    let s = &r.runs[0].score;
+    eprintln!("embedded head {:?}", s.regions["forehead"]);
+    assert!(
+        s.regions["forehead"].error <= 0.3,
+        "{:?}",
+        s.regions["forehead"]
+    );
+    assert!(s.regions["brows"].error <= 0.4, "{:?}", s.regions["brows"]);
+    let Some(case) = facecap() else { return };
+    let r = score(&case, &[Method::Biharmonic], ChainOptions::default());
+    let s = &r.runs[0].score;
+    eprintln!("facecap {:?}", s.regions["forehead"]);
+    assert!(
+        s.regions["forehead"].error <= 0.45,
+        "{:?}",
+        s.regions["forehead"]
+    );
+}
