@@ -1,16 +1,25 @@
 //! Embedding the deformation engine in an application that owns its wgpu device: upload a
-//! binding once, push marker frames, and use the output buffers (VERTEX | STORAGE) directly,
-//! e.g. as the vertex buffer of a render pass; read back only when exporting.
+//! binding once, map each marker frame as it comes (`FrameMapper`, no `Take` needed), deform
+//! it with `run_frame` (no allocation, bind groups built once) and draw the output buffers in
+//! place (VERTEX | STORAGE) into an offscreen 1280 × 720 target; the frame rate it reaches is
+//! printed and the last frame saved. Read back only when exporting.
 //!
-//! cargo run --release --example embed_engine
+//! cargo run --release --example embed_engine [-- OUT.png]
 
+use glam::DVec3;
 use markerskin::bind::{bind, BindOptions};
 use markerskin::deform::engine::{DeformEngine, MeshSetup, RunOptions};
-use markerskin::deform::frames::{frame_batch, head_rig};
+use markerskin::deform::frames::{head_rig, FrameMapper, HeadPose};
 use markerskin::gpu::GpuContext;
 use markerskin::mesh::topology::Topology;
+use markerskin::render::camera::Framing;
+use markerskin::render::gpu::StimulusRenderer;
+use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
+    let out = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "embed_engine.png".into());
     // The application's own device (here: any adapter, with its full limits).
     let instance =
         wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
@@ -39,48 +48,56 @@ fn main() -> anyhow::Result<()> {
             pairs: &[],
         },
     )?;
+    let (w, h) = (1280, 720);
+    let renderer = StimulusRenderer::new(&ctx, &engine, &mesh, w, h)?;
+    let rest: Vec<DVec3> = r.markers.iter().map(|m| DVec3::from(m.position)).collect();
+    let framing = Framing::face(&r.mesh_frame, &rest, w as f32 / h as f32, 1.25);
 
-    // Per frame (or per batch of frames): push marker displacements, deform, draw.
-    let batch = frame_batch(
-        &take,
-        &r,
-        &binding.marker_names,
-        None,
-        600..600 + engine.capacity().min(8),
-    )?;
+    // Per frame: markers as a live source would give them (the retarget's order, metres, NaN
+    // where unseen), mapped to the binding's displacements, deformed, drawn.
+    let mut mapper = FrameMapper::new(&r, &binding.marker_names)?;
+    let columns: Vec<Option<usize>> = r
+        .markers
+        .iter()
+        .map(|m| take.marker_index(&m.name))
+        .collect();
+    let mut seen = vec![DVec3::NAN; columns.len()];
+    let mut deltas = vec![[0.0f32; 3]; mapper.markers()];
     let opts = RunOptions {
         amplify: 1.0,
         head_motion: false,
         normals: true,
     };
-    engine.run(&ctx, &batch, opts)?;
-    // A mesh within the device's binding limits is one part; a larger one runs as several,
-    // each drawn from its own buffers with its own index list (`layout.drawn`).
+    let frames = 240.min(take.frames());
+    let start = Instant::now();
+    for f in 0..frames {
+        for (s, c) in seen.iter_mut().zip(&columns) {
+            *s = c.map_or(DVec3::NAN, |c| DVec3::from(take.position(f, c)));
+        }
+        mapper.map(&seen, &mut deltas)?;
+        engine.run_frame(&ctx, &deltas, HeadPose::IDENTITY, opts)?;
+        // The application's own pass would bind `engine.parts()[i].buffers.positions` (and
+        // normals, tangents) as vertex buffers here; the stimulus renderer does just that.
+        renderer.draw(&ctx, &engine, 0, &framing, None)?;
+        ctx.device.poll(wgpu::PollType::wait_indefinitely())?;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    println!(
+        "{frames} frames of {} vertices deformed (normals, tangents) and drawn at {w}×{h} on {}: \
+         {:.1} frames per second",
+        mesh.vertex_count(),
+        ctx.report.name,
+        frames as f64 / seconds
+    );
     for (i, part) in engine.parts().iter().enumerate() {
-        let positions: &wgpu::Buffer = &part.buffers.positions;
         println!(
-            "part {i}: {} frames deformed on {}: positions buffer {} bytes (usage {:?}), frame f starts at byte f × {}; draw {} triangles",
-            batch.frames(),
-            ctx.report.name,
-            positions.size(),
-            positions.usage(),
-            part.layout.vertex_count() * 12,
+            "part {i}: positions buffer {} bytes (usage {:?}), draw {} triangles",
+            part.buffers.positions.size(),
+            part.buffers.positions.usage(),
             part.layout.drawn.len() / 3
         );
     }
-    // An export reads back asynchronously while the application keeps polling.
-    let mut pending = engine.read_async(&ctx, true);
-    let frames = loop {
-        ctx.device.poll(wgpu::PollType::Poll)?;
-        if let Some(f) = pending.try_take()? {
-            break f;
-        }
-    };
-    let moved = frames.positions[..mesh.vertex_count()]
-        .iter()
-        .zip(&mesh.positions)
-        .map(|(p, b)| glam::Vec3::from(*p).distance(glam::Vec3::from(*b)))
-        .fold(0.0, f32::max);
-    println!("first frame read back: largest vertex motion {moved:.4} mesh units");
+    renderer.read(&ctx)?.save(&out)?;
+    println!("last frame: {out}");
     Ok(())
 }

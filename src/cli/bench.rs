@@ -8,6 +8,7 @@ use crate::defaults::default_scene;
 use crate::deform::cpu;
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
 use crate::deform::frames::{frame_batch, head_rig, FrameBatch};
+use crate::deform::normals::Normals;
 use crate::gpu::GpuContext;
 use crate::mesh::topology::Topology;
 use anyhow::{bail, Result};
@@ -32,6 +33,10 @@ pub struct BenchArgs {
     /// One JSON object per line instead of key=value lines.
     #[arg(long)]
     json: bool,
+    /// Latency instead of throughput: one marker frame in → positions (with and without
+    /// normals and tangents) ready in the engine's buffers, `--frames` times; median and p99.
+    #[arg(long)]
+    latency: bool,
 }
 
 struct Run {
@@ -107,6 +112,24 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
         };
         let binding = bind(mesh, &topo, r, set, &opts)?;
         let rig = head_rig(mesh, r, set);
+        if args.latency {
+            let case = super::latency::Case {
+                mesh,
+                topo: &topo,
+                binding: &binding,
+                rig: &rig,
+                retarget: r,
+                take,
+                track: &track,
+            };
+            if do_cpu {
+                super::latency::cpu(&case, args.frames.max(1), args.json)?;
+            }
+            if let Some(ctx) = &ctx {
+                super::latency::gpu(ctx, &case, args.frames.max(1), args.json)?;
+            }
+            continue;
+        }
         let frames: Vec<usize> = (0..args.frames.max(1)).map(|i| i % take.frames()).collect();
         let batch = frame_batch(take, r, &binding.marker_names, Some(&track), frames)?;
         let (v, m, k, f) = (
@@ -147,20 +170,35 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                 }
                 run("cpu", head_motion, false, best, 1).print(args.json);
             }
-            let (mut n, mut tg) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
-            let t = Instant::now();
-            cpu::positions(
-                &mesh.positions,
-                &binding.influences,
-                &rig,
-                &batch,
-                RunOptions::positions(1.0, true),
-                &mut out,
+            // Normals and tangents of every frame, prepared once per mesh like the GPU's.
+            let mut normals = Normals::new(mesh, &topo);
+            // 16 frames' worth of output, written over (the batch's would be 7 bytes for
+            // every 3 of positions), each 16 through the blocks together.
+            const NORMAL_FRAMES: usize = 16;
+            let (mut n, mut tg) = (
+                vec![[0.0f32; 3]; v * NORMAL_FRAMES],
+                vec![[0.0f32; 4]; v * NORMAL_FRAMES],
             );
-            for fr in 0..f {
-                cpu::normals(mesh, &topo, &out[fr * v..(fr + 1) * v], &mut n, &mut tg);
+            let mut best = f64::INFINITY;
+            for i in 0..4 {
+                let t = Instant::now();
+                cpu::positions(
+                    &mesh.positions,
+                    &binding.influences,
+                    &rig,
+                    &batch,
+                    RunOptions::positions(1.0, true),
+                    &mut out,
+                );
+                for frames in out.chunks(v * NORMAL_FRAMES) {
+                    let len = frames.len();
+                    normals.frames(frames, &mut n[..len], &mut tg[..len]);
+                }
+                if i > 0 {
+                    best = best.min(t.elapsed().as_secs_f64());
+                }
             }
-            run("cpu", true, true, t.elapsed().as_secs_f64(), 1).print(args.json);
+            run("cpu", true, true, best, 1).print(args.json);
         }
         if let Some(ctx) = &ctx {
             let setup = MeshSetup {

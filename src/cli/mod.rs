@@ -9,6 +9,7 @@ mod clean;
 mod demo;
 mod fidelity;
 mod inspect;
+mod latency;
 mod morph;
 mod progress;
 mod propose;

@@ -352,7 +352,8 @@ impl Job<'_> {
 
 /// Normals and tangents of one deformed frame (shaders/deform.wgsl `face_normals` and
 /// `vertex_normals`): area-weighted face normals and UV tangents, gathered over each vertex's
-/// triangles (welded across seams), the tangent made orthogonal to the normal, w = 1.
+/// triangles (welded across seams), the tangent made orthogonal to the normal, w = 1. For
+/// many frames of one mesh, prepare `super::normals::Normals` once instead.
 pub fn normals(
     mesh: &Mesh,
     topo: &Topology,
@@ -360,51 +361,7 @@ pub fn normals(
     normals: &mut [[f32; 3]],
     tangents: &mut [[f32; 4]],
 ) {
-    use glam::{Vec2, Vec3};
-    let uv = |i: u32| {
-        mesh.uvs
-            .as_ref()
-            .map_or(Vec2::ZERO, |u| Vec2::from(u[i as usize]))
-    };
-    let faces: Vec<(Vec3, Vec3)> = mesh
-        .triangles
-        .par_iter()
-        .map(|t| {
-            let p = |i: usize| Vec3::from(positions[t[i] as usize]);
-            let (e1, e2) = (p(1) - p(0), p(2) - p(0));
-            let n = e1.cross(e2);
-            let (d1, d2) = (uv(t[1]) - uv(t[0]), uv(t[2]) - uv(t[0]));
-            let det = d1.x * d2.y - d2.x * d1.y;
-            let tangent = if det.abs() > 1e-20 {
-                (e1 * d2.y - e2 * d1.y) * det.signum()
-            } else {
-                Vec3::ZERO
-            };
-            (n, tangent)
-        })
-        .collect();
-    normals
-        .par_iter_mut()
-        .zip(tangents.par_iter_mut())
-        .enumerate()
-        .for_each(|(v, (n_out, t_out))| {
-            let (mut n, mut t) = (Vec3::ZERO, Vec3::ZERO);
-            for &tri in topo.triangles_of(v as u32) {
-                n += faces[tri as usize].0;
-                t += faces[tri as usize].1;
-            }
-            let len = n.length();
-            if len > 0.0 {
-                n /= len;
-            }
-            t -= n * n.dot(t);
-            let tl = t.length();
-            if tl > 0.0 {
-                t /= tl;
-            }
-            *n_out = n.to_array();
-            *t_out = [t.x, t.y, t.z, 1.0];
-        });
+    super::normals::Normals::new(mesh, topo).frame(positions, normals, tangents);
 }
 
 /// Compression rates of eq. 8.33 per frame and pair: clamp(s |d0 − df| / d0, 0, 1), from the

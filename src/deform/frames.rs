@@ -120,6 +120,108 @@ pub fn head_rig(mesh: &Mesh, retarget: &Retarget, set: &MarkerSet) -> HeadRig {
     }
 }
 
+/// A binding's markers resolved against a retarget once, so that each frame of markers maps
+/// to the displacements the deformation takes without a `Take` and without allocating: the
+/// per-frame path of a viewer or a live source, and the one `frame_batch` runs every frame
+/// through.
+pub struct FrameMapper<'a> {
+    retarget: &'a Retarget,
+    /// Per binding marker: where it comes from and its rest position on the mesh.
+    order: Vec<(MarkerSource, DVec3)>,
+    /// The jaw's drivers as retarget marker indices with their rest positions (empty when no
+    /// binding marker is one of the jaw's).
+    drivers: Vec<(usize, DVec3)>,
+    uses_jaw: bool,
+    /// Scratch: the markers on the mesh, then the drivers' positions now.
+    on_mesh: Vec<DVec3>,
+    rest: Vec<DVec3>,
+    now: Vec<DVec3>,
+}
+
+impl<'a> FrameMapper<'a> {
+    /// The mapper for a binding whose markers are `marker_names` (each a marker of `retarget`
+    /// or one of its jaw's virtual markers).
+    pub fn new(retarget: &'a Retarget, marker_names: &[String]) -> Result<FrameMapper<'a>> {
+        let order: Vec<(MarkerSource, DVec3)> = marker_names
+            .iter()
+            .map(|n| {
+                let source = retarget.source(n);
+                source
+                    .and_then(|s| Some((s, retarget.rest_of(s)?)))
+                    .ok_or_else(|| {
+                        Error::invalid(
+                            "frames",
+                            format!("binding marker '{n}' is not in the retarget"),
+                        )
+                    })
+            })
+            .collect::<Result<_>>()?;
+        let uses_jaw = order.iter().any(|o| matches!(o.0, MarkerSource::Jaw(_)));
+        let drivers: Vec<(usize, DVec3)> = match (&retarget.jaw, uses_jaw) {
+            (Some(jaw), true) => jaw
+                .drivers
+                .iter()
+                .filter_map(|n| retarget.markers.iter().position(|m| &m.name == n))
+                .map(|i| (i, DVec3::from(retarget.markers[i].position)))
+                .collect(),
+            _ => Vec::new(),
+        };
+        Ok(FrameMapper {
+            retarget,
+            uses_jaw,
+            rest: drivers.iter().map(|d| d.1).collect(),
+            now: vec![DVec3::ZERO; drivers.len()],
+            drivers,
+            order,
+            on_mesh: vec![DVec3::ZERO; retarget.markers.len()],
+        })
+    }
+
+    /// Markers per frame of the output (the binding's).
+    pub fn markers(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Markers the input holds per frame (the retarget's, in its order).
+    pub fn inputs(&self) -> usize {
+        self.retarget.markers.len()
+    }
+
+    /// One frame: `seen[i]` is the retarget's marker `i` in the take's space (metres, NaN where
+    /// it was not seen: it stays at rest); `out` gets the displacements in mesh units, in the
+    /// binding's marker order (`markers()` of them).
+    pub fn map(&mut self, seen: &[DVec3], out: &mut [[f32; 3]]) -> Result<()> {
+        if out.len() != self.order.len() {
+            return Err(Error::invalid(
+                "frames",
+                format!(
+                    "{} places for the displacements of {} markers",
+                    out.len(),
+                    self.order.len()
+                ),
+            ));
+        }
+        self.retarget.map_markers_into(seen, &mut self.on_mesh)?;
+        let jaw = match &self.retarget.jaw {
+            Some(jaw) if self.uses_jaw => {
+                for (now, &(i, _)) in self.now.iter_mut().zip(&self.drivers) {
+                    *now = self.on_mesh[i];
+                }
+                Some(jaw.positions(jaw.opening(&self.rest, &self.now)))
+            }
+            _ => None,
+        };
+        for (d, &(source, rest)) in out.iter_mut().zip(&self.order) {
+            let now = match source {
+                MarkerSource::Marker(i) => self.on_mesh[i],
+                MarkerSource::Jaw(k) => jaw.map_or(rest, |j| j[k]),
+            };
+            *d = (now - rest).as_vec3().to_array();
+        }
+        Ok(())
+    }
+}
+
 /// Marker displacements on the mesh for `frames` of `take` (retargeted motion, §8.3.2), in the
 /// binding's marker order (the jaw's virtual markers included), with the head poses of
 /// `track` carried onto the mesh (or identity).
@@ -131,38 +233,27 @@ pub fn frame_batch(
     track: Option<&HeadTrack>,
     frames: impl IntoIterator<Item = usize>,
 ) -> Result<FrameBatch> {
-    // Each name is a marker of the retarget or one of its jaw's virtual markers.
-    let order: Vec<(MarkerSource, DVec3)> = marker_names
+    let mut mapper = FrameMapper::new(retarget, marker_names)?;
+    let columns: Vec<Option<usize>> = retarget
+        .markers
         .iter()
-        .map(|n| {
-            let source = retarget.source(n);
-            source
-                .and_then(|s| Some((s, retarget.rest_of(s)?)))
-                .ok_or_else(|| {
-                    Error::invalid(
-                        "frames",
-                        format!("binding marker '{n}' is not in the retarget"),
-                    )
-                })
-        })
-        .collect::<Result<_>>()?;
-    let uses_jaw = order.iter().any(|o| matches!(o.0, MarkerSource::Jaw(_)));
+        .map(|m| take.marker_index(&m.name))
+        .collect();
+    let mut seen = vec![DVec3::NAN; columns.len()];
     let (mut deltas, mut head) = (Vec::new(), Vec::new());
     for f in frames {
-        let on_mesh = retarget.marker_positions(take, f)?;
-        let jaw = if uses_jaw {
-            retarget.jaw_positions(&on_mesh)
-        } else {
-            None
-        };
-        for &(source, rest) in &order {
-            let now = match source {
-                MarkerSource::Marker(i) => on_mesh[i],
-                // A jaw marker resolves only where the retarget has a jaw, so `jaw` is there.
-                MarkerSource::Jaw(k) => jaw.map_or(rest, |j| j[k]),
-            };
-            deltas.push((now - rest).as_vec3().to_array());
+        if f >= take.frames() {
+            return Err(Error::invalid(
+                "retarget",
+                format!("frame {f} is past the take's {} frames", take.frames()),
+            ));
         }
+        for (s, c) in seen.iter_mut().zip(&columns) {
+            *s = c.map_or(DVec3::NAN, |i| DVec3::from(take.position(f, i)));
+        }
+        let at = deltas.len();
+        deltas.resize(at + mapper.markers(), [0.0; 3]);
+        mapper.map(&seen, &mut deltas[at..])?;
         head.push(
             match track.and_then(|t| t.frames.get(f).copied().flatten()) {
                 Some(t) => mesh_pose(retarget, t.rotation, t.translation),
@@ -171,7 +262,7 @@ pub fn frame_batch(
         );
     }
     Ok(FrameBatch {
-        markers: order.len(),
+        markers: mapper.markers(),
         deltas,
         head,
     })

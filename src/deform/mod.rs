@@ -6,6 +6,7 @@ mod avx512;
 pub mod cpu;
 pub mod engine;
 pub mod frames;
+pub mod normals;
 pub mod partition;
 pub mod stream;
 

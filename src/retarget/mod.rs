@@ -452,35 +452,49 @@ impl Retarget {
                 format!("frame {frame} is past the take's {} frames", take.frames()),
             ));
         }
-        Ok(self
+        let seen: Vec<DVec3> = self
             .markers
             .iter()
             .map(|m| {
-                let rest = DVec3::from(m.position);
-                let Some(i) = take.marker_index(&m.name) else {
-                    return rest;
-                };
-                let p = DVec3::from(take.position(frame, i));
-                if !p.is_finite() {
-                    return rest;
-                }
-                rest + m.motion_matrix() * (p - DVec3::from(m.rest_in_take))
+                take.marker_index(&m.name)
+                    .map_or(DVec3::NAN, |i| DVec3::from(take.position(frame, i)))
             })
-            .collect())
+            .collect();
+        let mut on_mesh = vec![DVec3::ZERO; self.markers.len()];
+        self.map_markers_into(&seen, &mut on_mesh)?;
+        Ok(on_mesh)
     }
 
-    /// The jaw's virtual markers where the markers are `on_mesh` (as `marker_positions`
-    /// gives them), or none without a jaw.
-    pub fn jaw_positions(&self, on_mesh: &[DVec3]) -> Option<[DVec3; 3]> {
-        let jaw = self.jaw.as_ref()?;
-        let (rest, now): (Vec<DVec3>, Vec<DVec3>) = jaw
-            .drivers
-            .iter()
-            .filter_map(|n| self.markers.iter().position(|m| &m.name == n))
-            .filter_map(|i| Some((DVec3::from(self.markers[i].position), *on_mesh.get(i)?)))
-            .unzip();
-        let th = jaw.opening(&rest, &now);
-        Some(jaw.positions(th))
+    /// One frame of markers seen in the take's space (metres, `markers` order, NaN where
+    /// missing) mapped onto the mesh, with no `Take`: what a live source feeds each frame.
+    pub fn map_markers(&self, seen: &[DVec3]) -> Result<Vec<DVec3>> {
+        let mut on_mesh = vec![DVec3::ZERO; self.markers.len()];
+        self.map_markers_into(seen, &mut on_mesh)?;
+        Ok(on_mesh)
+    }
+
+    /// `map_markers` into `on_mesh` (one per marker), allocating nothing.
+    pub fn map_markers_into(&self, seen: &[DVec3], on_mesh: &mut [DVec3]) -> Result<()> {
+        if seen.len() != self.markers.len() || on_mesh.len() != self.markers.len() {
+            return Err(Error::invalid(
+                "retarget",
+                format!(
+                    "{} markers seen and {} places for them; the retarget has {}",
+                    seen.len(),
+                    on_mesh.len(),
+                    self.markers.len()
+                ),
+            ));
+        }
+        for ((m, &p), out) in self.markers.iter().zip(seen).zip(on_mesh) {
+            let rest = DVec3::from(m.position);
+            *out = if p.is_finite() {
+                rest + m.motion_matrix() * (p - DVec3::from(m.rest_in_take))
+            } else {
+                rest
+            };
+        }
+        Ok(())
     }
 
     /// Where a binding's marker named `name` comes from: one of `markers` or one of the jaw's

@@ -339,3 +339,59 @@ fn gpu_equals_cpu_on_a_million_vertices() {
     eprintln!("{v} vertices, {frames} frames: worst relative GPU/CPU difference {worst:?}");
     assert!(worst.iter().all(|w| *w < 1e-5), "{worst:?}");
 }
+
+#[test]
+fn a_frame_run_alone_equals_the_same_frame_in_a_batch() {
+    let Some(ctx) = context("a_frame_run_alone_equals_the_same_frame_in_a_batch") else {
+        return;
+    };
+    let s = lee_scene();
+    let setup = MeshSetup {
+        mesh: &s.mesh,
+        topology: &s.topo,
+        influences: &s.influences,
+        rig: &s.rig,
+        marker_count: s.batch.markers,
+        marker_rest: &s.rest,
+        pairs: &s.pairs,
+    };
+    let mut engine = DeformEngine::new(&ctx, &setup).unwrap();
+    let opts = RunOptions {
+        amplify: 1.5,
+        head_motion: true,
+        normals: true,
+    };
+    let n = 4.min(engine.capacity());
+    engine.run(&ctx, &s.batch.slice(0..n), opts).unwrap();
+    let batch = engine.read(&ctx, true).unwrap();
+    let (v, m) = (s.mesh.vertex_count(), s.batch.markers);
+    for f in 0..n {
+        let deltas = &s.batch.deltas[f * m..(f + 1) * m];
+        engine
+            .run_frame(&ctx, deltas, s.batch.head[f], opts)
+            .unwrap();
+        assert_eq!(engine.frames(), 1);
+        let one = engine.read(&ctx, true).unwrap();
+        assert_eq!(
+            one.positions,
+            batch.positions[f * v..(f + 1) * v],
+            "frame {f}"
+        );
+        assert_eq!(one.normals, batch.normals[f * v..(f + 1) * v], "frame {f}");
+        assert_eq!(
+            one.tangents,
+            batch.tangents[f * v..(f + 1) * v],
+            "frame {f}"
+        );
+        let c = s.pairs.len();
+        assert_eq!(
+            one.compression,
+            batch.compression[f * c..(f + 1) * c],
+            "frame {f}"
+        );
+    }
+    let err = engine
+        .run_frame(&ctx, &s.batch.deltas[..m - 1], HeadPose::IDENTITY, opts)
+        .unwrap_err();
+    assert!(err.to_string().contains("marker displacements"), "{err}");
+}

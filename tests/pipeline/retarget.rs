@@ -455,3 +455,59 @@ fn markers_without_a_pair_are_placed_by_the_network_and_snapped() {
     };
     assert_eq!(back, r);
 }
+
+#[test]
+fn a_live_frame_maps_as_the_same_frame_of_its_take() {
+    use markerskin::bind::{bind, BindOptions};
+    use markerskin::deform::frames::{frame_batch, FrameMapper};
+    for teeth in [false, true] {
+        let scene = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
+        let (mut mesh, take, set, r) = (scene.mesh, scene.take, scene.set, scene.retarget);
+        if teeth {
+            let corr = Correspondence::load(&markerskin::defaults::asset(
+                "assets/correspondences/LeePerrySmith.toml",
+            ))
+            .unwrap();
+            mesh = markerskin::fidelity::synthetic::with_lower_teeth(&mesh, &corr, &set).unwrap();
+        }
+        let topo = markerskin::mesh::topology::Topology::new(&mesh);
+        let b = bind(&mesh, &topo, &r, &set, &BindOptions::default()).unwrap();
+        let frames = [250, 700];
+        let batch = frame_batch(&take, &r, &b.marker_names, None, frames).unwrap();
+        let mut mapper = FrameMapper::new(&r, &b.marker_names).unwrap();
+        let m = mapper.markers();
+        assert_eq!(m, batch.markers);
+        assert_eq!(
+            m > r.markers.len(),
+            teeth,
+            "the jaw's virtual markers with the teeth"
+        );
+        let mut out = vec![[0.0f32; 3]; m];
+        for (k, f) in frames.into_iter().enumerate() {
+            let seen: Vec<DVec3> = r
+                .markers
+                .iter()
+                .map(|mk| {
+                    take.marker_index(&mk.name)
+                        .map_or(DVec3::NAN, |i| DVec3::from(take.position(f, i)))
+                })
+                .collect();
+            mapper.map(&seen, &mut out).unwrap();
+            assert_eq!(out, batch.deltas[k * m..(k + 1) * m], "frame {f}");
+            assert_eq!(
+                r.map_markers(&seen).unwrap(),
+                r.marker_positions(&take, f).unwrap()
+            );
+        }
+        // Nothing seen: every marker, and the jaw, at rest.
+        let unseen = vec![DVec3::NAN; r.markers.len()];
+        mapper.map(&unseen, &mut out).unwrap();
+        let moved = out
+            .iter()
+            .map(|d| glam::Vec3::from(*d).length())
+            .fold(0.0f32, f32::max);
+        assert!(moved < 1e-6, "moved {moved}");
+        assert!(mapper.map(&unseen[1..], &mut out).is_err());
+        assert!(mapper.map(&unseen, &mut out[1..]).is_err());
+    }
+}

@@ -6,6 +6,7 @@
 //! (`partition`), and dispatches are laid out 2D so no dimension passes
 //! max_compute_workgroups_per_dimension.
 
+mod groups;
 mod readback;
 
 pub use super::RunOptions;
@@ -18,6 +19,7 @@ use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
+use groups::{compression_groups, part_groups, PartGroups};
 use wgpu::util::DeviceExt;
 
 const WORKGROUP: u32 = 64;
@@ -69,9 +71,11 @@ pub struct PartBuffers {
 pub struct EnginePart {
     /// Which vertices and triangles the part holds, in local indices.
     pub layout: MeshPart,
-    statics: Vec<wgpu::Buffer>,
+    statics: Statics,
     /// The part's output buffers.
     pub buffers: PartBuffers,
+    /// The passes' bind groups over these buffers, built once with the engine.
+    groups: Option<PartGroups>,
 }
 
 /// Buffers all parts share: uniforms, the batch's marker deltas and head poses, compression.
@@ -99,19 +103,32 @@ pub struct DeformEngine {
     max_groups: u32,
     parts: Vec<EnginePart>,
     shared: Shared,
+    /// The compression pass's bind groups (none without wrinkle pairs).
+    compression_groups: Option<[wgpu::BindGroup; 2]>,
     /// Frames held in the output buffers after the last run.
     frames: usize,
 }
 
-/// Per-part static buffer indices in `EnginePart::statics`.
-const BASE: usize = 0;
-const MARKERS: usize = 1;
-const WEIGHTS: usize = 2;
-const HEADS: usize = 3;
-const TRIANGLES: usize = 4;
-const UVS: usize = 5;
-const OFFSETS: usize = 6;
-const GATHER: usize = 7;
+/// What a part uploads once: its slice of the mesh and the binding, and the gather lists its
+/// normals sum over.
+struct Statics {
+    /// Rest positions, `vec3<f32>` per vertex.
+    base: wgpu::Buffer,
+    /// The binding's marker indices, K per vertex.
+    influence_markers: wgpu::Buffer,
+    /// The binding's weights, K per vertex.
+    influence_weights: wgpu::Buffer,
+    /// The head rig's weight per vertex.
+    head_weights: wgpu::Buffer,
+    /// The part's triangles, local indices.
+    triangles: wgpu::Buffer,
+    /// UVs per vertex (zero without them), for the tangents.
+    uvs: wgpu::Buffer,
+    /// CSR offsets of each vertex's triangles.
+    gather_offsets: wgpu::Buffer,
+    /// Each vertex's triangles.
+    gather: wgpu::Buffer,
+}
 
 /// The mesh side of the engine: what is uploaded once.
 pub struct MeshSetup<'a> {
@@ -208,12 +225,20 @@ impl DeformEngine {
             .unwrap_or(1)
             .clamp(1, MAX_BATCH);
         let pipelines = ctx.checked("deform pipelines", || make_pipelines(&ctx.device))?;
-        let parts = layouts
+        let mut parts = layouts
             .into_iter()
             .map(|layout| upload_part(ctx, setup, layout, capacity))
             .collect::<Result<Vec<_>>>()?;
         let shared = shared_buffers(ctx, setup, capacity, parts.len())?;
+        // Every buffer a pass reads or writes lives as long as the engine: bind once.
+        let compression_groups = ctx.checked("deform bind groups", || {
+            for (i, part) in parts.iter_mut().enumerate() {
+                part.groups = Some(part_groups(&ctx.device, &pipelines, &shared, part, i));
+            }
+            (!setup.pairs.is_empty()).then(|| compression_groups(&ctx.device, &pipelines, &shared))
+        })?;
         Ok(DeformEngine {
+            compression_groups,
             pipelines,
             vertex_count: v,
             marker_count: setup.marker_count,
@@ -273,6 +298,48 @@ impl DeformEngine {
                 ),
             ));
         }
+        self.submit(ctx, &batch.deltas, &batch.head, opts)
+    }
+
+    /// Deforms one frame (a viewer's or a live source's, e.g. from `FrameMapper::map`):
+    /// `deltas` are the binding's marker displacements in mesh units, `head` the frame's head
+    /// pose. Nothing is allocated or bound per call: the uniforms, deltas and pose are written
+    /// into the engine's buffers and the passes recorded with the bind groups built once.
+    ///
+    /// The frame lands at offset 0 of each part's output buffers (`parts()[i].buffers`):
+    /// `positions` and `normals` as tightly packed `vec3<f32>` (stride 12 bytes), `tangents`
+    /// as `vec4<f32>` (16), all VERTEX | STORAGE, so an application's render pass binds them
+    /// as vertex buffers on the same device and draws `layout.drawn` (local indices) after
+    /// this call's submission, with no readback (`render::gpu::StimulusRenderer` does so).
+    pub fn run_frame(
+        &mut self,
+        ctx: &GpuContext,
+        deltas: &[[f32; 3]],
+        head: HeadPose,
+        opts: RunOptions,
+    ) -> Result<()> {
+        if deltas.len() != self.marker_count {
+            return Err(Error::invalid(
+                "engine",
+                format!(
+                    "a frame of {} marker displacements; this engine takes {}",
+                    deltas.len(),
+                    self.marker_count
+                ),
+            ));
+        }
+        self.submit(ctx, deltas, std::slice::from_ref(&head), opts)
+    }
+
+    /// Writes the uniforms and the frames' input, records the passes and submits them.
+    fn submit(
+        &mut self,
+        ctx: &GpuContext,
+        deltas: &[[f32; 3]],
+        head: &[HeadPose],
+        opts: RunOptions,
+    ) -> Result<()> {
+        let f = head.len();
         for (i, part) in self.parts.iter().enumerate() {
             let l = &part.layout;
             let params = |row: u32| Params {
@@ -302,11 +369,11 @@ impl DeformEngine {
             );
         }
         ctx.queue
-            .write_buffer(&self.shared.deltas, 0, bytemuck::cast_slice(&batch.deltas));
+            .write_buffer(&self.shared.deltas, 0, bytemuck::cast_slice(deltas));
         ctx.queue.write_buffer(
             &self.shared.head,
             0,
-            bytemuck::cast_slice::<HeadPose, u8>(&batch.head),
+            bytemuck::cast_slice::<HeadPose, u8>(head),
         );
         let encoder = ctx.checked("deform dispatch", || self.encode(&ctx.device, f, opts))?;
         ctx.queue.submit([encoder.finish()]);
@@ -316,113 +383,35 @@ impl DeformEngine {
 
     /// The passes of one run: per part positions, then face and vertex normals; compression once.
     fn encode(&self, device: &wgpu::Device, f: usize, opts: RunOptions) -> wgpu::CommandEncoder {
-        let sh = &self.shared;
-        let uniform = |offset: u64| {
-            wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                buffer: &sh.params,
-                offset,
-                size: wgpu::BufferSize::new(std::mem::size_of::<Params>() as u64),
-            })
-        };
-        let group = |pipeline: &wgpu::ComputePipeline,
-                     index: u32,
-                     entries: Vec<(u32, wgpu::BindingResource)>| {
-            let entries: Vec<wgpu::BindGroupEntry> = entries
-                .into_iter()
-                .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource })
-                .collect();
-            device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: None,
-                layout: &pipeline.get_bind_group_layout(index),
-                entries: &entries,
-            })
-        };
         let p = &self.pipelines;
         let f = f as u32;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("deform"),
         });
         let mut pass = encoder.begin_compute_pass(&Default::default());
-        for (i, part) in self.parts.iter().enumerate() {
-            let (s, b) = (&part.statics, &part.buffers);
-            let at = i as u64 * PARAMS_STRIDE;
+        for part in &self.parts {
+            let Some(g) = &part.groups else { continue };
             let (vx, vy) = self.layout(part.layout.vertex_count());
             let (tx, ty) = self.layout(part.layout.triangles.len());
-            let positions0 = group(
-                &p.positions,
-                0,
-                vec![
-                    (0, uniform(at)),
-                    (1, s[BASE].as_entire_binding()),
-                    (2, s[MARKERS].as_entire_binding()),
-                    (3, s[WEIGHTS].as_entire_binding()),
-                    (4, s[HEADS].as_entire_binding()),
-                    (5, sh.deltas.as_entire_binding()),
-                    (6, sh.head.as_entire_binding()),
-                    (7, b.positions.as_entire_binding()),
-                ],
-            );
             pass.set_pipeline(&p.positions);
-            pass.set_bind_group(0, &positions0, &[]);
+            pass.set_bind_group(0, &g.positions, &[]);
             pass.dispatch_workgroups(vx, vy, f);
             if !opts.normals {
                 continue;
             }
-            let faces0 = group(
-                &p.face_normals,
-                0,
-                vec![(0, uniform(at + 256)), (7, b.positions.as_entire_binding())],
-            );
-            let faces1 = group(
-                &p.face_normals,
-                1,
-                vec![
-                    (0, s[TRIANGLES].as_entire_binding()),
-                    (1, s[UVS].as_entire_binding()),
-                    (4, b.face_normals.as_entire_binding()),
-                    (7, b.face_tangents.as_entire_binding()),
-                ],
-            );
             pass.set_pipeline(&p.face_normals);
-            pass.set_bind_group(0, &faces0, &[]);
-            pass.set_bind_group(1, &faces1, &[]);
+            pass.set_bind_group(0, &g.faces[0], &[]);
+            pass.set_bind_group(1, &g.faces[1], &[]);
             pass.dispatch_workgroups(tx, ty, f);
-            let verts0 = group(&p.vertex_normals, 0, vec![(0, uniform(at))]);
-            let verts1 = group(
-                &p.vertex_normals,
-                1,
-                vec![
-                    (2, s[OFFSETS].as_entire_binding()),
-                    (3, s[GATHER].as_entire_binding()),
-                    (4, b.face_normals.as_entire_binding()),
-                    (5, b.normals.as_entire_binding()),
-                    (6, b.tangents.as_entire_binding()),
-                    (7, b.face_tangents.as_entire_binding()),
-                ],
-            );
             pass.set_pipeline(&p.vertex_normals);
-            pass.set_bind_group(0, &verts0, &[]);
-            pass.set_bind_group(1, &verts1, &[]);
+            pass.set_bind_group(0, &g.vertices[0], &[]);
+            pass.set_bind_group(1, &g.vertices[1], &[]);
             pass.dispatch_workgroups(vx, vy, f);
         }
-        if self.pair_count > 0 {
-            let c0 = group(
-                &p.compression,
-                0,
-                vec![(0, uniform(0)), (5, sh.deltas.as_entire_binding())],
-            );
-            let c2 = group(
-                &p.compression,
-                2,
-                vec![
-                    (0, sh.pairs.as_entire_binding()),
-                    (1, sh.rest.as_entire_binding()),
-                    (2, sh.compression.as_entire_binding()),
-                ],
-            );
+        if let Some([c0, c2]) = &self.compression_groups {
             pass.set_pipeline(&p.compression);
-            pass.set_bind_group(0, &c0, &[]);
-            pass.set_bind_group(2, &c2, &[]);
+            pass.set_bind_group(0, c0, &[]);
+            pass.set_bind_group(2, c2, &[]);
             pass.dispatch_workgroups((self.pair_count as u32).div_ceil(WORKGROUP), 1, f);
         }
         drop(pass);
@@ -494,32 +483,32 @@ fn upload_part(
     };
     let statics = ctx.checked("deform uploads", || {
         let cast = |x: &[u32]| bytemuck::cast_slice::<u32, u8>(x).to_vec();
-        vec![
-            storage(
+        Statics {
+            base: storage(
                 d,
                 "base positions",
                 bytemuck::cast_slice(&rows_of(&mesh.positions, rows, 1)),
             ),
-            storage(
+            influence_markers: storage(
                 d,
                 "influence markers",
                 &cast(&rows_of(&setup.influences.markers, rows, k)),
             ),
-            storage(
+            influence_weights: storage(
                 d,
                 "influence weights",
                 bytemuck::cast_slice(&rows_of(&setup.influences.weights, rows, k)),
             ),
-            storage(
+            head_weights: storage(
                 d,
                 "head weights",
                 bytemuck::cast_slice(&rows_of(&setup.rig.weights, rows, 1)),
             ),
-            storage(d, "triangles", bytemuck::cast_slice(&layout.triangles)),
-            storage(d, "uvs", bytemuck::cast_slice(&uvs)),
-            storage(d, "vertex triangle offsets", &cast(&layout.gather_offsets)),
-            storage(d, "vertex triangles", &cast(&layout.gather)),
-        ]
+            triangles: storage(d, "triangles", bytemuck::cast_slice(&layout.triangles)),
+            uvs: storage(d, "uvs", bytemuck::cast_slice(&uvs)),
+            gather_offsets: storage(d, "vertex triangle offsets", &cast(&layout.gather_offsets)),
+            gather: storage(d, "vertex triangles", &cast(&layout.gather)),
+        }
     })?;
     let (f, v, t) = (
         frames as u64,
@@ -539,6 +528,7 @@ fn upload_part(
         layout,
         statics,
         buffers,
+        groups: None,
     })
 }
 

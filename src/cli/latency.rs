@@ -1,0 +1,179 @@
+//! `markerskin bench --latency`: one marker frame in → positions (and normals and tangents)
+//! ready in the engine's buffers, frame after frame, as a viewer or a live source drives the
+//! engine: the take's markers mapped by `FrameMapper`, the head pose carried onto the mesh,
+//! then the CPU path or `DeformEngine::run_frame` and a wait for the device.
+
+use crate::bind::Binding;
+use crate::clean::rigid::HeadTrack;
+use crate::deform::cpu;
+use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::frames::{mesh_pose, FrameBatch, FrameMapper, HeadPose, HeadRig};
+use crate::deform::normals::Normals;
+use crate::gpu::GpuContext;
+use crate::mesh::topology::Topology;
+use crate::mesh::Mesh;
+use crate::mocap::Take;
+use crate::retarget::Retarget;
+use anyhow::Result;
+use glam::DVec3;
+use std::time::{Duration, Instant};
+
+/// Frames run before timing: caches, the device's first submissions.
+const WARM_UP: usize = 10;
+
+/// One mesh, bound and rigged, with the take that feeds it.
+pub(super) struct Case<'a> {
+    pub mesh: &'a Mesh,
+    pub topo: &'a Topology,
+    pub binding: &'a Binding,
+    pub rig: &'a HeadRig,
+    pub retarget: &'a Retarget,
+    pub take: &'a Take,
+    pub track: &'a HeadTrack,
+}
+
+/// The take's frames one at a time, mapped onto the mesh: the input side of a live frame.
+struct Input<'a> {
+    case: &'a Case<'a>,
+    mapper: FrameMapper<'a>,
+    columns: Vec<Option<usize>>,
+    seen: Vec<DVec3>,
+}
+
+impl<'a> Input<'a> {
+    fn new(case: &'a Case<'a>) -> Result<Input<'a>> {
+        let r = case.retarget;
+        Ok(Input {
+            case,
+            mapper: FrameMapper::new(r, &case.binding.marker_names)?,
+            columns: r
+                .markers
+                .iter()
+                .map(|m| case.take.marker_index(&m.name))
+                .collect(),
+            seen: vec![DVec3::NAN; r.markers.len()],
+        })
+    }
+
+    /// Frame `i` (wrapping) into `deltas`; its head pose.
+    fn frame(&mut self, i: usize, deltas: &mut [[f32; 3]]) -> Result<HeadPose> {
+        let take = self.case.take;
+        let f = i % take.frames();
+        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
+            *s = c.map_or(DVec3::NAN, |c| DVec3::from(take.position(f, c)));
+        }
+        self.mapper.map(&self.seen, deltas)?;
+        Ok(match self.case.track.frames.get(f).copied().flatten() {
+            Some(t) => mesh_pose(self.case.retarget, t.rotation, t.translation),
+            None => HeadPose::IDENTITY,
+        })
+    }
+}
+
+/// Median and 99th percentile of `times`, milliseconds.
+fn percentiles(mut times: Vec<Duration>) -> (f64, f64) {
+    times.sort_unstable();
+    let at = |q: f64| {
+        let i = ((times.len() as f64 - 1.0) * q).round() as usize;
+        times.get(i).map_or(f64::NAN, |d| d.as_secs_f64() * 1e3)
+    };
+    (at(0.5), at(0.99))
+}
+
+fn print(engine: &str, v: usize, normals: bool, frames: usize, times: Vec<Duration>, json: bool) {
+    let (median, p99) = percentiles(times);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "engine": engine, "V": v, "normals": normals, "frames": frames,
+                "median_ms": median, "p99_ms": p99,
+            })
+        );
+    } else {
+        println!(
+            "latency engine={engine} V={v} normals={normals} frames={frames} median_ms={median:.3} p99_ms={p99:.3}"
+        );
+    }
+}
+
+/// The CPU path: positions with head motion, then normals and tangents when asked.
+pub(super) fn cpu(case: &Case, frames: usize, json: bool) -> Result<()> {
+    let v = case.mesh.vertex_count();
+    for with_normals in [false, true] {
+        let mut input = Input::new(case)?;
+        let m = input.mapper.markers();
+        let mut batch = FrameBatch {
+            markers: m,
+            deltas: vec![[0.0; 3]; m],
+            head: vec![HeadPose::IDENTITY],
+        };
+        let mut normals = Normals::new(case.mesh, case.topo);
+        let (mut out, mut n, mut t) = (
+            vec![[0.0f32; 3]; v],
+            vec![[0.0f32; 3]; v],
+            vec![[0.0f32; 4]; v],
+        );
+        let mut times = Vec::with_capacity(frames);
+        for i in 0..WARM_UP + frames {
+            let start = Instant::now();
+            batch.head[0] = input.frame(i, &mut batch.deltas)?;
+            cpu::positions(
+                &case.mesh.positions,
+                &case.binding.influences,
+                case.rig,
+                &batch,
+                RunOptions::positions(1.0, true),
+                &mut out,
+            );
+            if with_normals {
+                normals.frame(&out, &mut n, &mut t);
+            }
+            if i >= WARM_UP {
+                times.push(start.elapsed());
+            }
+        }
+        print("cpu", v, with_normals, frames, times, json);
+    }
+    Ok(())
+}
+
+/// The GPU path: `run_frame`, then a wait until the device has finished it.
+pub(super) fn gpu(ctx: &GpuContext, case: &Case, frames: usize, json: bool) -> Result<()> {
+    let v = case.mesh.vertex_count();
+    let mut engine = DeformEngine::new(
+        ctx,
+        &MeshSetup {
+            mesh: case.mesh,
+            topology: case.topo,
+            influences: &case.binding.influences,
+            rig: case.rig,
+            marker_count: case.binding.marker_names.len(),
+            marker_rest: &[],
+            pairs: &[],
+        },
+    )?;
+    for normals in [false, true] {
+        let mut input = Input::new(case)?;
+        let mut deltas = vec![[0.0f32; 3]; input.mapper.markers()];
+        let opts = RunOptions {
+            amplify: 1.0,
+            head_motion: true,
+            normals,
+        };
+        let mut times = Vec::with_capacity(frames);
+        for i in 0..WARM_UP + frames {
+            let start = Instant::now();
+            let head = input.frame(i, &mut deltas)?;
+            engine.run_frame(ctx, &deltas, head, opts)?;
+            ctx.device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
+            if i >= WARM_UP {
+                times.push(start.elapsed());
+            }
+        }
+        print("gpu", v, normals, frames, times, json);
+    }
+    Ok(())
+}

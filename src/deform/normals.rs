@@ -1,0 +1,289 @@
+//! CPU normals and tangents of deformed frames (the reference of shaders/deform.wgsl
+//! `face_normals` and `vertex_normals`), prepared once per mesh: what does not change between
+//! frames (the triangles each block of vertices gathers, copied with their UV terms into the
+//! block's own list) is computed once. A block's faces are computed into a per-thread buffer
+//! that stays in cache and gathered at once, so no frame-sized face buffer goes to memory and
+//! back, and a frame allocates nothing; a batch runs every frame through a block while its
+//! lists are in cache (the gather is the same for every frame).
+
+use crate::mesh::topology::Topology;
+use crate::mesh::Mesh;
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Vertices per task: small enough to share a 10 k-vertex frame between threads and keep a
+/// block's faces in cache, large enough that a task outweighs its scheduling.
+const CHUNK: usize = 2048;
+
+std::thread_local! {
+    /// A block's faces, reused by each worker thread across blocks and frames.
+    static BLOCK_FACES: std::cell::RefCell<Vec<[Vec3; 2]>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// A mesh's normals and tangents, ready to run on any number of deformed frames.
+pub struct Normals<'a> {
+    topo: &'a Topology,
+    /// Block `b` of `CHUNK` vertices gathers the triangles `block_start[b]..block_start[b + 1]`
+    /// of `corners` and `tangent_terms` (each triangle once per block that gathers it).
+    block_start: Vec<usize>,
+    corners: Vec<[u32; 3]>,
+    /// Per triangle (a, b): its UV tangent is a·e1 + b·e2 for edges e1 = p1 − p0, e2 = p2 − p0
+    /// (the solve of the UV parallelogram, its sign kept; 0, 0 where the UVs are degenerate).
+    tangent_terms: Vec<[f32; 2]>,
+    /// Vertex `v`'s triangles as indices into its block's list:
+    /// `local[offsets[v]..offsets[v + 1]]`.
+    local: Vec<u32>,
+    offsets: Vec<usize>,
+}
+
+/// One frame's positions, and a block's normals and tangents in that frame.
+type FrameOfBlock<'p, 'o> = (&'p [[f32; 3]], &'o mut [[f32; 3]], &'o mut [[f32; 4]]);
+
+/// Triangle `t`'s area-weighted normal (e1 × e2) and UV tangent at `positions`.
+#[inline]
+fn face(positions: &[[f32; 3]], t: [u32; 3], [a, b]: [f32; 2]) -> [Vec3; 2] {
+    let p0 = Vec3::from(positions[t[0] as usize]);
+    let e1 = Vec3::from(positions[t[1] as usize]) - p0;
+    let e2 = Vec3::from(positions[t[2] as usize]) - p0;
+    [e1.cross(e2), e1 * a + e2 * b]
+}
+
+/// The unit normal and the unit tangent orthogonal to it (w = 1) from their sums.
+#[inline]
+fn finish(mut n: Vec3, mut t: Vec3) -> ([f32; 3], [f32; 4]) {
+    let len = n.length();
+    if len > 0.0 {
+        n /= len;
+    }
+    t -= n * n.dot(t);
+    let tl = t.length();
+    if tl > 0.0 {
+        t /= tl;
+    }
+    (n.to_array(), [t.x, t.y, t.z, 1.0])
+}
+
+impl<'a> Normals<'a> {
+    /// Prepares `mesh` (its triangles and UVs; without UVs the tangents are 0 before the
+    /// orthogonalisation) with its `topo`'s vertex → triangle gather.
+    pub fn new(mesh: &'a Mesh, topo: &'a Topology) -> Normals<'a> {
+        let uv = |i: u32| {
+            mesh.uvs
+                .as_ref()
+                .map_or(glam::Vec2::ZERO, |u| glam::Vec2::from(u[i as usize]))
+        };
+        let tangent_terms: Vec<[f32; 2]> = mesh
+            .triangles
+            .par_iter()
+            .map(|t| {
+                let (d1, d2) = (uv(t[1]) - uv(t[0]), uv(t[2]) - uv(t[0]));
+                let det = d1.x * d2.y - d2.x * d1.y;
+                if det.abs() > 1e-20 {
+                    [d2.y * det.signum(), -d1.y * det.signum()]
+                } else {
+                    [0.0, 0.0]
+                }
+            })
+            .collect();
+        // Per block: the distinct triangles its vertices gather, and each vertex's gather as
+        // indices into that list.
+        let v = mesh.vertex_count();
+        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..v.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let vertices = c * CHUNK..((c + 1) * CHUNK).min(v);
+                let mut tris: Vec<u32> = vertices
+                    .clone()
+                    .flat_map(|v| topo.triangles_of(v as u32).iter().copied())
+                    .collect();
+                tris.sort_unstable();
+                tris.dedup();
+                let local = vertices
+                    .flat_map(|v| topo.triangles_of(v as u32))
+                    .map(|t| tris.binary_search(t).unwrap_or(0) as u32)
+                    .collect();
+                (tris, local)
+            })
+            .collect();
+        let mut block_start = vec![0usize];
+        let (mut corners, mut terms, mut local) = (Vec::new(), Vec::new(), Vec::new());
+        for (tris, l) in blocks {
+            corners.extend(tris.iter().map(|&t| mesh.triangles[t as usize]));
+            terms.extend(tris.iter().map(|&t| tangent_terms[t as usize]));
+            block_start.push(corners.len());
+            local.extend(l);
+        }
+        let mut offsets = Vec::with_capacity(v + 1);
+        offsets.push(0);
+        for u in 0..v {
+            offsets.push(offsets[u] + topo.triangles_of(u as u32).len());
+        }
+        Normals {
+            topo,
+            block_start,
+            corners,
+            tangent_terms: terms,
+            local,
+            offsets,
+        }
+    }
+
+    /// Vertices per frame.
+    pub fn vertex_count(&self) -> usize {
+        self.topo.weld.len()
+    }
+
+    /// One frame: area-weighted face normals and UV tangents gathered over each vertex's
+    /// triangles (welded across seams), the normal made unit, the tangent made orthogonal to
+    /// it and unit, w = 1. Allocates nothing.
+    pub fn frame(
+        &mut self,
+        positions: &[[f32; 3]],
+        normals: &mut [[f32; 3]],
+        tangents: &mut [[f32; 4]],
+    ) {
+        let v = self.vertex_count();
+        assert!(
+            positions.len() == v && normals.len() == v && tangents.len() == v,
+            "one frame of {v} vertices"
+        );
+        normals
+            .par_chunks_mut(CHUNK)
+            .zip(tangents.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (ns, ts))| self.block(c, &mut [(positions, ns, ts)]));
+    }
+
+    /// Block `c`'s vertices in each of `frames` (a frame's positions, the block's normals and
+    /// tangents in it), one frame after another while the block's lists are in cache.
+    fn block(&self, c: usize, frames: &mut [FrameOfBlock]) {
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            // SAFETY: the processor has the features, checked just above.
+            return unsafe { self.block_avx2(c, frames) };
+        }
+        self.block_portable(c, frames)
+    }
+
+    /// `block` compiled for AVX2 and FMA: the face and gather loops vectorise wider.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn block_avx2(&self, c: usize, frames: &mut [FrameOfBlock]) {
+        self.block_portable(c, frames)
+    }
+
+    #[inline(always)]
+    fn block_portable(&self, c: usize, frames: &mut [FrameOfBlock]) {
+        let span = self.block_start[c]..self.block_start[c + 1];
+        let (corners, terms) = (&self.corners[span.clone()], &self.tangent_terms[span]);
+        let first = c * CHUNK;
+        BLOCK_FACES.with_borrow_mut(|faces| {
+            for (positions, ns, ts) in frames.iter_mut() {
+                faces.clear();
+                faces.extend(
+                    corners
+                        .iter()
+                        .zip(terms)
+                        .map(|(&t, &ab)| face(positions, t, ab)),
+                );
+                for (i, (n_out, t_out)) in ns.iter_mut().zip(ts.iter_mut()).enumerate() {
+                    let (mut n, mut t) = (Vec3::ZERO, Vec3::ZERO);
+                    let v = first + i;
+                    for &k in &self.local[self.offsets[v]..self.offsets[v + 1]] {
+                        let [fn_, ft] = faces[k as usize];
+                        n += fn_;
+                        t += ft;
+                    }
+                    (*n_out, *t_out) = finish(n, t);
+                }
+            }
+        });
+    }
+
+    /// Every frame of `positions` (`[frame][vertex]`) into `normals` and `tangents` laid out
+    /// the same way.
+    pub fn frames(
+        &mut self,
+        positions: &[[f32; 3]],
+        normals: &mut [[f32; 3]],
+        tangents: &mut [[f32; 4]],
+    ) {
+        let v = self.vertex_count().max(1);
+        assert!(
+            positions.len().is_multiple_of(v)
+                && normals.len() == positions.len()
+                && tangents.len() == positions.len(),
+            "whole frames of {v} vertices"
+        );
+        // Per block, its slice of every frame: blocks run in parallel, frames in turn.
+        let blocks = v.div_ceil(CHUNK);
+        let mut jobs: Vec<Vec<FrameOfBlock>> = (0..blocks).map(|_| Vec::new()).collect();
+        for ((p, n), t) in positions
+            .chunks(v)
+            .zip(normals.chunks_mut(v))
+            .zip(tangents.chunks_mut(v))
+        {
+            for (c, (ns, ts)) in n.chunks_mut(CHUNK).zip(t.chunks_mut(CHUNK)).enumerate() {
+                jobs[c].push((p, ns, ts));
+            }
+        }
+        jobs.into_par_iter()
+            .enumerate()
+            .for_each(|(c, mut job)| self.block(c, &mut job));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A w × w grid in the xy plane, its UVs u = ±x, v = y.
+    fn grid(w: u32, u_sign: f32) -> Mesh {
+        let id = |x: u32, y: u32| y * (w + 1) + x;
+        let mut m = Mesh::default();
+        let mut uvs = Vec::new();
+        for y in 0..=w {
+            for x in 0..=w {
+                m.positions.push([x as f32, y as f32, 0.0]);
+                uvs.push([u_sign * x as f32, y as f32]);
+            }
+        }
+        for y in 0..w {
+            for x in 0..w {
+                m.triangles.push([id(x, y), id(x + 1, y), id(x + 1, y + 1)]);
+                m.triangles.push([id(x, y), id(x + 1, y + 1), id(x, y + 1)]);
+            }
+        }
+        m.uvs = Some(uvs);
+        m
+    }
+
+    #[test]
+    fn a_flat_sheet_faces_up_with_its_tangent_along_u_and_frames_run_as_one() {
+        for u_sign in [1.0f32, -1.0] {
+            let mesh = grid(80, u_sign);
+            let topo = Topology::new(&mesh);
+            let v = mesh.vertex_count();
+            let mut normals = Normals::new(&mesh, &topo);
+            let (mut n, mut t) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
+            normals.frame(&mesh.positions, &mut n, &mut t);
+            assert!(n.iter().all(|n| *n == [0.0, 0.0, 1.0]), "{:?}", n[0]);
+            assert!(
+                t.iter().all(|t| *t == [u_sign, 0.0, 0.0, 1.0]),
+                "{:?}",
+                t[0]
+            );
+            // Two frames, the second lifted into a ramp z = x: its normal leans back along x.
+            let ramp: Vec<[f32; 3]> = mesh.positions.iter().map(|p| [p[0], p[1], p[0]]).collect();
+            let both = [mesh.positions.clone(), ramp.clone()].concat();
+            let (mut n2, mut t2) = (vec![[0.0; 3]; 2 * v], vec![[0.0; 4]; 2 * v]);
+            normals.frames(&both, &mut n2, &mut t2);
+            normals.frame(&ramp, &mut n, &mut t);
+            assert_eq!(n2[v..], n[..]);
+            assert_eq!(t2[v..], t[..]);
+            let lean = Vec3::from(n[v / 2]);
+            let expected = Vec3::new(-1.0, 0.0, 1.0).normalize();
+            assert!(lean.distance(expected) < 1e-6, "{lean}");
+        }
+    }
+}
