@@ -27,6 +27,7 @@ pub mod fidelity;
 pub mod fuzzing;
 pub mod gpu;
 pub mod io;
+pub mod live;
 pub mod markerset;
 pub mod mesh;
 pub mod mocap;

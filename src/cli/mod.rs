@@ -15,6 +15,7 @@ mod progress;
 mod propose;
 mod render;
 mod retarget;
+mod stream;
 mod wrinkle;
 
 use clap::{Parser, Subcommand};
@@ -61,6 +62,8 @@ enum Command {
     Fidelity(fidelity::FidelityArgs),
     /// Deformation throughput, CPU and GPU, on the embedded head subdivided to benchmark sizes.
     Bench(bench::BenchArgs),
+    /// Replay a take as live marker frames over UDP (the `live` format), at the take's rate.
+    Stream(stream::StreamArgs),
 }
 
 /// `--cpu` / `--gpu`: which path does the per-frame work (neither: the GPU when there is one).
@@ -122,6 +125,7 @@ pub fn main() -> i32 {
         Command::ProposeCorrespondence(args) => propose::run(args),
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
+        Command::Stream(args) => stream::run_stream(args),
         Command::Fidelity(args) => fidelity::run_fidelity(args),
         Command::Animate(args) => animate::run_animate(args),
         Command::Render(args) => render::run_render(args),

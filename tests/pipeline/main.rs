@@ -15,6 +15,7 @@ mod cli;
 mod correspondences;
 mod fidelity;
 mod fuzz_corpus;
+mod live;
 mod mesh_real;
 mod morph;
 mod register;

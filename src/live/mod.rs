@@ -1,0 +1,285 @@
+//! Live marker input over UDP: one datagram per frame, in a small binary format any capture
+//! bridge can write, and a `LiveSource` that hands over each frame newer than the last and
+//! counts what it could not use (late or repeated, skipped, malformed), never failing on a bad
+//! packet. `send_take` replays a recorded take in the same format (`markerskin stream`).
+//! `LiveSteadier` makes each frame ready for the retarget with no look-ahead (`steady`).
+//!
+//! A frame, little-endian:
+//!
+//! | bytes | field |
+//! | --- | --- |
+//! | 4 | magic `MSK1` |
+//! | 4 | frame number, u32 (increasing; a gap is frames dropped) |
+//! | 8 | timestamp, f64 seconds |
+//! | 2 | marker count n, u16 |
+//! | n × (1 + len + 12) | label length u8, label UTF-8, x y z f32 in metres (NaN: missing) |
+
+mod steady;
+
+pub use steady::{LiveSteadier, SteadyFrame};
+
+use crate::error::{Error, Result};
+use crate::mocap::Take;
+use glam::DVec3;
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+/// The first bytes of every frame.
+pub const MAGIC: &[u8; 4] = b"MSK1";
+/// The largest datagram a frame may take (UDP's own limit, headers aside).
+pub const MAX_PACKET: usize = 65_507;
+
+/// One frame of labelled markers as sent.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LivePacket {
+    /// Frame number (increasing).
+    pub frame: u32,
+    /// Seconds since the start of the stream.
+    pub time_s: f64,
+    /// Each marker's label and position in metres (NaN where it was not seen).
+    pub markers: Vec<(String, [f32; 3])>,
+}
+
+impl LivePacket {
+    /// The datagram.
+    pub fn encode(&self) -> Result<Vec<u8>> {
+        let invalid = |m: String| Error::invalid("live packet", m);
+        let count = u16::try_from(self.markers.len())
+            .map_err(|_| invalid(format!("{} markers; at most 65535", self.markers.len())))?;
+        let mut out = Vec::with_capacity(18 + self.markers.len() * 24);
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&self.frame.to_le_bytes());
+        out.extend_from_slice(&self.time_s.to_le_bytes());
+        out.extend_from_slice(&count.to_le_bytes());
+        for (label, p) in &self.markers {
+            let len = u8::try_from(label.len())
+                .map_err(|_| invalid(format!("label '{label}' is over 255 bytes")))?;
+            out.push(len);
+            out.extend_from_slice(label.as_bytes());
+            for c in p {
+                out.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        if out.len() > MAX_PACKET {
+            return Err(invalid(format!(
+                "{} bytes; one datagram holds {MAX_PACKET}",
+                out.len()
+            )));
+        }
+        Ok(out)
+    }
+
+    /// Reads a datagram; the error names the byte offset where it went wrong.
+    pub fn decode(bytes: &[u8]) -> Result<LivePacket> {
+        let mut at = 0usize;
+        let mut take = |n: usize, what: &str| -> Result<&[u8]> {
+            let got = bytes.get(at..at + n).ok_or_else(|| {
+                Error::invalid(
+                    "live packet",
+                    format!("ends at byte {} inside the {what}", bytes.len()),
+                )
+            })?;
+            at += n;
+            Ok(got)
+        };
+        if take(4, "magic")? != MAGIC {
+            return Err(Error::invalid("live packet", "byte 0: not MSK1"));
+        }
+        let frame = u32::from_le_bytes(take(4, "frame number")?.try_into().unwrap_or_default());
+        let time_s = f64::from_le_bytes(take(8, "timestamp")?.try_into().unwrap_or_default());
+        let count = u16::from_le_bytes(take(2, "marker count")?.try_into().unwrap_or_default());
+        let mut markers = Vec::with_capacity(count as usize);
+        for m in 0..count {
+            let len = take(1, "label length")?[0] as usize;
+            let label = std::str::from_utf8(take(len, "label")?)
+                .map_err(|_| Error::invalid("live packet", format!("marker {m}: label not UTF-8")))?
+                .to_string();
+            let xyz = take(12, "position")?;
+            let c =
+                |i: usize| f32::from_le_bytes(xyz[i * 4..i * 4 + 4].try_into().unwrap_or_default());
+            markers.push((label, [c(0), c(1), c(2)]));
+        }
+        if at != bytes.len() {
+            return Err(Error::invalid(
+                "live packet",
+                format!("{} bytes past the last marker", bytes.len() - at),
+            ));
+        }
+        Ok(LivePacket {
+            frame,
+            time_s,
+            markers,
+        })
+    }
+}
+
+/// What a `LiveSource` received and could not use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LiveStats {
+    /// Frames handed over.
+    pub delivered: u64,
+    /// Frames that came after a newer one, or twice (reordered or repeated): not handed over.
+    pub late: u64,
+    /// Frame numbers skipped between two handed over (lost on the way, or never sent).
+    pub dropped: u64,
+    /// Datagrams that were not a frame.
+    pub malformed: u64,
+}
+
+/// One frame as a `LiveSource` hands it over: positions in the order of its labels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveFrame {
+    /// Frame number.
+    pub frame: u32,
+    /// Seconds since the start of the stream.
+    pub time_s: f64,
+    /// Per expected label, metres; NaN where the packet had no such marker or did not see it.
+    pub positions: Vec<DVec3>,
+    /// Labels in the packet that the source does not expect.
+    pub unknown: usize,
+}
+
+/// Frames arriving on a UDP socket, for markers named `labels`.
+pub struct LiveSource {
+    socket: UdpSocket,
+    labels: Vec<String>,
+    last: Option<u32>,
+    stats: LiveStats,
+    buf: Vec<u8>,
+}
+
+/// `udp://HOST:PORT` or `HOST:PORT` as a socket address.
+pub fn udp_address(url: &str) -> Result<SocketAddr> {
+    use std::net::ToSocketAddrs;
+    let bare = url.strip_prefix("udp://").unwrap_or(url);
+    bare.to_socket_addrs()
+        .map_err(|e| Error::invalid("live address", format!("'{url}': {e}")))?
+        .next()
+        .ok_or_else(|| Error::invalid("live address", format!("'{url}' names no address")))
+}
+
+impl LiveSource {
+    /// Listens on `url` (`udp://HOST:PORT`; port 0 picks one) for frames of `labels`.
+    pub fn bind(url: &str, labels: Vec<String>) -> Result<LiveSource> {
+        let addr = udp_address(url)?;
+        let socket = UdpSocket::bind(addr).map_err(|e| Error::io(url, e))?;
+        Ok(LiveSource {
+            socket,
+            labels,
+            last: None,
+            stats: LiveStats::default(),
+            buf: vec![0; MAX_PACKET],
+        })
+    }
+
+    /// Where the source listens.
+    pub fn local_addr(&self) -> Result<SocketAddr> {
+        self.socket
+            .local_addr()
+            .map_err(|e| Error::io("udp socket", e))
+    }
+
+    /// What was received so far.
+    pub fn stats(&self) -> LiveStats {
+        self.stats
+    }
+
+    /// The next frame newer than the last handed over, waiting at most `timeout`; `None` when
+    /// none came in time. Late, repeated and malformed datagrams are counted and skipped.
+    pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<LiveFrame>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.socket
+                .set_read_timeout(Some(left))
+                .map_err(|e| Error::io("udp socket", e))?;
+            let n = match self.socket.recv(&mut self.buf) {
+                Ok(n) => n,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    return Ok(None)
+                }
+                Err(e) => return Err(Error::io("udp socket", e)),
+            };
+            let Ok(packet) = LivePacket::decode(&self.buf[..n]) else {
+                self.stats.malformed += 1;
+                continue;
+            };
+            if self.last.is_some_and(|l| packet.frame <= l) {
+                self.stats.late += 1;
+                continue;
+            }
+            if let Some(l) = self.last {
+                self.stats.dropped += u64::from(packet.frame - l - 1);
+            }
+            self.last = Some(packet.frame);
+            self.stats.delivered += 1;
+            let mut positions = vec![DVec3::NAN; self.labels.len()];
+            let mut unknown = 0;
+            for (label, p) in &packet.markers {
+                match self.labels.iter().position(|l| l == label) {
+                    Some(i) => positions[i] = glam::Vec3::from(*p).as_dvec3(),
+                    None => unknown += 1,
+                }
+            }
+            return Ok(Some(LiveFrame {
+                frame: packet.frame,
+                time_s: packet.time_s,
+                positions,
+                unknown,
+            }));
+        }
+    }
+}
+
+/// Sends `frames` of `take` to `url` as live frames, `rate_hz` per second (the take's own
+/// rate where `None`; 0 sends as fast as it can), numbered from 0. Returns the frames sent.
+pub fn send_take(
+    take: &Take,
+    url: &str,
+    frames: std::ops::Range<usize>,
+    rate_hz: Option<f64>,
+) -> Result<usize> {
+    let addr = udp_address(url)?;
+    let socket = UdpSocket::bind(if addr.is_ipv4() {
+        "0.0.0.0:0"
+    } else {
+        "[::]:0"
+    })
+    .map_err(|e| Error::io(url, e))?;
+    let rate = rate_hz.unwrap_or(take.rate_hz);
+    if !(rate.is_finite() && rate >= 0.0) {
+        return Err(Error::invalid("stream", format!("rate {rate} Hz")));
+    }
+    let start = Instant::now();
+    let frames = frames.start.min(take.frames())..frames.end.min(take.frames());
+    for (k, f) in frames.clone().enumerate() {
+        if rate > 0.0 {
+            let due = Duration::from_secs_f64(k as f64 / rate);
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let packet = LivePacket {
+            frame: k as u32,
+            time_s: f as f64 / take.rate_hz,
+            markers: take
+                .labels
+                .iter()
+                .enumerate()
+                .map(|(m, l)| (l.clone(), take.position(f, m).map(|c| c as f32)))
+                .collect(),
+        };
+        socket
+            .send_to(&packet.encode()?, addr)
+            .map_err(|e| Error::io(url, e))?;
+    }
+    Ok(frames.len())
+}

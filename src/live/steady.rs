@@ -1,0 +1,182 @@
+//! Live frames made ready for the retarget with no look-ahead, since a live take has no
+//! cleaning pass: the rest pose is the first frame with every marker seen (or a reference
+//! take's), the head pose of each frame is the rigid fit of the rigid markers to the rest
+//! (Arun's method, eq. 7.3–7.10, as `clean::rigid` fits whole takes), and a marker not seen
+//! moves from where it was last with the rigid motion of its nearest seen neighbours since
+//! then, or stays there when fewer than three of them are seen.
+
+use crate::clean::rigid::{kabsch, RigidTransform};
+use crate::error::{Error, Result};
+use crate::markerset::MarkerSet;
+use glam::DVec3;
+
+/// Neighbours whose rigid motion carries a marker that was not seen.
+const NEIGHBOURS: usize = 6;
+
+/// One live frame, ready: markers with the head motion taken out, and that head motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SteadyFrame {
+    /// Per label, metres in the rest pose's head frame (every marker has a place).
+    pub markers: Vec<DVec3>,
+    /// `p_now ≈ R p_rest + t` for the rigid markers; the last one seen (identity at first)
+    /// when fewer than three are seen.
+    pub head: RigidTransform,
+    /// Markers not seen in this frame and carried by their neighbours.
+    pub carried: usize,
+    /// Markers not seen that stayed where they were last (too few neighbours seen).
+    pub held: usize,
+}
+
+/// The causal preparation of live frames for markers named `labels`.
+pub struct LiveSteadier {
+    labels: usize,
+    rigid: Vec<usize>,
+    rest: Option<Vec<DVec3>>,
+    neighbours: Vec<Vec<usize>>,
+    last: Vec<DVec3>,
+    head: RigidTransform,
+}
+
+impl LiveSteadier {
+    /// For frames of `labels`; the rigid markers are `set`'s (three or more among the labels),
+    /// the rest pose `reference` (per label, metres) or else the first complete frame.
+    pub fn new(
+        labels: &[String],
+        set: &MarkerSet,
+        reference: Option<Vec<DVec3>>,
+    ) -> Result<LiveSteadier> {
+        let rigid: Vec<usize> = set
+            .rigid_markers()
+            .filter_map(|n| labels.iter().position(|l| l == n))
+            .collect();
+        if rigid.len() < 3 {
+            return Err(Error::invalid(
+                "live",
+                format!(
+                    "{} of the set's rigid markers among the labels; the head pose needs 3",
+                    rigid.len()
+                ),
+            ));
+        }
+        if let Some(r) = &reference {
+            if r.len() != labels.len() || r.iter().any(|p| !p.is_finite()) {
+                return Err(Error::invalid(
+                    "live",
+                    format!(
+                        "a reference of {} positions for {} labels, each seen",
+                        r.len(),
+                        labels.len()
+                    ),
+                ));
+            }
+        }
+        let mut s = LiveSteadier {
+            labels: labels.len(),
+            rigid,
+            rest: None,
+            neighbours: Vec::new(),
+            last: Vec::new(),
+            head: RigidTransform::IDENTITY,
+        };
+        if let Some(r) = reference {
+            s.set_rest(r);
+        }
+        Ok(s)
+    }
+
+    /// The rest pose, once known.
+    pub fn rest(&self) -> Option<&[DVec3]> {
+        self.rest.as_deref()
+    }
+
+    fn set_rest(&mut self, rest: Vec<DVec3>) {
+        self.neighbours = (0..rest.len())
+            .map(|i| {
+                let mut by: Vec<usize> = (0..rest.len()).filter(|&j| j != i).collect();
+                by.sort_by(|&a, &b| {
+                    rest[a]
+                        .distance_squared(rest[i])
+                        .total_cmp(&rest[b].distance_squared(rest[i]))
+                });
+                by.truncate(NEIGHBOURS);
+                by
+            })
+            .collect();
+        self.last = rest.clone();
+        self.rest = Some(rest);
+    }
+
+    /// Frame `seen` (per label, metres, NaN where not seen), ready; `None` until the rest
+    /// pose is known (no reference and no complete frame yet).
+    /// A frame of another length than the labels' is refused.
+    pub fn frame(&mut self, seen: &[DVec3]) -> Result<Option<SteadyFrame>> {
+        if seen.len() != self.labels {
+            return Err(Error::invalid(
+                "live",
+                format!(
+                    "a frame of {} markers for {} labels",
+                    seen.len(),
+                    self.labels
+                ),
+            ));
+        }
+        if self.rest.is_none() {
+            if seen.iter().any(|p| !p.is_finite()) {
+                return Ok(None);
+            }
+            self.set_rest(seen.to_vec());
+        }
+        let Some(rest) = self.rest.as_ref() else {
+            return Ok(None);
+        };
+        let (from, to): (Vec<DVec3>, Vec<DVec3>) = self
+            .rigid
+            .iter()
+            .filter(|&&i| seen[i].is_finite())
+            .map(|&i| (rest[i], seen[i]))
+            .unzip();
+        if let Some(h) = kabsch(&from, &to) {
+            self.head = h;
+        }
+        let back = self.head.inverse();
+        let steady: Vec<DVec3> = seen
+            .iter()
+            .map(|p| {
+                if p.is_finite() {
+                    back.apply(*p)
+                } else {
+                    DVec3::NAN
+                }
+            })
+            .collect();
+        let (mut carried, mut held) = (0, 0);
+        let mut markers = steady.clone();
+        for (i, m) in markers.iter_mut().enumerate() {
+            if m.is_finite() {
+                continue;
+            }
+            let (from, to): (Vec<DVec3>, Vec<DVec3>) = self.neighbours[i]
+                .iter()
+                .filter(|&&j| steady[j].is_finite())
+                .map(|&j| (self.last[j], steady[j]))
+                .unzip();
+            *m = match kabsch(&from, &to) {
+                Some(local) => {
+                    carried += 1;
+                    local.apply(self.last[i])
+                }
+                None => {
+                    held += 1;
+                    self.last[i]
+                }
+            };
+        }
+        self.last.clone_from(&markers);
+        Ok(Some(SteadyFrame {
+            markers,
+            head: self.head,
+            carried,
+            held,
+        }))
+    }
+}

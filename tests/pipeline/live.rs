@@ -1,0 +1,227 @@
+//! Live marker input over loopback: a streamed take arrives frame by frame, in order, as sent;
+//! late, repeated, skipped and malformed datagrams are counted, never fatal.
+
+use markerskin::live::{send_take, LivePacket, LiveSource};
+use std::net::UdpSocket;
+use std::process::Command;
+use std::time::Duration;
+
+fn cheeks() -> markerskin::mocap::Take {
+    markerskin::defaults::take("CheeksMoCap.trc").unwrap()
+}
+
+/// Frame `k` arrived as frame `first + k` of `take` (f32 on the wire, NaN kept).
+fn assert_frame(take: &markerskin::mocap::Take, f: &markerskin::live::LiveFrame, at: usize) {
+    for m in 0..take.markers() {
+        let want = take.position(at, m);
+        let got = f.positions[m].to_array();
+        for c in 0..3 {
+            let ok = (want[c].is_nan() && got[c].is_nan()) || (want[c] as f32) as f64 == got[c];
+            assert!(ok, "frame {at} marker {m}: {want:?} sent, {got:?} received");
+        }
+    }
+    assert_eq!(f.unknown, 0);
+}
+
+#[test]
+fn a_streamed_take_arrives_in_order_and_bad_datagrams_are_counted() {
+    let take = cheeks();
+    let mut source = LiveSource::bind("udp://127.0.0.1:0", take.labels.clone()).unwrap();
+    let to = source.local_addr().unwrap();
+    let url = format!("udp://{to}");
+    let sender = {
+        let (take, url) = (take.clone(), url.clone());
+        std::thread::spawn(move || {
+            let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+            s.send_to(b"MSK1 is not a frame", to).unwrap();
+            send_take(&take, &url, 100..220, Some(600.0)).unwrap()
+        })
+    };
+    let mut got = Vec::new();
+    while got.len() < 120 {
+        match source.next_frame(Duration::from_secs(10)).unwrap() {
+            Some(f) => got.push(f),
+            None => break,
+        }
+    }
+    assert_eq!(sender.join().unwrap(), 120);
+    assert_eq!(got.len(), 120, "every frame sent arrived");
+    for (k, f) in got.iter().enumerate() {
+        assert_eq!(f.frame, k as u32);
+        assert!((f.time_s - (100 + k) as f64 / take.rate_hz).abs() < 1e-9);
+        assert_frame(&take, f, 100 + k);
+    }
+    let stats = source.stats();
+    assert_eq!(
+        (stats.delivered, stats.malformed, stats.late, stats.dropped),
+        (120, 1, 0, 0)
+    );
+
+    // A repeated frame and an older one come late; a jump counts the frames skipped.
+    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let packet = |frame: u32| {
+        LivePacket {
+            frame,
+            time_s: 0.0,
+            markers: vec![
+                ("Chin".into(), [0.1, f32::NAN, 0.3]),
+                ("Nobody".into(), [0.0; 3]),
+            ],
+        }
+        .encode()
+        .unwrap()
+    };
+    for frame in [119, 125, 124] {
+        s.send_to(&packet(frame), to).unwrap();
+    }
+    let f = source.next_frame(Duration::from_secs(10)).unwrap().unwrap();
+    assert_eq!(f.frame, 125);
+    assert_eq!(f.unknown, 1, "a label the source does not expect");
+    let chin = take.marker_index("Chin").unwrap();
+    assert!(f.positions[chin].y.is_nan() && f.positions[chin].x == 0.1f32 as f64);
+    assert!(
+        f.positions[(chin + 1) % take.markers()].is_nan(),
+        "a marker not sent is missing"
+    );
+    assert!(source
+        .next_frame(Duration::from_millis(300))
+        .unwrap()
+        .is_none());
+    let stats = source.stats();
+    assert_eq!((stats.delivered, stats.late, stats.dropped), (121, 2, 5));
+}
+
+#[test]
+fn every_truncated_or_padded_frame_is_refused_by_offset_not_by_a_panic() {
+    let take = cheeks();
+    let bytes = LivePacket {
+        frame: 7,
+        time_s: 1.5,
+        markers: take
+            .labels
+            .iter()
+            .enumerate()
+            .map(|(m, l)| (l.clone(), take.position(3, m).map(|c| c as f32)))
+            .collect(),
+    }
+    .encode()
+    .unwrap();
+    let back = LivePacket::decode(&bytes).unwrap();
+    assert_eq!(
+        (back.frame, back.time_s, back.markers.len()),
+        (7, 1.5, take.markers())
+    );
+    for n in 0..bytes.len() {
+        let err = LivePacket::decode(&bytes[..n]).unwrap_err().to_string();
+        assert!(err.starts_with("live packet:"), "{err}");
+    }
+    let mut padded = bytes.clone();
+    padded.push(0);
+    assert!(LivePacket::decode(&padded).is_err());
+}
+
+#[test]
+fn the_stream_command_replays_a_take_to_a_live_source() {
+    let take = cheeks();
+    let mut source = LiveSource::bind("udp://127.0.0.1:0", take.labels.clone()).unwrap();
+    let to = format!("udp://{}", source.local_addr().unwrap());
+    let path = markerskin::defaults::asset("assets/takes/CheeksMoCap.trc");
+    let out = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .args(["stream", path.to_str().unwrap(), "--to", &to])
+        .args(["--rate", "0", "--first", "10", "--frames", "40"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("sent 40 frames"));
+    for k in 0..40 {
+        let f = source.next_frame(Duration::from_secs(10)).unwrap().unwrap();
+        assert_eq!(f.frame, k);
+        assert_frame(&take, &f, 10 + k as usize);
+    }
+    let bad = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .args([
+            "stream",
+            path.to_str().unwrap(),
+            "--to",
+            "tcp://127.0.0.1:1",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("udp://HOST:PORT"));
+}
+
+#[test]
+fn a_live_take_is_steadied_frame_by_frame_as_the_whole_take_is() {
+    use glam::DVec3;
+    use markerskin::clean::rigid::estimate_head_motion;
+    use markerskin::live::LiveSteadier;
+    let take = cheeks();
+    let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
+    let rigid = markerskin::clean::rigid_indices(&take, &set).unwrap();
+    let at = |f: usize| -> Vec<DVec3> {
+        (0..take.markers())
+            .map(|m| DVec3::from(take.position(f, m)))
+            .collect()
+    };
+    let first = (0..take.frames())
+        .find(|&f| at(f).iter().all(|p| p.is_finite()))
+        .unwrap();
+    let track = estimate_head_motion(&take, &rigid, first).unwrap();
+    let mut steady = LiveSteadier::new(&take.labels, &set, None).unwrap();
+    let hidden = take.marker_index("Mouth_Lend").unwrap();
+    let (mut worst_head, mut worst_fill, mut fills) = (0.0f64, 0.0f64, 0);
+    // The fill against holding the last position seen, summed.
+    let (mut fill_sum, mut hold_sum, mut last_seen) = (0.0f64, 0.0f64, DVec3::NAN);
+    for f in 0..take.frames() {
+        let mut seen = at(f);
+        let truth = seen[hidden];
+        let hide = f > first + 10 && f % 3 == 0;
+        if hide {
+            seen[hidden] = DVec3::NAN;
+        }
+        let Some(out) = steady.frame(&seen).unwrap() else {
+            assert!(f < first, "frame {f}: the rest pose is frame {first}");
+            continue;
+        };
+        let Some(t) = track.frames[f] else { continue };
+        for &r in &rigid {
+            let p = steady.rest().unwrap()[r];
+            worst_head = worst_head.max((out.head.apply(p) - t.apply(p)).length());
+        }
+        let steadied = t.inverse().apply(truth);
+        if hide && truth.is_finite() && last_seen.is_finite() {
+            fills += 1;
+            let e = (out.markers[hidden] - steadied).length();
+            worst_fill = worst_fill.max(e);
+            fill_sum += e;
+            hold_sum += (last_seen - steadied).length();
+        }
+        if !hide && truth.is_finite() {
+            last_seen = steadied;
+        }
+        assert!(out.markers.iter().all(|p| p.is_finite()), "frame {f}");
+    }
+    let n = fills.max(1) as f64;
+    eprintln!(
+        "head pose within {worst_head:.2e} m of the whole take's; {fills} fills of Mouth_Lend: \
+         mean {:.2} mm, worst {:.2} mm (holding the last seen: mean {:.2} mm)",
+        fill_sum / n * 1e3,
+        worst_fill * 1e3,
+        hold_sum / n * 1e3
+    );
+    assert!(worst_head < 1e-6, "{worst_head}");
+    assert!(
+        fills > 100 && worst_fill < 2e-3,
+        "{fills} fills, worst {worst_fill} m"
+    );
+    assert!(
+        fill_sum < 0.8 * hold_sum,
+        "the neighbours' motion beats holding still"
+    );
+    assert!(steady.frame(&at(0)[1..]).is_err());
+}
