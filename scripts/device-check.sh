@@ -37,6 +37,7 @@ mkdir -p "$built_at/target/release"
 cp -f .device/markerskin "$built_at/target/release/markerskin" 2>/dev/null || true
 export MARKERSKIN_REQUIRE_GPU=1 XDG_RUNTIME_DIR=/tmp
 bin=.device/markerskin
+status=0
 
 "$bin" inspect --gpu --json | python3 -c 'import json,sys; print(json.dumps({"adapters": json.load(sys.stdin)}))' ||
     "$bin" inspect --gpu
@@ -48,7 +49,9 @@ for l in sys.stdin:
     if m:
         failed += m[2] == "FAILED"
         print(json.dumps({"test": m[1], "result": m[2]}), flush=True)
-sys.exit(1 if failed else 0)'
+sys.exit(1 if failed else 0)' || status=1
 # Throughput at every size (GPU with and without normals), then latency, GPU and CPU.
-"$bin" bench --gpu --json --vertices 10000,100000,1000000
-"$bin" bench --latency --json --vertices 10000,100000,1000000 --frames 200
+sizes=${DEVICE_CHECK_SIZES:-10000,100000,1000000}
+"$bin" bench --gpu --json --vertices "$sizes"
+"$bin" bench --latency --json --vertices "$sizes" --frames 200
+exit $status
