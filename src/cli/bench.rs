@@ -151,23 +151,18 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
         };
         if do_cpu {
             let mut out = vec![[0.0f32; 3]; v * f];
+            let positions = |out: &mut Vec<[f32; 3]>, head_motion: bool| {
+                cpu::positions(
+                    &mesh.positions,
+                    &binding.influences,
+                    &rig,
+                    &batch,
+                    RunOptions::positions(1.0, head_motion),
+                    out,
+                )
+            };
             for head_motion in [false, true] {
-                // One warm-up, then the best of three.
-                let mut best = f64::INFINITY;
-                for i in 0..4 {
-                    let t = Instant::now();
-                    cpu::positions(
-                        &mesh.positions,
-                        &binding.influences,
-                        &rig,
-                        &batch,
-                        RunOptions::positions(1.0, head_motion),
-                        &mut out,
-                    );
-                    if i > 0 {
-                        best = best.min(t.elapsed().as_secs_f64());
-                    }
-                }
+                let best = best_of_three(|| positions(&mut out, head_motion));
                 run("cpu", head_motion, false, best, 1).print(args.json);
             }
             // Normals and tangents of every frame, prepared once per mesh like the GPU's.
@@ -179,25 +174,13 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                 vec![[0.0f32; 3]; v * NORMAL_FRAMES],
                 vec![[0.0f32; 4]; v * NORMAL_FRAMES],
             );
-            let mut best = f64::INFINITY;
-            for i in 0..4 {
-                let t = Instant::now();
-                cpu::positions(
-                    &mesh.positions,
-                    &binding.influences,
-                    &rig,
-                    &batch,
-                    RunOptions::positions(1.0, true),
-                    &mut out,
-                );
+            let best = best_of_three(|| {
+                positions(&mut out, true);
                 for frames in out.chunks(v * NORMAL_FRAMES) {
                     let len = frames.len();
                     normals.frames(frames, &mut n[..len], &mut tg[..len]);
                 }
-                if i > 0 {
-                    best = best.min(t.elapsed().as_secs_f64());
-                }
-            }
+            });
             run("cpu", true, true, best, 1).print(args.json);
         }
         if let Some(ctx) = &ctx {
@@ -223,6 +206,18 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Seconds of the fastest of three runs of `work` after one warm-up.
+fn best_of_three(mut work: impl FnMut()) -> f64 {
+    work();
+    (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            work();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Wall time to deform every frame of `batch` in engine-sized batches, waiting for the device

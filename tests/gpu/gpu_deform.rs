@@ -130,6 +130,19 @@ struct LeeScene {
 }
 
 impl LeeScene {
+    /// The engine's view of the scene, wrinkle pairs included.
+    fn setup(&self) -> MeshSetup<'_> {
+        MeshSetup {
+            mesh: &self.mesh,
+            topology: &self.topo,
+            influences: &self.influences,
+            rig: &self.rig,
+            marker_count: self.batch.markers,
+            marker_rest: &self.rest,
+            pairs: &self.pairs,
+        }
+    }
+
     /// The worst relative GPU/CPU difference of every output over the scene's frames.
     fn compare(&self, ctx: &GpuContext) -> [f32; 4] {
         compare(
@@ -249,15 +262,7 @@ fn a_mesh_past_the_binding_limit_runs_in_parts_with_identical_results() {
         return;
     };
     let s = lee_scene();
-    let setup = MeshSetup {
-        mesh: &s.mesh,
-        topology: &s.topo,
-        influences: &s.influences,
-        rig: &s.rig,
-        marker_count: s.batch.markers,
-        marker_rest: &s.rest,
-        pairs: &s.pairs,
-    };
+    let setup = s.setup();
     let batch = s.batch.slice(0..12);
     let mut whole = DeformEngine::new(&ctx, &setup).unwrap();
     assert_eq!(whole.parts().len(), 1);
@@ -346,15 +351,7 @@ fn a_frame_run_alone_equals_the_same_frame_in_a_batch() {
         return;
     };
     let s = lee_scene();
-    let setup = MeshSetup {
-        mesh: &s.mesh,
-        topology: &s.topo,
-        influences: &s.influences,
-        rig: &s.rig,
-        marker_count: s.batch.markers,
-        marker_rest: &s.rest,
-        pairs: &s.pairs,
-    };
+    let setup = s.setup();
     let mut engine = DeformEngine::new(&ctx, &setup).unwrap();
     let opts = RunOptions {
         amplify: 1.5,
