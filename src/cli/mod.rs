@@ -16,6 +16,7 @@ mod propose;
 mod render;
 mod retarget;
 mod stream;
+mod view;
 mod wrinkle;
 
 use clap::{Parser, Subcommand};
@@ -64,6 +65,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Replay a take as live marker frames over UDP (the `live` format), at the take's rate.
     Stream(stream::StreamArgs),
+    /// Play a take on a mesh in a window through the GPU engine; keys listed by `?`.
+    View(view::ViewArgs),
 }
 
 /// `--cpu` / `--gpu`: which path does the per-frame work (neither: the GPU when there is one).
@@ -126,6 +129,7 @@ pub fn main() -> i32 {
         Command::Bind(args) => bind::run_bind(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Stream(args) => stream::run_stream(args),
+        Command::View(args) => view::run_view(args),
         Command::Fidelity(args) => fidelity::run_fidelity(args),
         Command::Animate(args) => animate::run_animate(args),
         Command::Render(args) => render::run_render(args),

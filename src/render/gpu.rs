@@ -9,7 +9,8 @@ use crate::gpu::GpuContext;
 use crate::mesh::Mesh;
 use wgpu::util::DeviceExt;
 
-const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+/// The pictures' format: 8-bit sRGB, as PNG files and video take them.
+pub const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SAMPLES: u32 = 4;
 
@@ -23,11 +24,12 @@ struct PartDraw {
 /// drawn straight from the engine's buffers with a wrinkle map.
 pub struct StimulusRenderer {
     pipeline: wgpu::RenderPipeline,
+    format: wgpu::TextureFormat,
     width: u32,
     height: u32,
     colour: wgpu::TextureView,
     depth: wgpu::TextureView,
-    /// The resolved picture, RENDER_ATTACHMENT | COPY_SRC (a viewer could present it instead).
+    /// The resolved picture, RENDER_ATTACHMENT | COPY_SRC: a window copies it onto its surface.
     pub resolved: wgpu::Texture,
     uniform: wgpu::Buffer,
     sampler: wgpu::Sampler,
@@ -69,6 +71,29 @@ impl StimulusRenderer {
         width: u32,
         height: u32,
     ) -> Result<StimulusRenderer> {
+        StimulusRenderer::with_format(ctx, engine, mesh, width, height, FORMAT)
+    }
+
+    /// The same into pictures of `format` (a window surface's, so that the resolved picture
+    /// copies straight onto it): an 8-bit RGBA or BGRA format, sRGB or not.
+    pub fn with_format(
+        ctx: &GpuContext,
+        engine: &DeformEngine,
+        mesh: &Mesh,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+    ) -> Result<StimulusRenderer> {
+        use wgpu::TextureFormat as F;
+        if !matches!(
+            format,
+            F::Rgba8UnormSrgb | F::Rgba8Unorm | F::Bgra8UnormSrgb | F::Bgra8Unorm
+        ) {
+            return Err(Error::invalid(
+                "render",
+                format!("{format:?} pictures; 8-bit RGBA or BGRA only"),
+            ));
+        }
         if width == 0 || height == 0 || width > 8192 || height > 8192 {
             return Err(Error::invalid(
                 "render",
@@ -133,7 +158,7 @@ impl StimulusRenderer {
                     module: &module,
                     entry_point: Some("fs_main"),
                     compilation_options: Default::default(),
-                    targets: &[Some(FORMAT.into())],
+                    targets: &[Some(format.into())],
                 }),
                 multiview_mask: None,
                 cache: None,
@@ -144,7 +169,7 @@ impl StimulusRenderer {
                 "stimulus msaa",
                 width,
                 height,
-                FORMAT,
+                format,
                 SAMPLES,
                 T::RENDER_ATTACHMENT,
             );
@@ -162,7 +187,7 @@ impl StimulusRenderer {
                 "stimulus",
                 width,
                 height,
-                FORMAT,
+                format,
                 1,
                 T::RENDER_ATTACHMENT | T::COPY_SRC,
             );
@@ -216,6 +241,7 @@ impl StimulusRenderer {
                 .collect();
             StimulusRenderer {
                 pipeline,
+                format,
                 width,
                 height,
                 colour: colour.create_view(&Default::default()),
@@ -342,6 +368,12 @@ impl StimulusRenderer {
         let mut out = Vec::with_capacity((row * self.height) as usize);
         for r in bytes.chunks(padded as usize) {
             out.extend_from_slice(&r[..row as usize]);
+        }
+        if matches!(
+            self.format,
+            wgpu::TextureFormat::Bgra8UnormSrgb | wgpu::TextureFormat::Bgra8Unorm
+        ) {
+            out.chunks_exact_mut(4).for_each(|p| p.swap(0, 2));
         }
         image::RgbaImage::from_raw(self.width, self.height, out)
             .ok_or_else(|| Error::gpu(GpuFault::Readback, "render readback: wrong size"))

@@ -8,6 +8,7 @@ mod common;
 mod faults;
 mod gpu_deform;
 mod render;
+mod view;
 mod wrinkle;
 
 use markerskin::gpu::{gpu_required, GpuContext};

@@ -1,0 +1,594 @@
+//! `markerskin view`: plays a take on a mesh in a window at the take's rate, through the GPU
+//! engine (`run_frame`, one frame per presented picture) and the stimulus renderer's shading
+//! with the wrinkle map; the resolved picture is copied onto the window's surface.
+
+use super::chain_args::ChainArgs;
+use crate::bind::Method;
+use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::frames::{FrameBatch, HeadPose};
+use crate::error::{Error, GpuFault};
+use crate::experiment::chain::{prepare, Prepared};
+use crate::gpu::GpuContext;
+use crate::markerset::{Correspondence, MarkerSet};
+use crate::mesh::load_mesh;
+use crate::render::camera::Framing;
+use crate::render::gpu::StimulusRenderer;
+use crate::wrinkle::compression::{compression_track, CompressionOptions, CompressionTrack};
+use crate::wrinkle::gpu::WrinkleBlender;
+use crate::wrinkle::layout::default_region_maps;
+use crate::wrinkle::normal_map::{LineOptions, NormalMap};
+use anyhow::{Context, Result};
+use glam::{DVec3, Quat};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+use winit::application::ApplicationHandler;
+use winit::event::{ElementState, MouseButton, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::keyboard::{Key, NamedKey};
+use winit::window::{Window, WindowId};
+
+/// The keys, for `?` and `--help`.
+pub const KEYS: &str = "space play/pause · ←/→ step a frame · PgUp/PgDn a second back/on · \
+↑/↓ amplify ±0.1 · h head motion · w wrinkles · m next method (rebinds in the background) · \
+drag orbit · r reset view · ? keys · q/Esc quit";
+
+#[derive(clap::Args)]
+#[command(after_help = format!("Keys: {KEYS}"))]
+pub struct ViewArgs {
+    /// Mesh (.glb .gltf .obj); default the embedded head with its correspondence.
+    #[arg(long, requires = "correspondence")]
+    mesh: Option<PathBuf>,
+    #[arg(long)]
+    correspondence: Option<PathBuf>,
+    /// A labelled take; default the embedded CheeksMoCap.
+    #[arg(long)]
+    take: Option<PathBuf>,
+    #[command(flatten)]
+    chain: ChainArgs,
+    #[arg(long, default_value_t = 1.0)]
+    amplify: f32,
+    #[arg(long)]
+    no_head_motion: bool,
+    #[arg(long)]
+    no_wrinkles: bool,
+    #[arg(long, default_value_t = 1280)]
+    width: u32,
+    #[arg(long, default_value_t = 720)]
+    height: u32,
+    /// Save the picture presented as frame `--screenshot-after` here, then exit 0.
+    #[arg(long, requires = "screenshot_after")]
+    screenshot: Option<PathBuf>,
+    /// Presented frames before the screenshot (1: the first).
+    #[arg(long, requires = "screenshot")]
+    screenshot_after: Option<u64>,
+    /// The take's frame to start at.
+    #[arg(long, default_value_t = 0)]
+    start: usize,
+    /// Show every frame of the take in turn, one per presented picture, instead of keeping
+    /// to the take's rate (for recordings and tests: the same frames on any machine).
+    #[arg(long)]
+    every_frame: bool,
+}
+
+/// The mesh on the device: engine, renderer, wrinkle blend, the take's frames.
+struct Scene {
+    p: Prepared,
+    method: Method,
+    batch: FrameBatch,
+    engine: DeformEngine,
+    renderer: StimulusRenderer,
+    wrinkles: Option<(CompressionTrack, WrinkleBlender)>,
+}
+
+struct Window3 {
+    window: Arc<Window>,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    ctx: GpuContext,
+    scene: Scene,
+    framing: Framing,
+    orbit: (f32, f32),
+}
+
+struct App {
+    args: ViewArgs,
+    set: MarkerSet,
+    corr: (Correspondence, PathBuf),
+    mesh_path: PathBuf,
+    take: crate::mocap::Take,
+    state: Option<Window3>,
+    error: Option<anyhow::Error>,
+    frame: f64,
+    playing: bool,
+    clock: Instant,
+    amplify: f32,
+    head_motion: bool,
+    wrinkles: bool,
+    presented: u64,
+    drag: Option<(f64, f64)>,
+    cursor: (f64, f64),
+    rebind: Option<std::sync::mpsc::Receiver<Result<Prepared>>>,
+    frame_ms: f64,
+}
+
+pub fn run_view(args: ViewArgs) -> Result<()> {
+    let (mesh_path, corr_path) = match (&args.mesh, &args.correspondence) {
+        (Some(m), Some(c)) => (m.clone(), c.clone()),
+        _ => (
+            crate::defaults::asset("assets/LeePerrySmith.glb"),
+            crate::defaults::asset("assets/correspondences/LeePerrySmith.toml"),
+        ),
+    };
+    let take_path = args
+        .take
+        .clone()
+        .unwrap_or_else(|| crate::defaults::asset("assets/takes/CheeksMoCap.trc"));
+    let corr = Correspondence::load(&corr_path)?;
+    let set = super::marker_set_for(None, &corr)?;
+    let take = super::read_take(&take_path, false)?;
+    let event_loop = EventLoop::new()
+        .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("view: no window system ({e})")))?;
+    let mut app = App {
+        amplify: args.amplify,
+        head_motion: !args.no_head_motion,
+        wrinkles: !args.no_wrinkles,
+        frame: args.start as f64,
+        args,
+        set,
+        corr: (corr, corr_path),
+        mesh_path,
+        take,
+        state: None,
+        error: None,
+        playing: true,
+        clock: Instant::now(),
+        presented: 0,
+        drag: None,
+        cursor: (0.0, 0.0),
+        rebind: None,
+        frame_ms: 0.0,
+    };
+    event_loop.run_app(&mut app)?;
+    match app.error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// The chain for `method` (the saved stages of `--retarget` / `--binding` on the first).
+fn prepared(
+    mesh_path: &std::path::Path,
+    corr: &(Correspondence, PathBuf),
+    take: &crate::mocap::Take,
+    set: &MarkerSet,
+    chain: &ChainArgs,
+    method: Option<Method>,
+) -> Result<Prepared> {
+    let mesh = load_mesh(mesh_path, corr.0.mesh_node.as_deref())?;
+    let mut opts = chain.options()?;
+    if let Some(m) = method {
+        opts.saved_binding = None;
+        opts.bind.method = m;
+    }
+    Ok(prepare(mesh, take, &corr.0, &corr.1, set, &opts)?)
+}
+
+impl Scene {
+    fn new(
+        ctx: &GpuContext,
+        p: Prepared,
+        set: &MarkerSet,
+        size: (u32, u32),
+        format: wgpu::TextureFormat,
+    ) -> Result<Scene> {
+        let keys: Vec<usize> = (0..p.take.frames()).collect();
+        let batch = p.frame_batch(&keys)?;
+        let engine = DeformEngine::new(
+            ctx,
+            &MeshSetup {
+                mesh: &p.mesh,
+                topology: &p.topo,
+                influences: &p.binding.influences,
+                rig: &p.rig,
+                marker_count: batch.markers,
+                marker_rest: &[],
+                pairs: &[],
+            },
+        )?;
+        let renderer =
+            StimulusRenderer::with_format(ctx, &engine, &p.mesh, size.0, size.1, format)?;
+        let wrinkles = match p.mesh.uvs {
+            Some(_) => {
+                let regions =
+                    default_region_maps(&p.mesh, &p.retarget, set, 512, &LineOptions::default())?;
+                let opts = CompressionOptions {
+                    reference_frame: p.retarget.rest_frame(),
+                    ..CompressionOptions::default()
+                };
+                let track = compression_track(&p.take, set, &opts)?;
+                let blender = WrinkleBlender::new(ctx, &NormalMap::flat(512, 512), &regions.maps)?;
+                Some((track, blender))
+            }
+            None => None,
+        };
+        Ok(Scene {
+            method: p.binding.options.method,
+            p,
+            batch,
+            engine,
+            renderer,
+            wrinkles,
+        })
+    }
+}
+
+impl App {
+    fn open(&mut self, event_loop: &ActiveEventLoop) -> Result<Window3> {
+        let attrs = Window::default_attributes()
+            .with_title("markerskin view")
+            .with_inner_size(winit::dpi::PhysicalSize::new(
+                self.args.width,
+                self.args.height,
+            ));
+        let window = Arc::new(event_loop.create_window(attrs)?);
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let surface = instance.create_surface(window.clone()).map_err(|e| {
+            Error::gpu(
+                GpuFault::NoDevice,
+                format!("view: no surface for the window ({e})"),
+            )
+        })?;
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            compatible_surface: Some(&surface),
+            ..Default::default()
+        }))
+        .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("view: no GPU adapter ({e})")))?;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("view: {e}")))?;
+        let ctx = GpuContext::from_device(&adapter, device, queue);
+        let caps = surface.get_capabilities(&adapter);
+        use wgpu::TextureFormat as F;
+        let format = [
+            F::Bgra8UnormSrgb,
+            F::Rgba8UnormSrgb,
+            F::Bgra8Unorm,
+            F::Rgba8Unorm,
+        ]
+        .into_iter()
+        .find(|f| caps.formats.contains(f))
+        .with_context(|| format!("view: no 8-bit surface format among {:?}", caps.formats))?;
+        if !caps.usages.contains(wgpu::TextureUsages::COPY_DST) {
+            anyhow::bail!("view: the window's surface cannot be copied to");
+        }
+        let size = window.inner_size();
+        let config = wgpu::SurfaceConfiguration {
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_DST,
+            format,
+            width: size.width.max(1),
+            height: size.height.max(1),
+            present_mode: wgpu::PresentMode::AutoVsync,
+            desired_maximum_frame_latency: 2,
+            alpha_mode: caps.alpha_modes[0],
+            view_formats: vec![],
+            color_space: wgpu::SurfaceColorSpace::Auto,
+        };
+        surface.configure(&ctx.device, &config);
+        let p = prepared(
+            &self.mesh_path,
+            &self.corr,
+            &self.take,
+            &self.set,
+            &self.args.chain,
+            None,
+        )?;
+        for note in p.binding.report.left_out.iter().chain(&p.notes) {
+            eprintln!("warning: {note}");
+        }
+        let scene = Scene::new(&ctx, p, &self.set, (config.width, config.height), format)?;
+        let framing = framing(&scene.p, config.width, config.height);
+        eprintln!(
+            "{} on {}; keys: {KEYS}",
+            scene.p.binding.mesh, ctx.report.name
+        );
+        Ok(Window3 {
+            window,
+            surface,
+            config,
+            ctx,
+            scene,
+            framing,
+            orbit: (0.0, 0.0),
+        })
+    }
+
+    /// Deforms the current frame, draws it and presents it; saves the screenshot when due.
+    fn redraw(&mut self, event_loop: &ActiveEventLoop) -> Result<()> {
+        let start = Instant::now();
+        let Some(w) = self.state.as_mut() else {
+            return Ok(());
+        };
+        let rate = self.take.rate_hz.max(1e-3);
+        let dt = self.clock.elapsed().as_secs_f64();
+        self.clock = Instant::now();
+        let s = &mut w.scene;
+        let n = s.batch.frames().max(1);
+        if self.playing && self.presented > 0 {
+            let step = if self.args.every_frame {
+                1.0
+            } else {
+                dt * rate
+            };
+            self.frame = (self.frame + step) % n as f64;
+        }
+        let f = (self.frame as usize).min(n - 1);
+        let m = s.batch.markers;
+        let head = if self.head_motion {
+            s.batch.head[f]
+        } else {
+            HeadPose::IDENTITY
+        };
+        let opts = RunOptions {
+            amplify: self.amplify,
+            head_motion: self.head_motion,
+            normals: true,
+        };
+        s.engine
+            .run_frame(&w.ctx, &s.batch.deltas[f * m..(f + 1) * m], head, opts)?;
+        let map = match (&s.wrinkles, self.wrinkles) {
+            (Some((track, blender)), true) => {
+                blender.blend(&w.ctx, &track.weights(f))?;
+                Some(&blender.output)
+            }
+            _ => None,
+        };
+        let framing = orbited(&w.framing, w.orbit);
+        s.renderer.draw(&w.ctx, &s.engine, 0, &framing, map)?;
+        let frame = match w.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(t)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
+            other => {
+                w.surface.configure(&w.ctx.device, &w.config);
+                eprintln!("warning: surface: {other:?}");
+                return Ok(());
+            }
+        };
+        let mut encoder = w.ctx.device.create_command_encoder(&Default::default());
+        encoder.copy_texture_to_texture(
+            s.renderer.resolved.as_image_copy(),
+            frame.texture.as_image_copy(),
+            wgpu::Extent3d {
+                width: w.config.width,
+                height: w.config.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        w.ctx.queue.submit([encoder.finish()]);
+        w.window.pre_present_notify();
+        w.ctx.queue.present(frame);
+        self.presented += 1;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        self.frame_ms = if self.presented == 1 {
+            ms
+        } else {
+            0.9 * self.frame_ms + 0.1 * ms
+        };
+        w.window.set_title(&format!(
+            "markerskin view · frame {f}/{n} · amplify {:.1} · {} · head {} · wrinkles {} · {:.1} ms",
+            self.amplify,
+            s.method.name(),
+            if self.head_motion { "on" } else { "off" },
+            if self.wrinkles && s.wrinkles.is_some() { "on" } else { "off" },
+            self.frame_ms
+        ));
+        if let (Some(path), Some(after)) = (&self.args.screenshot, self.args.screenshot_after) {
+            if self.presented >= after.max(1) {
+                s.renderer.read(&w.ctx)?.save(path)?;
+                println!(
+                    "saved presented frame {} (take frame {f}) to {}; {:.1} ms per frame",
+                    self.presented,
+                    path.display(),
+                    self.frame_ms
+                );
+                event_loop.exit();
+            }
+        }
+        Ok(())
+    }
+
+    fn key(&mut self, key: &Key, event_loop: &ActiveEventLoop) {
+        let rate = self.take.rate_hz;
+        match key {
+            Key::Named(NamedKey::Space) => self.playing = !self.playing,
+            Key::Named(NamedKey::ArrowRight) => {
+                self.playing = false;
+                self.frame = self.frame.floor() + 1.0;
+            }
+            Key::Named(NamedKey::ArrowLeft) => {
+                self.playing = false;
+                self.frame = (self.frame.floor() - 1.0).max(0.0);
+            }
+            Key::Named(NamedKey::PageUp) => self.frame = (self.frame - rate).max(0.0),
+            Key::Named(NamedKey::PageDown) => self.frame += rate,
+            Key::Named(NamedKey::ArrowUp) => self.amplify = (self.amplify + 0.1).min(5.0),
+            Key::Named(NamedKey::ArrowDown) => self.amplify = (self.amplify - 0.1).max(0.0),
+            Key::Named(NamedKey::Escape) => event_loop.exit(),
+            Key::Character(c) => match c.as_str() {
+                "q" => event_loop.exit(),
+                "h" => self.head_motion = !self.head_motion,
+                "w" => self.wrinkles = !self.wrinkles,
+                "r" => {
+                    if let Some(w) = self.state.as_mut() {
+                        w.orbit = (0.0, 0.0);
+                    }
+                }
+                "?" => eprintln!("keys: {KEYS}"),
+                "m" => self.rebind_next(),
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+
+    /// Binds the next method on a thread; the scene switches when it is done.
+    fn rebind_next(&mut self) {
+        let (Some(w), None) = (&self.state, &self.rebind) else {
+            return;
+        };
+        let all = Method::ALL;
+        let i = all.iter().position(|m| *m == w.scene.method).unwrap_or(0);
+        let next = all[(i + 1) % all.len()];
+        eprintln!("binding with {} …", next.name());
+        let (mesh, corr, take, set, chain) = (
+            self.mesh_path.clone(),
+            self.corr.clone(),
+            self.take.clone(),
+            self.set.clone(),
+            self.args.chain.clone(),
+        );
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(prepared(&mesh, &corr, &take, &set, &chain, Some(next)));
+        });
+        self.rebind = Some(rx);
+    }
+
+    fn poll_rebind(&mut self) -> Result<()> {
+        let Some(rx) = &self.rebind else {
+            return Ok(());
+        };
+        let Ok(p) = rx.try_recv() else { return Ok(()) };
+        self.rebind = None;
+        let p = p?;
+        if let Some(w) = self.state.as_mut() {
+            w.scene = Scene::new(
+                &w.ctx,
+                p,
+                &self.set,
+                (w.config.width, w.config.height),
+                w.config.format,
+            )?;
+            eprintln!("now {}", w.scene.method.name());
+        }
+        Ok(())
+    }
+
+    fn resize(&mut self, width: u32, height: u32) -> Result<()> {
+        let Some(w) = self.state.as_mut() else {
+            return Ok(());
+        };
+        if width == 0 || height == 0 || (width, height) == (w.config.width, w.config.height) {
+            return Ok(());
+        }
+        w.config.width = width;
+        w.config.height = height;
+        w.surface.configure(&w.ctx.device, &w.config);
+        let s = &mut w.scene;
+        s.renderer = StimulusRenderer::with_format(
+            &w.ctx,
+            &s.engine,
+            &s.p.mesh,
+            width,
+            height,
+            w.config.format,
+        )?;
+        w.framing = framing(&s.p, width, height);
+        Ok(())
+    }
+
+    fn fail(&mut self, e: anyhow::Error, event_loop: &ActiveEventLoop) {
+        self.error.get_or_insert(e);
+        event_loop.exit();
+    }
+}
+
+/// The stimulus framing of the face at this picture size.
+fn framing(p: &Prepared, width: u32, height: u32) -> Framing {
+    let rest: Vec<DVec3> = p
+        .retarget
+        .markers
+        .iter()
+        .map(|m| DVec3::from(m.position))
+        .collect();
+    Framing::face(
+        &p.retarget.mesh_frame,
+        &rest,
+        width as f32 / height.max(1) as f32,
+        1.25,
+    )
+}
+
+/// `framing` with its eye turned about the target: `yaw` about the up axis, `pitch` about
+/// the camera's right, radians.
+fn orbited(framing: &Framing, (yaw, pitch): (f32, f32)) -> Framing {
+    let arm = framing.eye - framing.target;
+    let right = arm.cross(framing.up).normalize_or_zero();
+    let turn = Quat::from_axis_angle(framing.up, yaw) * Quat::from_axis_angle(right, pitch);
+    let mut f = *framing;
+    f.eye = framing.target + turn * arm;
+    f.up = turn * framing.up;
+    f
+}
+
+impl ApplicationHandler for App {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.state.is_some() {
+            return;
+        }
+        match self.open(event_loop) {
+            Ok(w) => {
+                self.clock = Instant::now();
+                self.state = Some(w);
+            }
+            Err(e) => self.fail(e, event_loop),
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _: WindowId, event: WindowEvent) {
+        let result = match event {
+            WindowEvent::CloseRequested => {
+                event_loop.exit();
+                Ok(())
+            }
+            WindowEvent::Resized(size) => self.resize(size.width, size.height),
+            WindowEvent::RedrawRequested => {
+                self.poll_rebind().and_then(|_| self.redraw(event_loop))
+            }
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
+                self.key(&event.logical_key, event_loop);
+                Ok(())
+            }
+            WindowEvent::MouseInput {
+                state,
+                button: MouseButton::Left,
+                ..
+            } => {
+                self.drag = (state == ElementState::Pressed).then_some(self.cursor);
+                Ok(())
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                self.cursor = (position.x, position.y);
+                if let (Some((x0, y0)), Some(w)) = (self.drag, self.state.as_mut()) {
+                    w.orbit.0 -= ((position.x - x0) * 0.01) as f32;
+                    w.orbit.1 = (w.orbit.1 - ((position.y - y0) * 0.01) as f32).clamp(-1.4, 1.4);
+                    self.drag = Some((position.x, position.y));
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        };
+        if let Err(e) = result {
+            self.fail(e, event_loop);
+        }
+    }
+
+    fn about_to_wait(&mut self, _: &ActiveEventLoop) {
+        if let Some(w) = &self.state {
+            w.window.request_redraw();
+        }
+    }
+}

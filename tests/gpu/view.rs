@@ -1,0 +1,103 @@
+//! `markerskin view` in a real window: under Xvfb (Debian's `xvfb-run`) on the adapter wgpu
+//! finds, it plays a take, and the pictures it presented show the face, moving.
+
+use std::path::Path;
+use std::process::Command;
+
+/// Whether `xvfb-run` is there; with MARKERSKIN_REQUIRE_GPU=1 its absence fails the test.
+fn xvfb(what: &str) -> bool {
+    let found = Command::new("xvfb-run").arg("--help").output().is_ok();
+    if !found {
+        assert!(
+            !markerskin::gpu::gpu_required(),
+            "MARKERSKIN_REQUIRE_GPU=1 but xvfb-run is not installed"
+        );
+        use std::io::Write;
+        writeln!(std::io::stderr(), "SKIPPED {what}: no xvfb-run").ok();
+    }
+    found
+}
+
+/// The picture presented as frame `after`, playing every take frame from 600.
+fn screenshot(out: &Path, after: u32) -> String {
+    let run = Command::new("xvfb-run")
+        .args([
+            "-a",
+            "-s",
+            "-screen 0 1280x720x24",
+            env!("CARGO_BIN_EXE_markerskin"),
+        ])
+        .args([
+            "view",
+            "--every-frame",
+            "--start",
+            "600",
+            "--width",
+            "640",
+            "--height",
+            "360",
+        ])
+        .arg("--screenshot")
+        .arg(out)
+        .args(["--screenshot-after", &after.to_string()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout).to_string();
+    assert!(
+        run.status.success(),
+        "view: {}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    stdout
+}
+
+#[test]
+fn view_plays_a_take_in_a_window_and_the_face_moves() {
+    if !xvfb("view_plays_a_take_in_a_window_and_the_face_moves") {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("markerskin-view-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (a, b) = (dir.join("first.png"), dir.join("later.png"));
+    let said = screenshot(&a, 1);
+    assert!(said.contains("take frame 600"), "{said}");
+    let said = screenshot(&b, 40);
+    assert!(said.contains("take frame 639"), "{said}");
+    eprintln!("{said}");
+    let (a, b) = (
+        image::open(&a).unwrap().to_rgb8(),
+        image::open(&b).unwrap().to_rgb8(),
+    );
+    assert_eq!(a.dimensions(), (640, 360));
+    // The face fills a good part of the picture: pixels off the flat grey background.
+    let background = *a.get_pixel(0, 0);
+    let face = a.pixels().filter(|p| **p != background).count();
+    assert!(face > 640 * 360 / 5, "{face} face pixels");
+    let changed = a
+        .pixels()
+        .zip(b.pixels())
+        .filter(|(p, q)| p.0.iter().zip(q.0).any(|(x, y)| x.abs_diff(y) > 8))
+        .count();
+    eprintln!("{face} face pixels, {changed} changed between take frames 600 and 639");
+    assert!(
+        changed > 500,
+        "the face did not move: {changed} pixels changed"
+    );
+}
+
+#[test]
+fn view_without_a_display_exits_with_the_gpu_fault_code() {
+    let run = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .arg("view")
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("view: no window system"), "{err}");
+}
