@@ -17,6 +17,8 @@ mod render;
 mod retarget;
 mod stream;
 mod view;
+mod view_live;
+mod view_scene;
 mod wrinkle;
 
 use clap::{Parser, Subcommand};

@@ -3,9 +3,10 @@
 //! with the wrinkle map; the resolved picture is copied onto the window's surface.
 
 use super::chain_args::ChainArgs;
+use super::view_scene::{framing, orbited, Scene};
 use crate::bind::Method;
-use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
-use crate::deform::frames::{FrameBatch, HeadPose};
+use crate::deform::engine::RunOptions;
+use crate::deform::frames::HeadPose;
 use crate::error::{Error, GpuFault};
 use crate::experiment::chain::{prepare, Prepared};
 use crate::gpu::GpuContext;
@@ -13,12 +14,7 @@ use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::load_mesh;
 use crate::render::camera::Framing;
 use crate::render::gpu::StimulusRenderer;
-use crate::wrinkle::compression::{compression_track, CompressionOptions, CompressionTrack};
-use crate::wrinkle::gpu::WrinkleBlender;
-use crate::wrinkle::layout::default_region_maps;
-use crate::wrinkle::normal_map::{LineOptions, NormalMap};
 use anyhow::{Context, Result};
-use glam::{DVec3, Quat};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -69,16 +65,10 @@ pub struct ViewArgs {
     /// to the take's rate (for recordings and tests: the same frames on any machine).
     #[arg(long)]
     every_frame: bool,
-}
-
-/// The mesh on the device: engine, renderer, wrinkle blend, the take's frames.
-struct Scene {
-    p: Prepared,
-    method: Method,
-    batch: FrameBatch,
-    engine: DeformEngine,
-    renderer: StimulusRenderer,
-    wrinkles: Option<(CompressionTrack, WrinkleBlender)>,
+    /// Live marker frames from udp://HOST:PORT (`markerskin stream` sends a take) instead of
+    /// the take, which stays the reference: its labels, and its rest frame as the rest pose.
+    #[arg(long)]
+    live: Option<String>,
 }
 
 struct Window3 {
@@ -110,6 +100,7 @@ struct App {
     cursor: (f64, f64),
     rebind: Option<std::sync::mpsc::Receiver<Result<Prepared>>>,
     frame_ms: f64,
+    live: Option<super::view_live::Live>,
 }
 
 pub fn run_view(args: ViewArgs) -> Result<()> {
@@ -148,6 +139,7 @@ pub fn run_view(args: ViewArgs) -> Result<()> {
         cursor: (0.0, 0.0),
         rebind: None,
         frame_ms: 0.0,
+        live: None,
     };
     event_loop.run_app(&mut app)?;
     match app.error {
@@ -172,55 +164,6 @@ fn prepared(
         opts.bind.method = m;
     }
     Ok(prepare(mesh, take, &corr.0, &corr.1, set, &opts)?)
-}
-
-impl Scene {
-    fn new(
-        ctx: &GpuContext,
-        p: Prepared,
-        set: &MarkerSet,
-        size: (u32, u32),
-        format: wgpu::TextureFormat,
-    ) -> Result<Scene> {
-        let keys: Vec<usize> = (0..p.take.frames()).collect();
-        let batch = p.frame_batch(&keys)?;
-        let engine = DeformEngine::new(
-            ctx,
-            &MeshSetup {
-                mesh: &p.mesh,
-                topology: &p.topo,
-                influences: &p.binding.influences,
-                rig: &p.rig,
-                marker_count: batch.markers,
-                marker_rest: &[],
-                pairs: &[],
-            },
-        )?;
-        let renderer =
-            StimulusRenderer::with_format(ctx, &engine, &p.mesh, size.0, size.1, format)?;
-        let wrinkles = match p.mesh.uvs {
-            Some(_) => {
-                let regions =
-                    default_region_maps(&p.mesh, &p.retarget, set, 512, &LineOptions::default())?;
-                let opts = CompressionOptions {
-                    reference_frame: p.retarget.rest_frame(),
-                    ..CompressionOptions::default()
-                };
-                let track = compression_track(&p.take, set, &opts)?;
-                let blender = WrinkleBlender::new(ctx, &NormalMap::flat(512, 512), &regions.maps)?;
-                Some((track, blender))
-            }
-            None => None,
-        };
-        Ok(Scene {
-            method: p.binding.options.method,
-            p,
-            batch,
-            engine,
-            renderer,
-            wrinkles,
-        })
-    }
 }
 
 impl App {
@@ -289,6 +232,9 @@ impl App {
         for note in p.binding.report.left_out.iter().chain(&p.notes) {
             eprintln!("warning: {note}");
         }
+        if let Some(url) = &self.args.live {
+            self.live = Some(super::view_live::Live::new(url, &p, &self.set)?);
+        }
         let scene = Scene::new(&ctx, p, &self.set, (config.width, config.height), format)?;
         let framing = framing(&scene.p, config.width, config.height);
         eprintln!(
@@ -327,18 +273,27 @@ impl App {
         }
         let f = (self.frame as usize).min(n - 1);
         let m = s.batch.markers;
-        let head = if self.head_motion {
-            s.batch.head[f]
-        } else {
-            HeadPose::IDENTITY
-        };
         let opts = RunOptions {
             amplify: self.amplify,
             head_motion: self.head_motion,
             normals: true,
         };
-        s.engine
-            .run_frame(&w.ctx, &s.batch.deltas[f * m..(f + 1) * m], head, opts)?;
+        let (deltas, head) = match &mut self.live {
+            Some(live) => {
+                live.poll(&s.p)?;
+                if live.deltas.len() != m {
+                    live.deltas = vec![[0.0; 3]; m];
+                }
+                (&live.deltas[..], live.head)
+            }
+            None => (&s.batch.deltas[f * m..(f + 1) * m], s.batch.head[f]),
+        };
+        let head = if self.head_motion {
+            head
+        } else {
+            HeadPose::IDENTITY
+        };
+        s.engine.run_frame(&w.ctx, deltas, head, opts)?;
         let map = match (&s.wrinkles, self.wrinkles) {
             (Some((track, blender)), true) => {
                 blender.blend(&w.ctx, &track.weights(f))?;
@@ -377,20 +332,39 @@ impl App {
         } else {
             0.9 * self.frame_ms + 0.1 * ms
         };
+        let source = match &self.live {
+            Some(l) => {
+                let st = l.stats();
+                format!(
+                    "live {} (late {}, dropped {}, malformed {})",
+                    l.frames, st.late, st.dropped, st.malformed
+                )
+            }
+            None => format!("frame {f}/{n}"),
+        };
         w.window.set_title(&format!(
-            "markerskin view · frame {f}/{n} · amplify {:.1} · {} · head {} · wrinkles {} · {:.1} ms",
+            "markerskin view · {source} · amplify {:.1} · {} · head {} · wrinkles {} · {:.1} ms",
             self.amplify,
             s.method.name(),
             if self.head_motion { "on" } else { "off" },
-            if self.wrinkles && s.wrinkles.is_some() { "on" } else { "off" },
+            if self.wrinkles && s.wrinkles.is_some() {
+                "on"
+            } else {
+                "off"
+            },
             self.frame_ms
         ));
         if let (Some(path), Some(after)) = (&self.args.screenshot, self.args.screenshot_after) {
             if self.presented >= after.max(1) {
                 s.renderer.read(&w.ctx)?.save(path)?;
                 println!(
-                    "saved presented frame {} (take frame {f}) to {}; {:.1} ms per frame",
+                    "saved presented frame {} ({}) to {}; {:.1} ms per frame",
                     self.presented,
+                    if self.live.is_some() {
+                        source
+                    } else {
+                        format!("take frame {f}")
+                    },
                     path.display(),
                     self.frame_ms
                 );
@@ -504,34 +478,6 @@ impl App {
         self.error.get_or_insert(e);
         event_loop.exit();
     }
-}
-
-/// The stimulus framing of the face at this picture size.
-fn framing(p: &Prepared, width: u32, height: u32) -> Framing {
-    let rest: Vec<DVec3> = p
-        .retarget
-        .markers
-        .iter()
-        .map(|m| DVec3::from(m.position))
-        .collect();
-    Framing::face(
-        &p.retarget.mesh_frame,
-        &rest,
-        width as f32 / height.max(1) as f32,
-        1.25,
-    )
-}
-
-/// `framing` with its eye turned about the target: `yaw` about the up axis, `pitch` about
-/// the camera's right, radians.
-fn orbited(framing: &Framing, (yaw, pitch): (f32, f32)) -> Framing {
-    let arm = framing.eye - framing.target;
-    let right = arm.cross(framing.up).normalize_or_zero();
-    let turn = Quat::from_axis_angle(framing.up, yaw) * Quat::from_axis_angle(right, pitch);
-    let mut f = *framing;
-    f.eye = framing.target + turn * arm;
-    f.up = turn * framing.up;
-    f
 }
 
 impl ApplicationHandler for App {

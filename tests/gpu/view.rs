@@ -101,3 +101,64 @@ fn view_without_a_display_exits_with_the_gpu_fault_code() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("view: no window system"), "{err}");
 }
+
+#[test]
+fn view_live_shows_the_frames_a_stream_sends() {
+    if !xvfb("view_live_shows_the_frames_a_stream_sends") {
+        return;
+    }
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let url = format!("udp://127.0.0.1:{port}");
+    let out = std::env::temp_dir().join(format!("markerskin-live-{}.png", std::process::id()));
+    let bin = env!("CARGO_BIN_EXE_markerskin");
+    let viewer = Command::new("xvfb-run")
+        .args([
+            "-a",
+            "-s",
+            "-screen 0 1280x720x24",
+            bin,
+            "view",
+            "--live",
+            &url,
+        ])
+        .args(["--width", "640", "--height", "360", "--screenshot"])
+        .arg(&out)
+        .args(["--screenshot-after", "400"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The viewer prepares the chain and opens its window first: send for a while.
+    let take = markerskin::defaults::asset("assets/takes/CheeksMoCap.trc");
+    let sent = Command::new(bin)
+        .args(["stream", take.to_str().unwrap(), "--to", &url])
+        .args(["--rate", "60", "--first", "600", "--frames", "600"])
+        .output()
+        .unwrap();
+    assert!(sent.status.success());
+    let run = viewer.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&run.stdout).to_string();
+    assert!(
+        run.status.success(),
+        "view --live: {}\n{said}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    eprintln!("{said}");
+    let received: u64 = said
+        .split("live ")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(received > 10, "frames shown from the stream: {said}");
+    assert!(said.contains("malformed 0"), "{said}");
+    let picture = image::open(&out).unwrap().to_rgb8();
+    let background = *picture.get_pixel(0, 0);
+    assert!(picture.pixels().filter(|p| **p != background).count() > 640 * 360 / 5);
+}

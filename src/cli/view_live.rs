@@ -1,0 +1,86 @@
+//! `view --live udp://HOST:PORT`: the viewer fed by live marker frames instead of the take.
+//! The take the chain was prepared from is the reference: its labels are the markers expected,
+//! its rest frame the rest pose the live frames are steadied against (`live::LiveSteadier`),
+//! so the live markers land where the retarget expects them.
+
+use crate::deform::frames::{mesh_pose, FrameMapper, HeadPose};
+use crate::experiment::chain::Prepared;
+use crate::live::{LiveSource, LiveStats, LiveSteadier};
+use crate::markerset::MarkerSet;
+use anyhow::Result;
+use glam::DVec3;
+use std::time::Duration;
+
+/// The live input of the viewer and the last frame it gave.
+pub(super) struct Live {
+    source: LiveSource,
+    steady: LiveSteadier,
+    /// Per retarget marker, its label's index in the live frames (none: never sent).
+    columns: Vec<Option<usize>>,
+    seen: Vec<DVec3>,
+    /// The last frame's displacements (binding order) and head pose.
+    pub deltas: Vec<[f32; 3]>,
+    pub head: HeadPose,
+    /// Frames handed over and steadied.
+    pub frames: u64,
+}
+
+impl Live {
+    /// Listens on `url` for the markers of `p`'s take.
+    pub fn new(url: &str, p: &Prepared, set: &MarkerSet) -> Result<Live> {
+        let labels = p.take.labels.clone();
+        let rest = p.retarget.rest_frame();
+        let reference: Vec<DVec3> = (0..labels.len())
+            .map(|m| DVec3::from(p.take.position(rest, m)))
+            .collect();
+        let reference = reference.iter().all(|q| q.is_finite()).then_some(reference);
+        let steady = LiveSteadier::new(&labels, set, reference)?;
+        let columns = p
+            .retarget
+            .markers
+            .iter()
+            .map(|m| labels.iter().position(|l| *l == m.name))
+            .collect();
+        let source = LiveSource::bind(url, labels)?;
+        eprintln!("listening on {}", source.local_addr()?);
+        Ok(Live {
+            source,
+            steady,
+            columns,
+            seen: vec![DVec3::NAN; p.retarget.markers.len()],
+            deltas: vec![[0.0; 3]; p.binding.marker_names.len()],
+            head: HeadPose::IDENTITY,
+            frames: 0,
+        })
+    }
+
+    /// Takes the newest frame waiting, if any, into `deltas` and `head`; whether one came.
+    pub fn poll(&mut self, p: &Prepared) -> Result<bool> {
+        let mut newest = None;
+        while let Some(f) = self.source.next_frame(Duration::from_millis(1))? {
+            newest = Some(f);
+        }
+        let Some(frame) = newest else {
+            return Ok(false);
+        };
+        let Some(steady) = self.steady.frame(&frame.positions)? else {
+            return Ok(false);
+        };
+        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
+            *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
+        }
+        let mut mapper = FrameMapper::new(&p.retarget, &p.binding.marker_names)?;
+        if self.deltas.len() != mapper.markers() {
+            self.deltas = vec![[0.0; 3]; mapper.markers()];
+        }
+        mapper.map(&self.seen, &mut self.deltas)?;
+        self.head = mesh_pose(&p.retarget, steady.head.rotation, steady.head.translation);
+        self.frames += 1;
+        Ok(true)
+    }
+
+    /// What the source received and could not use.
+    pub fn stats(&self) -> LiveStats {
+        self.source.stats()
+    }
+}
