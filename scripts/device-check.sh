@@ -42,7 +42,8 @@ status=0
 "$bin" inspect --gpu --json | python3 -c 'import json,sys; print(json.dumps({"adapters": json.load(sys.stdin)}))' ||
     "$bin" inspect --gpu
 # Each GPU test as a line: name and whether it passed.
-.device/gpu-tests --test-threads 1 2>&1 | python3 -c 'import json,re,sys
+# (The window tests need Xvfb, which the GPU machines lack: they run in CI on lavapipe.)
+.device/gpu-tests --test-threads 1 --skip view:: 2>&1 | python3 -c 'import json,re,sys
 failed = 0
 for l in sys.stdin:
     m = re.match(r"test (\S+) \.\.\. (ok|FAILED|ignored)", l)
