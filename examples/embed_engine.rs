@@ -14,6 +14,7 @@ use markerskin::gpu::GpuContext;
 use markerskin::mesh::topology::Topology;
 use markerskin::render::camera::Framing;
 use markerskin::render::gpu::StimulusRenderer;
+use markerskin::retarget::TakeReader;
 use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
@@ -56,12 +57,7 @@ fn main() -> anyhow::Result<()> {
     // Per frame: markers as a live source would give them (the retarget's order, metres, NaN
     // where unseen), mapped to the binding's displacements, deformed, drawn.
     let mut mapper = FrameMapper::new(&r, &binding.marker_names)?;
-    let columns: Vec<Option<usize>> = r
-        .markers
-        .iter()
-        .map(|m| take.marker_index(&m.name))
-        .collect();
-    let mut seen = vec![DVec3::NAN; columns.len()];
+    let mut reader = TakeReader::new(&r, &take);
     let mut deltas = vec![[0.0f32; 3]; mapper.markers()];
     let opts = RunOptions {
         amplify: 1.0,
@@ -71,10 +67,7 @@ fn main() -> anyhow::Result<()> {
     let frames = 240.min(take.frames());
     let start = Instant::now();
     for f in 0..frames {
-        for (s, c) in seen.iter_mut().zip(&columns) {
-            *s = c.map_or(DVec3::NAN, |c| DVec3::from(take.position(f, c)));
-        }
-        mapper.map(&seen, &mut deltas)?;
+        mapper.map(reader.frame(&take, f)?, &mut deltas)?;
         engine.run_frame(&ctx, &deltas, HeadPose::IDENTITY, opts)?;
         // The application's own pass would bind `engine.parts()[i].buffers.positions` (and
         // normals, tangents) as vertex buffers here; the stimulus renderer does just that.

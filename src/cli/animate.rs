@@ -1,7 +1,7 @@
 //! `markerskin animate`: take → head motion split off → retarget → bind → deform → outputs.
 
 use crate::deform::cpu;
-use crate::deform::engine::{MeshSetup, RunOptions};
+use crate::deform::engine::RunOptions;
 use crate::deform::frames::frame_batch;
 use crate::deform::stream::{deform_streamed, PASS_BYTES};
 use crate::experiment::chain::{prepare, Prepared};
@@ -258,15 +258,7 @@ fn stream(
         errors: SkinErrors::default(),
         engine: String::new(),
     };
-    let setup = MeshSetup {
-        mesh: &p.mesh,
-        topology: &p.topo,
-        influences: &p.binding.influences,
-        rig: &p.rig,
-        marker_count: batch.markers,
-        marker_rest: &[],
-        pairs: &[],
-    };
+    let setup = p.mesh_setup();
     let opts = RunOptions::positions(args.amplify, head_motion);
     kept.engine = deform_streamed(engine, &setup, batch, opts, PASS_BYTES, |first, out| {
         if let Some(w) = &mut npy {

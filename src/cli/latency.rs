@@ -13,9 +13,8 @@ use crate::gpu::GpuContext;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use crate::mocap::Take;
-use crate::retarget::Retarget;
+use crate::retarget::{Retarget, TakeReader};
 use anyhow::Result;
-use glam::DVec3;
 use std::time::{Duration, Instant};
 
 /// Frames run before timing: caches, the device's first submissions.
@@ -36,8 +35,7 @@ pub(super) struct Case<'a> {
 struct Input<'a> {
     case: &'a Case<'a>,
     mapper: FrameMapper<'a>,
-    columns: Vec<Option<usize>>,
-    seen: Vec<DVec3>,
+    reader: TakeReader,
 }
 
 impl<'a> Input<'a> {
@@ -46,12 +44,7 @@ impl<'a> Input<'a> {
         Ok(Input {
             case,
             mapper: FrameMapper::new(r, &case.binding.marker_names)?,
-            columns: r
-                .markers
-                .iter()
-                .map(|m| case.take.marker_index(&m.name))
-                .collect(),
-            seen: vec![DVec3::NAN; r.markers.len()],
+            reader: TakeReader::new(r, case.take),
         })
     }
 
@@ -59,10 +52,7 @@ impl<'a> Input<'a> {
     fn frame(&mut self, i: usize, deltas: &mut [[f32; 3]]) -> Result<HeadPose> {
         let take = self.case.take;
         let f = i % take.frames();
-        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
-            *s = c.map_or(DVec3::NAN, |c| DVec3::from(take.position(f, c)));
-        }
-        self.mapper.map(&self.seen, deltas)?;
+        self.mapper.map(self.reader.frame(take, f)?, deltas)?;
         Ok(match self.case.track.frames.get(f).copied().flatten() {
             Some(t) => mesh_pose(self.case.retarget, t.rotation, t.translation),
             None => HeadPose::IDENTITY,

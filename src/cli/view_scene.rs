@@ -2,7 +2,7 @@
 //! its camera.
 
 use crate::bind::Method;
-use crate::deform::engine::{DeformEngine, MeshSetup};
+use crate::deform::engine::DeformEngine;
 use crate::deform::frames::FrameBatch;
 use crate::experiment::chain::Prepared;
 use crate::gpu::GpuContext;
@@ -36,18 +36,7 @@ impl Scene {
     ) -> Result<Scene> {
         let keys: Vec<usize> = (0..p.take.frames()).collect();
         let batch = p.frame_batch(&keys)?;
-        let engine = DeformEngine::new(
-            ctx,
-            &MeshSetup {
-                mesh: &p.mesh,
-                topology: &p.topo,
-                influences: &p.binding.influences,
-                rig: &p.rig,
-                marker_count: batch.markers,
-                marker_rest: &[],
-                pairs: &[],
-            },
-        )?;
+        let engine = DeformEngine::new(ctx, &p.mesh_setup())?;
         let renderer =
             StimulusRenderer::with_format(ctx, &engine, &p.mesh, size.0, size.1, format)?;
         let wrinkles = match p.mesh.uvs {

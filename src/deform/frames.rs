@@ -7,7 +7,7 @@ use crate::face_frame::FaceFrame;
 use crate::markerset::{MarkerSet, Region};
 use crate::mesh::Mesh;
 use crate::mocap::Take;
-use crate::retarget::{MarkerSource, Retarget};
+use crate::retarget::{MarkerSource, Retarget, TakeReader};
 use glam::{DMat3, DQuat, DVec3};
 
 /// A frame's rigid head pose on the mesh: p' = R (p − pivot) + pivot + t.
@@ -234,26 +234,13 @@ pub fn frame_batch(
     frames: impl IntoIterator<Item = usize>,
 ) -> Result<FrameBatch> {
     let mut mapper = FrameMapper::new(retarget, marker_names)?;
-    let columns: Vec<Option<usize>> = retarget
-        .markers
-        .iter()
-        .map(|m| take.marker_index(&m.name))
-        .collect();
-    let mut seen = vec![DVec3::NAN; columns.len()];
+    let mut reader = TakeReader::new(retarget, take);
     let (mut deltas, mut head) = (Vec::new(), Vec::new());
     for f in frames {
-        if f >= take.frames() {
-            return Err(Error::invalid(
-                "retarget",
-                format!("frame {f} is past the take's {} frames", take.frames()),
-            ));
-        }
-        for (s, c) in seen.iter_mut().zip(&columns) {
-            *s = c.map_or(DVec3::NAN, |i| DVec3::from(take.position(f, i)));
-        }
+        let seen = reader.frame(take, f)?;
         let at = deltas.len();
         deltas.resize(at + mapper.markers(), [0.0; 3]);
-        mapper.map(&seen, &mut deltas[at..])?;
+        mapper.map(seen, &mut deltas[at..])?;
         head.push(
             match track.and_then(|t| t.frames.get(f).copied().flatten()) {
                 Some(t) => mesh_pose(retarget, t.rotation, t.translation),

@@ -6,6 +6,7 @@ use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
 use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
 use crate::clean::rigid_indices;
+use crate::deform::engine::MeshSetup;
 use crate::deform::frames::{frame_batch, head_rig, FrameBatch, HeadRig};
 use crate::error::{Error, Result};
 use crate::markerset::{Correspondence, MarkerSet};
@@ -52,6 +53,20 @@ pub struct ChainOptions {
 }
 
 impl Prepared {
+    /// What the deformation engine uploads of this preparation (no wrinkle pairs: the
+    /// pipeline's wrinkle weights come from the take, `wrinkle::compression`).
+    pub fn mesh_setup(&self) -> MeshSetup<'_> {
+        MeshSetup {
+            mesh: &self.mesh,
+            topology: &self.topo,
+            influences: &self.binding.influences,
+            rig: &self.rig,
+            marker_count: self.binding.marker_names.len(),
+            marker_rest: &[],
+            pairs: &[],
+        }
+    }
+
     /// The marker displacements and head poses of take frames `keys`.
     pub fn frame_batch(&self, keys: &[usize]) -> Result<FrameBatch> {
         frame_batch(

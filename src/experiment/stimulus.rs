@@ -6,7 +6,7 @@
 use super::chain::Prepared;
 use super::progress::Progress;
 use super::spec::{RenderSettings, Stimulus};
-use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
+use crate::deform::engine::{DeformEngine, RunOptions};
 use crate::deform::frames::FrameBatch;
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
@@ -263,15 +263,7 @@ fn gpu_frames(ctx: &GpuContext, w: &Work, out: &mut Output, progress: &dyn Progr
         wrinkles,
     } = *w;
     let p = job.prepared;
-    let setup = MeshSetup {
-        mesh: &p.mesh,
-        topology: &p.topo,
-        influences: &p.binding.influences,
-        rig: &p.rig,
-        marker_count: batch.markers,
-        marker_rest: &[],
-        pairs: &[],
-    };
+    let setup = p.mesh_setup();
     let mut engine = DeformEngine::new(ctx, &setup)?;
     let (w, h) = (job.settings.width, job.settings.height);
     let renderer = StimulusRenderer::new(ctx, &engine, &p.mesh, w, h)?;

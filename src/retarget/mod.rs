@@ -8,6 +8,9 @@ pub mod jaw;
 pub mod motion;
 pub mod propose;
 pub mod rbf;
+mod seen;
+
+pub use seen::TakeReader;
 
 use crate::error::{Error, Result};
 use crate::face_frame::FaceFrame;
@@ -446,23 +449,7 @@ impl Retarget {
     /// Markers the take lacks, or misses at that frame, stay at rest. A frame past the take's
     /// end is an error, not its last frame.
     pub fn marker_positions(&self, take: &Take, frame: usize) -> Result<Vec<DVec3>> {
-        if frame >= take.frames() {
-            return Err(Error::invalid(
-                "retarget",
-                format!("frame {frame} is past the take's {} frames", take.frames()),
-            ));
-        }
-        let seen: Vec<DVec3> = self
-            .markers
-            .iter()
-            .map(|m| {
-                take.marker_index(&m.name)
-                    .map_or(DVec3::NAN, |i| DVec3::from(take.position(frame, i)))
-            })
-            .collect();
-        let mut on_mesh = vec![DVec3::ZERO; self.markers.len()];
-        self.map_markers_into(&seen, &mut on_mesh)?;
-        Ok(on_mesh)
+        self.map_markers(TakeReader::new(self, take).frame(take, frame)?)
     }
 
     /// One frame of markers seen in the take's space (metres, `markers` order, NaN where
