@@ -22,6 +22,16 @@ blender -b --factory-startup --python scripts/blender_check.py -- "$out/skinned8
     2>&1 | grep -E "against|FAIL|Error" ; test "${PIPESTATUS[0]}" -eq 0
 node scripts/gltf-check/three_check.mjs "$out/skinned4.glb" "$out/skinned4.npy" 0.5 "$out/threejs.png"
 
+# A rigged mesh's own weights: the morph-target export above is a rig (one target per keyframe);
+# solve-blendshapes writes it back with another take's curves as its first animation, which the
+# validator accepts and Blender and three.js play weight for weight.
+"$bin" solve-blendshapes --mesh "$out/morph.glb" --take assets/takes/NoseMoCap.trc \
+    --correspondence assets/correspondences/LeePerrySmith.toml -o "$out/rig.glb" --curves "$out/rig.csv"
+node scripts/gltf-check/validate.mjs "$out/rig.glb"
+blender -b --factory-startup --python scripts/blender_rig_check.py -- "$out/rig.glb" "$out/rig.csv" \
+    2>&1 | grep -E "against|FAIL|Error" ; test "${PIPESTATUS[0]}" -eq 0
+node scripts/gltf-check/three_check.mjs --weights "$out/rig.glb" "$out/rig.csv"
+
 # The cleaned take with its head track, as C3D and TRC; ezc3d reads the C3D.
 "$bin" clean assets/takes/NoseMoCap.trc --markerset animface41 -o "$out/NoseMoCap_clean.c3d" --head-points
 "$bin" clean assets/takes/NoseMoCap.trc --markerset animface41 -o "$out/NoseMoCap_clean.trc" --head-points

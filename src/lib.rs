@@ -35,6 +35,7 @@ pub mod picture;
 pub mod register;
 pub mod render;
 pub mod retarget;
+pub mod rig;
 pub mod shaders;
 pub mod wrinkle;
 

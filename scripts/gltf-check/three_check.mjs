@@ -1,6 +1,9 @@
 // three.js in headless Chromium loads a skinned GLB of markerskin's; its skinned positions at
 // each keyframe must match ours (the .npy of the file's own skinning) within 1e-4 of the face.
 //   node three_check.mjs FILE.glb SKIN.npy KEYFRAME_STEP_S [SCREENSHOT.png]
+// Or a rig that `solve-blendshapes` wrote: its first animation's morph weights at each row's
+// time must match the curves' within 1e-4.
+//   node three_check.mjs --weights FILE.glb CURVES.csv
 import { createServer } from "node:http";
 import { readFileSync } from "node:fs";
 import { dirname, join, resolve } from "node:path";
@@ -8,7 +11,8 @@ import { fileURLToPath } from "node:url";
 import { chromium } from "playwright-core";
 
 const here = dirname(fileURLToPath(import.meta.url));
-const [glb, npy, step] = process.argv.slice(2);
+const weightsMode = process.argv[2] === "--weights";
+const [glb, npy, step] = process.argv.slice(weightsMode ? 3 : 2);
 
 function readNpy(path) {
   const b = readFileSync(path);
@@ -19,8 +23,8 @@ function readNpy(path) {
   return { shape, data };
 }
 
-const ours = readNpy(npy);
-const [frames, vertices] = ours.shape;
+const ours = weightsMode ? null : readNpy(npy);
+const [frames, vertices] = weightsMode ? [0, 0] : ours.shape;
 const server = createServer((req, res) => {
   const url = decodeURIComponent(req.url.split("?")[0]);
   let file;
@@ -53,6 +57,26 @@ try {
   page.on("console", (m) => console.log("page:", m.text()));
   await page.goto(`http://127.0.0.1:${port}/`);
   await page.waitForFunction(() => window.ready === true);
+  code = weightsMode ? await checkWeights(page, npy) : await checkSkin(page);
+} finally {
+  await browser.close();
+  server.close();
+  process.exit(code);
+}
+
+// The curves CSV (frame, time_s, one column per shape) against three's morph weights.
+async function checkWeights(page, csv) {
+  const rows = readFileSync(csv, "utf8").trim().split("\n").slice(1).map((l) => l.split(",").map(Number));
+  const picked = rows.filter((_, i) => i % Math.max(1, Math.floor(rows.length / 40)) === 0);
+  const got = await page.evaluate(([t]) => window.weights("/model.glb", t), [picked.map((r) => r[1])]);
+  let worst = 0;
+  picked.forEach((r, i) => r.slice(2).forEach((w, s) => { worst = Math.max(worst, Math.abs(got.weights[i][s] - w)); }));
+  console.log(`three.js r${got.revision} in Chromium plays '${got.clip}': morph weights against the curves, worst ${worst.toExponential(2)} over ${picked.length} times`);
+  return worst < 1e-4 ? 0 : 1;
+}
+
+// The skinned positions at each keyframe against ours (and a screenshot when asked).
+async function checkSkin(page) {
   const times = Array.from({ length: frames }, (_, f) => f * Number(step));
   const got = await page.evaluate(([t]) => window.evaluate("/model.glb", t), [times]);
   if (got.vertices !== vertices) throw new Error(`three.js has ${got.vertices} vertices, ours ${vertices}`);
@@ -69,7 +93,7 @@ try {
   }
   console.log(`worst at frame ${Math.floor(worstAt / vertices)} vertex ${worstAt % vertices}; ${over} vertex-frames over 1e-4`);
   console.log(`three.js r${got.revision} in Chromium against markerskin: worst ${worst.toExponential(2)} of the face's size over ${frames} keyframes`);
-  code = worst < 1e-4 ? 0 : 1;
+  const code = worst < 1e-4 ? 0 : 1;
   const shot = process.argv[5];
   if (shot) {
     const page2 = await browser.newPage({ viewport: { width: 800, height: 600 } });
@@ -79,8 +103,5 @@ try {
     await page2.screenshot({ path: shot });
     console.log(`screenshot: ${shot}`);
   }
-} finally {
-  await browser.close();
-  server.close();
+  return code;
 }
-process.exit(code);

@@ -118,12 +118,12 @@ impl Binding {
         if let Some(i) = influences
             .weights
             .iter()
-            .position(|w| !(w.is_finite() && (0.0..=1.0 + 1e-6).contains(w)))
+            .position(|w| !(w.is_finite() && (-1.0 - 1e-6..=1.0 + 1e-6).contains(w)))
         {
             return Err(bad(
                 body + slots * 4 + 4 * i,
                 format!(
-                    "weight {} of vertex {} is not in [0, 1]",
+                    "weight {} of vertex {} is not in [-1, 1]",
                     influences.weights[i],
                     i / k
                 ),

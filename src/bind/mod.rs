@@ -6,6 +6,7 @@
 pub mod biharmonic;
 mod file;
 pub mod restrict;
+pub mod rig_fit;
 pub mod voronoi;
 pub mod weights;
 
@@ -272,6 +273,9 @@ pub fn bind(
                 opts.sigma_rad
             ),
         ));
+    }
+    if opts.method == Method::Rig {
+        return rig_fit::bind_to_rig(mesh, topo, retarget, set, opts);
     }
     let frame = &retarget.mesh_frame;
     let (kept, left_out) = reached_markers(mesh, retarget)?;

@@ -20,10 +20,14 @@ pub enum Method {
     /// The Gaussian limited to the marker's own Voronoi cell, σ from the cell's area
     /// (eq. 8.27–8.29).
     GaussVoronoi,
+    /// Fitted to the mesh's own blendshapes (`bind::rig_fit`; not in the thesis): each target
+    /// an example of how markers and skin move together, the biharmonic weights where the rig
+    /// says nothing. Needs a mesh with morph targets.
+    Rig,
 }
 
 impl Method {
-    /// Every method, the default first.
+    /// Every method that binds any mesh, the default first (`Rig` needs morph targets).
     pub const ALL: [Method; 4] = [
         Method::Biharmonic,
         Method::NaturalNeighbour,
@@ -38,6 +42,7 @@ impl Method {
             Method::NaturalNeighbour => "natural-neighbour",
             Method::Gauss => "gauss",
             Method::GaussVoronoi => "gauss-voronoi",
+            Method::Rig => "rig",
         }
     }
 
@@ -48,7 +53,10 @@ impl Method {
 
     /// The method `name()` names.
     pub fn parse(name: &str) -> Option<Method> {
-        Method::ALL.into_iter().find(|m| m.name() == name)
+        Method::ALL
+            .into_iter()
+            .chain([Method::Rig])
+            .find(|m| m.name() == name)
     }
 }
 
@@ -110,7 +118,7 @@ impl Weighting<'_> {
                 }
             }
             // Solved on the surface, not in the projection: `BiharmonicField::candidates`.
-            Method::Biharmonic => {}
+            Method::Biharmonic | Method::Rig => {}
             Method::NaturalNeighbour => {
                 // Outside the markers' hull the ring's sites take the rest: that share is left
                 // to the rigid head motion (the documented fallback).

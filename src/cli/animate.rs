@@ -373,7 +373,7 @@ fn wrinkle_stage(
     }))
 }
 
-struct Wrinkles {
+pub(super) struct Wrinkles {
     track: CompressionTrack,
     regions: RegionMaps,
     base: NormalMap,
@@ -381,17 +381,17 @@ struct Wrinkles {
 
 /// Eight evenly spaced frames (`positions` holds just those, `keys` their take frames), from the front, lit per pixel (through each frame's wrinkle map
 /// when wrinkles are on; blended on the GPU when the GPU deformed them).
-struct Sheet<'a> {
-    mesh: &'a crate::mesh::Mesh,
-    topo: &'a Topology,
-    retarget: &'a crate::retarget::Retarget,
-    positions: &'a [[f32; 3]],
-    keys: &'a [usize],
-    rate_hz: f64,
+pub(super) struct Sheet<'a> {
+    pub(super) mesh: &'a crate::mesh::Mesh,
+    pub(super) topo: &'a Topology,
+    pub(super) retarget: &'a crate::retarget::Retarget,
+    pub(super) positions: &'a [[f32; 3]],
+    pub(super) keys: &'a [usize],
+    pub(super) rate_hz: f64,
 }
 
 impl Sheet<'_> {
-    fn draw(
+    pub(super) fn draw(
         &self,
         wrinkles: Option<&Wrinkles>,
         ctx: Option<&crate::gpu::GpuContext>,

@@ -17,6 +17,10 @@ pub struct BindArgs {
     retarget: PathBuf,
     #[arg(long, value_enum, default_value_t = Method::Biharmonic)]
     method: Method,
+    /// Fit the weights to the mesh's own blendshapes (morph targets), with the biharmonic
+    /// weights as the prior where the rig says nothing: `--method rig`.
+    #[arg(long, conflicts_with = "method")]
+    from_rig: bool,
     /// Influences kept per vertex.
     #[arg(short, long, default_value_t = 8)]
     k: usize,
@@ -50,7 +54,11 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
     let mesh = load_mesh(&args.mesh, retarget.mesh_node.as_deref())?;
     let set = MarkerSet::resolve(args.markerset.as_deref().unwrap_or(&retarget.markerset))?;
     let opts = BindOptions {
-        method: args.method,
+        method: if args.from_rig {
+            Method::Rig
+        } else {
+            args.method
+        },
         k: args.k,
         sigma_rad: args.sigma,
         restrict: !args.no_restrict,

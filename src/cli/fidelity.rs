@@ -19,7 +19,9 @@ pub struct FidelityArgs {
     mesh: Option<PathBuf>,
     #[arg(long)]
     correspondence: Option<PathBuf>,
-    /// A synthetic performance (jaw-brows-smile or asymmetric) instead of the mesh's animation.
+    /// A synthetic performance (jaw-brows-smile or asymmetric) instead of the mesh's animation;
+    /// `rig`: the synthetic motion's parts as six morph targets of the mesh, played by random
+    /// weight curves (for the rig paths, `--methods rig --blendshapes`).
     #[arg(long)]
     synthetic: Option<String>,
     /// With a synthetic performance: add a lower-teeth part inside the mouth (apart from the
@@ -34,6 +36,14 @@ pub struct FidelityArgs {
     amplify: Vec<f32>,
     #[command(flatten)]
     chain: super::chain_args::ChainArgs,
+    /// With a rigged mesh's own animation: also solve the take for the rig's weights
+    /// (`solve-blendshapes`) and score the mesh they pose and the weights against the true ones.
+    #[arg(long)]
+    blendshapes: bool,
+    /// What the take's rest frame holds for the blendshape solve: neutral (all weights 0) or
+    /// from-take (fitted from the rest markers' shape: the take is the rig's own face).
+    #[arg(long, default_value = "neutral", value_parser = ["neutral", "from-take"])]
+    rest_pose: String,
     /// Skip the run with the head motion estimated from the rigid markers and put back.
     #[arg(long)]
     no_head_motion_run: bool,
@@ -75,15 +85,20 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
     };
     let perf = match synthetic {
         Some(name) => {
-            let motion = Motion::named(&name).with_context(|| {
-                format!("--synthetic '{name}': expected jaw-brows-smile or asymmetric")
-            })?;
             let mesh = if args.teeth {
                 with_lower_teeth(&mesh, &corr, &set)?
             } else {
                 mesh
             };
-            performance(&mesh, &corr, &set, &motion)?
+            if name == "rig" {
+                let rigged = crate::fidelity::synthetic::rig(&mesh, &corr, &set)?;
+                crate::fidelity::synthetic::rig_performance(&rigged, 150, 30.0, 1)?
+            } else {
+                let motion = Motion::named(&name).with_context(|| {
+                    format!("--synthetic '{name}': expected jaw-brows-smile, asymmetric or rig")
+                })?;
+                performance(&mesh, &corr, &set, &motion)?
+            }
         }
         None if args.teeth => bail!("--teeth goes with a synthetic performance"),
         None => {
@@ -103,6 +118,10 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
         amplify: args.amplify.clone(),
         chain,
         with_head_motion: !args.no_head_motion_run,
+        blendshapes: args.blendshapes.then(|| crate::rig::SolveOptions {
+            rest: super::solve::rest_pose(&args.rest_pose),
+            ..Default::default()
+        }),
     };
     let report = evaluate(&perf, &corr, &corr_path, &set, &opts)?;
     let errors_of = |m: Method| &report.vertex_errors[m.name()];
@@ -128,16 +147,22 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
             .filter_map(|&v| perf.mesh.positions.get(v as usize))
             .map(|p| glam::Vec3::from(*p));
         let face = crate::picture::crop_around(&perf.mesh, points, 0.4);
-        let tiles: Vec<_> = methods
-            .iter()
-            .map(|&m| {
+        let names = methods.iter().map(|m| m.name()).chain(
+            report
+                .blendshapes
+                .as_ref()
+                .map(|_| crate::fidelity::rig::RUN),
+        );
+        let tiles: Vec<_> = names
+            .map(|name| {
                 let overall = report
                     .runs
                     .iter()
-                    .find(|r| r.method == m.name() && !r.head_motion)
+                    .find(|r| r.method == name && !r.head_motion)
                     .map_or(f64::NAN, |r| r.score.overall);
-                let title = format!("{}: {overall:.3}", m.name());
-                draw_weight_map(&face, errors_of(m), View::facing(&frame), 480, &title)
+                let title = format!("{name}: {overall:.3}");
+                let map = &report.vertex_errors[name];
+                draw_weight_map(&face, map, View::facing(&frame), 480, &title)
             })
             .collect();
         crate::picture::contact_sheet(&tiles, tiles.len().min(4)).save_png(path)?;
@@ -189,5 +214,27 @@ fn print_table(r: &FidelityReport) {
     }
     for (m, a) in &r.best_amplify {
         println!("lowest error for {m}: amplify {a}");
+    }
+    if let Some(b) = &r.blendshapes {
+        let seen = b.shapes.iter().filter(|s| s.seen).count();
+        println!(
+            "blendshape weights: RMS error {:.3} over the {seen} shapes the markers see, {:.3} over \
+             the {} they do not (full weight moves no marker by {} of the face); marker residual \
+             {:.4} of the face",
+            b.rms_seen,
+            b.rms_unseen,
+            b.shapes.len() - seen,
+            crate::fidelity::rig::SEEN,
+            b.residual
+        );
+        let unseen: Vec<&str> = b
+            .shapes
+            .iter()
+            .filter(|s| !s.seen)
+            .map(|s| s.name.as_str())
+            .collect();
+        if !unseen.is_empty() {
+            println!("  not seen by the markers: {}", unseen.join(", "));
+        }
     }
 }

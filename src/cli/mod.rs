@@ -15,6 +15,7 @@ mod progress;
 mod propose;
 mod render;
 mod retarget;
+mod solve;
 mod stream;
 mod view;
 mod view_live;
@@ -53,6 +54,8 @@ enum Command {
     Bind(bind::BindArgs),
     /// Animate a mesh with a take: retarget, bind, deform every frame; glTF and .npy out.
     Animate(animate::AnimateArgs),
+    /// A take as a rigged mesh's own blendshape weights per frame: glTF animation, CSV curves.
+    SolveBlendshapes(solve::SolveArgs),
     /// Age regression and shape changes of a head (thesis eq. 8.1–8.8), topology kept.
     Morph(morph::MorphArgs),
     /// Render stimuli headless: an experiment (meshes × takes × conditions) or one stimulus.
@@ -129,6 +132,7 @@ pub fn main() -> i32 {
         Command::Retarget(args) => retarget::run_retarget(args),
         Command::ProposeCorrespondence(args) => propose::run(args),
         Command::Bind(args) => bind::run_bind(args),
+        Command::SolveBlendshapes(args) => solve::run_solve(args),
         Command::Bench(args) => bench::run_bench(args),
         Command::Stream(args) => stream::run_stream(args),
         Command::View(args) => view::run_view(args),

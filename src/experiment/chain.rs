@@ -79,15 +79,28 @@ impl Prepared {
     }
 }
 
-/// Prepares `mesh` for `raw` (a labelled take with the head's own motion in it).
-pub fn prepare(
-    mesh: Mesh,
+/// The marker half of the chain: the take with its head motion split off and its gaps
+/// followed, and the markers retargeted onto the mesh. What a rig's blendshape solve needs.
+pub struct PreparedMarkers {
+    /// The take with its head motion removed: the expression alone.
+    pub take: Take,
+    /// The head motion.
+    pub head: HeadTrack,
+    /// The markers retargeted onto the mesh (computed, or the saved one).
+    pub retarget: Retarget,
+    /// What the chain had to make up (markers missing in some frames).
+    pub notes: Vec<String>,
+}
+
+/// The marker half of `prepare`: head motion, gaps, retarget.
+pub fn prepare_markers(
+    mesh: &Mesh,
     raw: &Take,
     correspondence: &Correspondence,
     correspondence_path: &Path,
     set: &MarkerSet,
     opts: &ChainOptions,
-) -> Result<Prepared> {
+) -> Result<PreparedMarkers> {
     let rest = match &opts.saved_retarget {
         Some(r) => r.rest_frame(),
         None => rest_frame(raw, opts.retarget.rest_frame)?,
@@ -106,10 +119,10 @@ pub fn prepare(
         (stabilise(raw, &head), head)
     };
     let notes = follow_neighbours(&mut take);
-    let mesh_hash = crate::mesh::content_hash(&mesh);
+    let mesh_hash = crate::mesh::content_hash(mesh);
     let retarget = match &opts.saved_retarget {
         Some(r) => {
-            r.check_mesh(&mesh, &mesh_hash)?;
+            r.check_mesh(mesh, &mesh_hash)?;
             r.clone()
         }
         None => {
@@ -121,16 +134,43 @@ pub fn prepare(
             };
             let mut r = retarget(
                 &take,
-                &mesh,
+                mesh,
                 correspondence,
                 correspondence_path,
                 set,
                 &at_rest,
             )?;
-            r.mesh_hash = Some(mesh_hash.clone());
+            r.mesh_hash = Some(mesh_hash);
             r
         }
     };
+    Ok(PreparedMarkers {
+        take,
+        head,
+        retarget,
+        notes,
+    })
+}
+
+/// Prepares `mesh` for `raw` (a labelled take with the head's own motion in it).
+pub fn prepare(
+    mesh: Mesh,
+    raw: &Take,
+    correspondence: &Correspondence,
+    correspondence_path: &Path,
+    set: &MarkerSet,
+    opts: &ChainOptions,
+) -> Result<Prepared> {
+    let PreparedMarkers {
+        take,
+        head,
+        retarget,
+        notes,
+    } = prepare_markers(&mesh, raw, correspondence, correspondence_path, set, opts)?;
+    let mesh_hash = retarget
+        .mesh_hash
+        .clone()
+        .unwrap_or_else(|| crate::mesh::content_hash(&mesh));
     let topo = Topology::new(&mesh);
     let binding = match &opts.saved_binding {
         Some(b) => {

@@ -128,11 +128,16 @@ pub(crate) fn write_container(path: &Path, doc: &Value, mut bin: Bin) -> Result<
     doc["buffers"] = json!([{ "byteLength": bin.data.len() }]);
     doc["bufferViews"] = std::mem::take(&mut bin.views).into();
     doc["accessors"] = std::mem::take(&mut bin.accessors).into();
-    let mut text = serde_json::to_vec(&doc).unwrap_or_default();
+    write_glb(path, &doc, &bin.data)
+}
+
+/// The GLB container of `doc` and its (4-byte padded) BIN chunk `data`, written atomically.
+pub(crate) fn write_glb(path: &Path, doc: &Value, data: &[u8]) -> Result<()> {
+    let mut text = serde_json::to_vec(doc).unwrap_or_default();
     while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
-    let total = 12 + 8 + text.len() + 8 + bin.data.len();
+    let total = 12 + 8 + text.len() + 8 + data.len();
     crate::io::write_atomic_with(path, |w| {
         w.write_all(b"glTF")?;
         w.write_all(&2u32.to_le_bytes())?;
@@ -140,8 +145,8 @@ pub(crate) fn write_container(path: &Path, doc: &Value, mut bin: Bin) -> Result<
         w.write_all(&(text.len() as u32).to_le_bytes())?;
         w.write_all(b"JSON")?;
         w.write_all(&text)?;
-        w.write_all(&(bin.data.len() as u32).to_le_bytes())?;
+        w.write_all(&(data.len() as u32).to_le_bytes())?;
         w.write_all(b"BIN\0")?;
-        w.write_all(&bin.data)
+        w.write_all(data)
     })
 }

@@ -4,4 +4,5 @@
 pub mod glb;
 mod gltf_doc;
 pub mod npy;
+pub mod rig_animation;
 pub mod skinned;

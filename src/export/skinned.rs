@@ -59,6 +59,18 @@ impl Skin {
             ));
         }
         influences.validate(m)?;
+        // A glTF skin's weights are non-negative; a rig-fitted binding's may not be.
+        if let Some(i) = influences.weights.iter().position(|&w| w < 0.0) {
+            return Err(Error::invalid(
+                "skin",
+                format!(
+                    "vertex {} has a negative weight ({}): a glTF skin cannot hold it (a \
+                     binding fitted to a rig); export the frames as morph targets instead",
+                    i / influences.k,
+                    influences.weights[i]
+                ),
+            ));
+        }
         let pivot = Vec3::from(rig.pivot);
         let mut names = vec!["body".to_string(), "head".to_string()];
         let mut parents = vec![None, Some(BODY)];

@@ -3,6 +3,7 @@
 //! the correspondence vertices as a take, projected back onto the same mesh through the normal
 //! chain (retarget → bind → deform), and scored against the truth.
 
+pub mod rig;
 pub mod score;
 pub mod synthetic;
 
@@ -24,6 +25,9 @@ pub struct Performance {
     pub rate_hz: f64,
     /// True positions per frame, `frames[f][v]`, mesh units.
     pub frames: Vec<Vec<[f32; 3]>>,
+    /// The rig's true weights per frame, `weights[f * targets + s]`, when the performance is
+    /// the mesh's own morph animation.
+    pub weights: Option<Vec<f32>>,
 }
 
 impl Performance {
@@ -47,6 +51,7 @@ impl Performance {
             rate_hz: anim.rate_hz(),
             mesh,
             frames,
+            weights: Some(anim.weights.clone()),
         })
     }
 

@@ -24,6 +24,9 @@ pub struct FidelityOptions {
     /// Also run the chain with the head motion estimated and put back, as `animate` does for
     /// a take with head motion.
     pub with_head_motion: bool,
+    /// With a rigged mesh: also solve the take for the rig's weights (`solve-blendshapes`) and
+    /// score the mesh they pose.
+    pub blendshapes: Option<crate::rig::SolveOptions>,
 }
 
 /// One region's share of the error.
@@ -89,8 +92,11 @@ pub struct FidelityReport {
     pub markers: usize,
     /// Metres per mesh unit of the sampled take (see `take_scale`).
     pub metres_per_unit: f64,
-    /// Every run, in method order: each amplification, then the head-motion run when asked.
+    /// Every run, in method order: each amplification, then the head-motion run when asked;
+    /// the blendshape solve's last.
     pub runs: Vec<Run>,
+    /// The blendshape solve's weights against the true ones, when it ran.
+    pub blendshapes: Option<super::rig::BlendshapeScore>,
     /// The amplification with the lowest overall error, per method (no head motion).
     pub best_amplify: BTreeMap<String, f32>,
     /// Per method, at the first amplification without head motion: each vertex's RMS error
@@ -100,7 +106,7 @@ pub struct FidelityReport {
 }
 
 /// Which vertices belong where, from the rest mesh.
-struct Groups {
+pub(super) struct Groups {
     /// Region name of each vertex's nearest marker ("detached parts" off the skin).
     region: Vec<String>,
     /// Whether each vertex lies on a part of the mesh that a marker sits on.
@@ -111,7 +117,7 @@ struct Groups {
     up: DVec3,
 }
 
-fn groups(perf: &Performance, corr: &Correspondence, set: &MarkerSet) -> Result<Groups> {
+pub(super) fn groups(perf: &Performance, corr: &Correspondence, set: &MarkerSet) -> Result<Groups> {
     let mesh = &perf.mesh;
     let markers: Vec<(&String, usize)> = corr
         .vertices
@@ -226,11 +232,13 @@ pub fn evaluate(
     let groups = groups(perf, corr, set)?;
     let mut runs = Vec::new();
     let (mut best_amplify, mut vertex_errors) = (BTreeMap::new(), BTreeMap::new());
+    let mut retarget = None;
     for &method in &opts.methods {
         let mut chain = opts.chain.clone();
         chain.bind.method = method;
         chain.keep_take_as_is = true;
         let p = prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?;
+        retarget.get_or_insert_with(|| p.retarget.clone());
         let mut best = (f64::INFINITY, 1.0);
         for (i, &a) in opts.amplify.iter().enumerate() {
             let (score, map) = score_prepared(perf, &p, a, false, &groups)?;
@@ -264,7 +272,26 @@ pub fn evaluate(
             });
         }
     }
+    let mut blendshapes = None;
+    if let Some(solve) = &opts.blendshapes {
+        let retarget = match retarget {
+            Some(r) => r,
+            None => {
+                let chain = ChainOptions {
+                    keep_take_as_is: true,
+                    ..opts.chain.clone()
+                };
+                prepare(perf.mesh.clone(), &take, corr, corr_path, set, &chain)?.retarget
+            }
+        };
+        let (run, score, map) =
+            super::rig::score_blendshapes(perf, &take, &retarget, solve, &groups)?;
+        vertex_errors.insert(run.method.clone(), map);
+        runs.push(run);
+        blendshapes = Some(score);
+    }
     Ok(FidelityReport {
+        blendshapes,
         performance: perf.name.clone(),
         vertices: perf.mesh.vertex_count(),
         frames: perf.frame_count(),
@@ -297,6 +324,18 @@ fn score_prepared(
         crate::deform::RunOptions::positions(amplify, head_motion),
         &mut out,
     );
+    Ok(score_positions(perf, &out, g))
+}
+
+/// Scores predicted positions `out` (`frames × vertices`) against the truth, with each
+/// vertex's relative RMS error.
+pub(super) fn score_positions(
+    perf: &Performance,
+    out: &[[f32; 3]],
+    g: &Groups,
+) -> (Score, Vec<f32>) {
+    let frames = perf.frame_count();
+    let v = perf.mesh.vertex_count();
     let d = |a: [f32; 3], b: [f32; 3]| Vec3::from(a).as_dvec3() - Vec3::from(b).as_dvec3();
     // Per vertex: Σ|error|², Σ|true|², Σ|predicted|² over frames.
     let mut err = vec![0.0f64; v];
@@ -337,14 +376,14 @@ fn score_prepared(
         ratio(over(&err), over(&truth))
     };
     let mv = &g.marker_vertices;
-    let lips = lips_open(perf, &out, g);
+    let lips = lips_open(perf, out, g);
     let n = frames as f64;
     let rms_true = (t_all / (n * v as f64)).sqrt().max(1e-30);
     let map = err
         .iter()
         .map(|e| ((e / n).sqrt() / rms_true) as f32)
         .collect();
-    Ok((
+    (
         Score {
             overall: ratio(e_all, t_all),
             skin: on_skin(true),
@@ -372,7 +411,7 @@ fn score_prepared(
             lips_open_frame: lips.map(|l| l.0),
         },
         map,
-    ))
+    )
 }
 
 /// (frame, error) of the lips-open measure: at the frame where the lower-lip markers are

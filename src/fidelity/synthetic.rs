@@ -236,7 +236,121 @@ pub fn performance(
         mesh: mesh.clone(),
         rate_hz: motion.rate_hz,
         frames,
+        weights: None,
     })
+}
+
+/// The synthetic motion's parts as a blendshape rig: `mesh` with one morph target per part at
+/// its peak (the jaw opened, each brow raised, each mouth corner pulled, a left sneer), for the
+/// rig paths (`solve-blendshapes`, `bind --method rig`) on any head with a correspondence.
+pub fn rig(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> Result<Mesh> {
+    let still = Motion {
+        name: "rig target",
+        frames: 2,
+        rate_hz: 30.0,
+        // Every wave sin²(π t / period) peaks at frame 1, t = period / 2.
+        jaw_period_s: 2.0 / 30.0,
+        brow_period_s: 2.0 / 30.0,
+        smile_period_s: 2.0 / 30.0,
+        jaw_deg: 0.0,
+        brow: [0.0; 2],
+        smile: [0.0; 2],
+        sneer: 0.0,
+    };
+    let parts: [(&str, Motion); 6] = [
+        (
+            "jawOpen",
+            Motion {
+                jaw_deg: 12.0,
+                ..still.clone()
+            },
+        ),
+        (
+            "browRaise_L",
+            Motion {
+                brow: [0.04, 0.0],
+                ..still.clone()
+            },
+        ),
+        (
+            "browRaise_R",
+            Motion {
+                brow: [0.0, 0.04],
+                ..still.clone()
+            },
+        ),
+        (
+            "smile_L",
+            Motion {
+                smile: [0.03, 0.0],
+                ..still.clone()
+            },
+        ),
+        (
+            "smile_R",
+            Motion {
+                smile: [0.0, 0.03],
+                ..still.clone()
+            },
+        ),
+        (
+            "sneer_L",
+            Motion {
+                sneer: 0.02,
+                ..still.clone()
+            },
+        ),
+    ];
+    let mut out = mesh.clone();
+    out.morph_targets = parts
+        .iter()
+        .map(|(name, motion)| {
+            let p = performance(mesh, corr, set, motion)?;
+            Ok(crate::mesh::MorphTarget {
+                name: name.to_string(),
+                position_deltas: p.frames[1]
+                    .iter()
+                    .zip(&mesh.positions)
+                    .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+                    .collect(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    Ok(out)
+}
+
+/// A performance of a rig's own targets: each weight a smooth random curve in [0, 1] (the mean
+/// of two sin² waves of random periods, less a random share so that shapes rest at 0 for a
+/// while), seeded. Frame 0 is the neutral face, as a performer's rest frame is.
+pub fn rig_performance(rig: &Mesh, frames: usize, rate_hz: f64, seed: u64) -> Result<Performance> {
+    let targets = rig.morph_targets.len();
+    let mut rng = crate::clean::corrupt::Rng::new(seed);
+    let waves: Vec<[f64; 3]> = (0..targets)
+        .map(|_| {
+            [
+                0.6 + 2.0 * rng.uniform(),
+                0.4 + 1.5 * rng.uniform(),
+                0.3 * rng.uniform(),
+            ]
+        })
+        .collect();
+    let mut weights = Vec::with_capacity(frames * targets);
+    for f in 0..frames {
+        let t = f as f64 / rate_hz;
+        for w in &waves {
+            let a = (std::f64::consts::PI * t / w[0]).sin().powi(2);
+            let b = (std::f64::consts::PI * t / w[1]).sin().powi(2);
+            // Below `w[2]` the shape rests: weights sit on the lower bound as real curves do.
+            weights.push(((0.5 * (a + b) - w[2]) / (1.0 - w[2])).clamp(0.0, 1.0) as f32);
+        }
+    }
+    let anim = crate::mesh::gltf_animation::MorphAnimation {
+        name: format!("synthetic rig performance (seed {seed})"),
+        times_s: (0..frames).map(|f| (f as f64 / rate_hz) as f32).collect(),
+        targets,
+        weights,
+    };
+    Performance::from_morph_animation(rig.clone(), &anim)
 }
 
 /// `mesh` with a lower-teeth part added inside the mouth: a strip bent as a dental arch, apart

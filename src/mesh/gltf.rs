@@ -65,6 +65,20 @@ pub(super) fn select(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<Se
     })
 }
 
+/// The index of the node `load_gltf(path, node)` loads the mesh of (its instance), and the
+/// number of morph targets of that mesh's first primitive.
+pub fn instance_node(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<(usize, usize)> {
+    let chosen = select(path, bytes, node)?;
+    let targets = chosen
+        .doc
+        .nodes()
+        .nth(chosen.node)
+        .and_then(|n| n.mesh())
+        .and_then(|m| m.primitives().next())
+        .map_or(0, |p| p.morph_targets().len());
+    Ok((chosen.node, targets))
+}
+
 /// Parses without validation first so a required extension is reported as such (validation
 /// would reject it with a generic message), then validates.
 fn parse(path: &Path, bytes: &[u8]) -> Result<(Document, Option<Vec<u8>>)> {

@@ -43,19 +43,7 @@ impl MorphAnimation {
 
     /// The mesh at key `frame`: base positions plus the weighted target deltas.
     pub fn positions(&self, mesh: &Mesh, frame: usize) -> Vec<[f32; 3]> {
-        let w = &self.weights[frame * self.targets..(frame + 1) * self.targets];
-        let mut out = mesh.positions.clone();
-        for (target, &wt) in mesh.morph_targets.iter().zip(w) {
-            if wt == 0.0 {
-                continue;
-            }
-            for (p, d) in out.iter_mut().zip(&target.position_deltas) {
-                for k in 0..3 {
-                    p[k] += wt * d[k];
-                }
-            }
-        }
-        out
+        mesh.posed(&self.weights[frame * self.targets..(frame + 1) * self.targets])
     }
 }
 

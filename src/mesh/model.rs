@@ -38,6 +38,23 @@ impl Mesh {
     pub fn triangle_count(&self) -> usize {
         self.triangles.len()
     }
+    /// The positions with the morph targets added at `weights` (one per target, in order;
+    /// missing ones count as 0).
+    pub fn posed(&self, weights: &[f32]) -> Vec<[f32; 3]> {
+        let mut out = self.positions.clone();
+        for (target, &w) in self.morph_targets.iter().zip(weights) {
+            if w == 0.0 {
+                continue;
+            }
+            for (p, d) in out.iter_mut().zip(&target.position_deltas) {
+                for k in 0..3 {
+                    p[k] += w * d[k];
+                }
+            }
+        }
+        out
+    }
+
     /// Axis-aligned bounds (min, max); zeros for an empty mesh.
     pub fn bounds(&self) -> ([f32; 3], [f32; 3]) {
         if self.positions.is_empty() {

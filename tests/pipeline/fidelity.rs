@@ -76,6 +76,7 @@ fn score(case: &Case, methods: &[Method], chain: ChainOptions) -> FidelityReport
         amplify: vec![1.0],
         chain,
         with_head_motion: false,
+        blendshapes: None,
     };
     evaluate(&case.perf, &case.corr, &case.corr_path, &case.set, &opts).unwrap()
 }

@@ -20,4 +20,5 @@ mod mesh_real;
 mod morph;
 mod register;
 mod retarget;
+mod rig;
 mod take_readers;
