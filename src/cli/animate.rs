@@ -210,13 +210,19 @@ fn skin(args: &AnimateArgs, p: &Prepared) -> Result<Option<Skin>> {
                 .map_or([0.0; 3], |r| r.as_vec3().to_array())
         })
         .collect();
-    Ok(Some(Skin::new(
+    let skin = Skin::new(
         &p.binding.influences,
         &p.rig,
         &p.binding.marker_names,
         &rest,
         args.max_influences as usize,
-    )?))
+    );
+    Ok(Some(skin.with_context(|| {
+        format!(
+            "--gltf skinned with the {} binding (--gltf morph writes any binding)",
+            p.binding.options.method.name()
+        )
+    })?))
 }
 
 /// What the deformation pass kept for the outputs.

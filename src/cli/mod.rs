@@ -19,6 +19,7 @@ mod solve;
 mod stream;
 mod view;
 mod view_live;
+mod view_rig;
 mod view_scene;
 mod wrinkle;
 

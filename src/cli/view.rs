@@ -69,6 +69,10 @@ pub struct ViewArgs {
     /// the take, which stays the reference: its labels, and its rest frame as the rest pose.
     #[arg(long)]
     live: Option<String>,
+    /// Play the mesh's own blendshape rig: each frame's markers (the take's or `--live` ones)
+    /// solved for its weights (as `solve-blendshapes`) and posed by the GPU engine.
+    #[arg(long, conflicts_with_all = ["method", "binding"])]
+    rig: bool,
 }
 
 struct Window3 {
@@ -235,7 +239,8 @@ impl App {
         if let Some(url) = &self.args.live {
             self.live = Some(super::view_live::Live::new(url, &p, &self.set)?);
         }
-        let scene = Scene::new(&ctx, p, &self.set, (config.width, config.height), format)?;
+        let size = (config.width, config.height);
+        let scene = Scene::new(&ctx, p, &self.set, size, format, self.args.rig)?;
         let framing = framing(&scene.p, config.width, config.height);
         eprintln!(
             "{} on {}; keys: {KEYS}",
@@ -280,7 +285,7 @@ impl App {
         };
         let (deltas, head) = match &mut self.live {
             Some(live) => {
-                live.poll(&s.p)?;
+                live.poll(&s.p, s.rig.as_mut())?;
                 if live.deltas.len() != m {
                     live.deltas = vec![[0.0; 3]; m];
                 }
@@ -413,6 +418,10 @@ impl App {
         let (Some(w), None) = (&self.state, &self.rebind) else {
             return;
         };
+        if self.args.rig {
+            eprintln!("--rig plays the mesh's own targets: there is no binding to change");
+            return;
+        }
         let all = Method::ALL;
         let i = all.iter().position(|m| *m == w.scene.method).unwrap_or(0);
         let next = all[(i + 1) % all.len()];
@@ -445,6 +454,7 @@ impl App {
                 &self.set,
                 (w.config.width, w.config.height),
                 w.config.format,
+                false,
             )?;
             eprintln!("now {}", w.scene.method.name());
         }

@@ -55,7 +55,12 @@ impl Live {
     }
 
     /// Takes the newest frame waiting, if any, into `deltas` and `head`; whether one came.
-    pub fn poll(&mut self, p: &Prepared) -> Result<bool> {
+    /// With `rig`, the frame is solved for the rig's weights and driven instead.
+    pub fn poll(
+        &mut self,
+        p: &Prepared,
+        rig: Option<&mut super::view_rig::RigPlay>,
+    ) -> Result<bool> {
         let mut newest = None;
         while let Some(f) = self.source.next_frame(Duration::from_millis(1))? {
             newest = Some(f);
@@ -69,11 +74,16 @@ impl Live {
         for (s, c) in self.seen.iter_mut().zip(&self.columns) {
             *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
         }
-        let mut mapper = FrameMapper::new(&p.retarget, &p.binding.marker_names)?;
-        if self.deltas.len() != mapper.markers() {
-            self.deltas = vec![[0.0; 3]; mapper.markers()];
+        match rig {
+            Some(rig) => rig.frame(p, &self.seen, &mut self.deltas)?,
+            None => {
+                let mut mapper = FrameMapper::new(&p.retarget, &p.binding.marker_names)?;
+                if self.deltas.len() != mapper.markers() {
+                    self.deltas = vec![[0.0; 3]; mapper.markers()];
+                }
+                mapper.map(&self.seen, &mut self.deltas)?;
+            }
         }
-        mapper.map(&self.seen, &mut self.deltas)?;
         self.head = mesh_pose(&p.retarget, steady.head.rotation, steady.head.translation);
         self.frames += 1;
         Ok(true)

@@ -24,18 +24,30 @@ pub(super) struct Scene {
     pub engine: DeformEngine,
     pub renderer: StimulusRenderer,
     pub wrinkles: Option<(CompressionTrack, WrinkleBlender)>,
+    /// `--rig`: the rig's solve and drive (the engine runs its virtual markers).
+    pub rig: Option<super::view_rig::RigPlay>,
 }
 
 impl Scene {
     pub fn new(
         ctx: &GpuContext,
-        p: Prepared,
+        mut p: Prepared,
         set: &MarkerSet,
         size: (u32, u32),
         format: wgpu::TextureFormat,
+        rig: bool,
     ) -> Result<Scene> {
         let keys: Vec<usize> = (0..p.take.frames()).collect();
-        let batch = p.frame_batch(&keys)?;
+        let mut batch = p.frame_batch(&keys)?;
+        let rig = match rig {
+            true => {
+                let play = super::view_rig::RigPlay::new(&p)?;
+                batch = play.batch(&p, &batch)?;
+                p.binding = play.binding(&p);
+                Some(play)
+            }
+            false => None,
+        };
         let engine = DeformEngine::new(ctx, &p.mesh_setup())?;
         let renderer =
             StimulusRenderer::with_format(ctx, &engine, &p.mesh, size.0, size.1, format)?;
@@ -60,6 +72,7 @@ impl Scene {
             engine,
             renderer,
             wrinkles,
+            rig,
         })
     }
 }

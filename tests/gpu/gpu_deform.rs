@@ -392,3 +392,65 @@ fn a_frame_run_alone_equals_the_same_frame_in_a_batch() {
         .unwrap_err();
     assert!(err.to_string().contains("marker displacements"), "{err}");
 }
+
+#[test]
+fn the_gpu_poses_a_blendshape_rig_through_its_virtual_markers() {
+    // Issue 22's real-time path (`view --rig`): the rig's targets as three virtual markers each
+    // (`rig::RigDrive`), posed by the engine, equal the rig's own base + Σ w·target.
+    let Some(ctx) = context("the_gpu_poses_a_blendshape_rig_through_its_virtual_markers") else {
+        return;
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
+    let corr = markerskin::markerset::Correspondence::load(&corr_path).unwrap();
+    let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
+    let mesh = load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
+    let rigged = markerskin::fidelity::synthetic::rig(&mesh, &corr, &set).unwrap();
+    let drive = markerskin::rig::RigDrive::new(&rigged).unwrap();
+    let topo = Topology::new(&rigged);
+    let rig = HeadRig {
+        pivot: [0.0; 3],
+        weights: vec![1.0; rigged.vertex_count()],
+    };
+    let setup = MeshSetup {
+        mesh: &rigged,
+        topology: &topo,
+        influences: &drive.influences,
+        rig: &rig,
+        marker_count: drive.markers(),
+        marker_rest: &[],
+        pairs: &[],
+    };
+    let mut engine = DeformEngine::new(&ctx, &setup).unwrap();
+    let poses: [[f64; 6]; 3] = [
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.3, 0.8, 0.1, 0.5, 0.0, 1.0],
+        [0.0, 0.2, 0.9, 0.0, 0.7, 0.4],
+    ];
+    let mut deltas = vec![[0.0f32; 3]; poses.len() * drive.markers()];
+    for (w, out) in poses.iter().zip(deltas.chunks_exact_mut(drive.markers())) {
+        drive.deltas(w, out);
+    }
+    let batch = FrameBatch {
+        markers: drive.markers(),
+        deltas,
+        head: vec![HeadPose::IDENTITY; poses.len()],
+    };
+    let opts = RunOptions::positions(1.0, false);
+    engine.run(&ctx, &batch, opts).unwrap();
+    let got = engine.read(&ctx, false).unwrap().positions;
+    let v = rigged.vertex_count();
+    let size = {
+        let (lo, hi) = rigged.bounds();
+        (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f32>().sqrt()
+    };
+    for (f, w) in poses.iter().enumerate() {
+        let want = rigged.posed(&w.map(|x| x as f32));
+        let worst = got[f * v..(f + 1) * v]
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (0..3).map(|k| (a[k] - b[k]).abs()).fold(0.0f32, f32::max))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5 * size, "pose {f}: {worst} of a {size} head");
+    }
+}

@@ -162,3 +162,75 @@ fn view_live_shows_the_frames_a_stream_sends() {
     let background = *picture.get_pixel(0, 0);
     assert!(picture.pixels().filter(|p| **p != background).count() > 640 * 360 / 5);
 }
+
+#[test]
+fn view_rig_plays_a_meshs_own_blendshapes() {
+    if !xvfb("view_rig_plays_a_meshs_own_blendshapes") {
+        return;
+    }
+    // The embedded head as a six-target rig, written as a GLB.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let corr_path = root.join("assets/correspondences/LeePerrySmith.toml");
+    let corr = markerskin::markerset::Correspondence::load(&corr_path).unwrap();
+    let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
+    let mesh = markerskin::mesh::load_mesh(&root.join("assets/LeePerrySmith.glb"), None).unwrap();
+    let rigged = markerskin::fidelity::synthetic::rig(&mesh, &corr, &set).unwrap();
+    let shapes = rigged.morph_targets.len();
+    let keyed: Vec<[f32; 3]> = (0..shapes)
+        .flat_map(|s| {
+            let mut w = vec![0.0; shapes];
+            w[s] = 1.0;
+            rigged.posed(&w)
+        })
+        .collect();
+    let times: Vec<f32> = (0..shapes).map(|s| s as f32).collect();
+    let dir = std::env::temp_dir().join(format!("markerskin-view-rig-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rig_path = dir.join("rig.glb");
+    markerskin::export::glb::write_animated_glb(&rig_path, &rigged, &keyed, &times).unwrap();
+    let out = dir.join("rig.png");
+    let run = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x720x24"])
+        .arg(env!("CARGO_BIN_EXE_markerskin"))
+        .args(["view", "--rig", "--mesh"])
+        .arg(&rig_path)
+        .arg("--correspondence")
+        .arg(&corr_path)
+        .args([
+            "--every-frame",
+            "--start",
+            "600",
+            "--width",
+            "640",
+            "--height",
+            "360",
+        ])
+        .arg("--screenshot")
+        .arg(&out)
+        .args(["--screenshot-after", "5"])
+        .current_dir(root)
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&run.stdout).to_string();
+    assert!(
+        run.status.success(),
+        "view --rig: {}\n{said}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let picture = image::open(&out).unwrap().to_rgb8();
+    let background = *picture.get_pixel(0, 0);
+    assert!(picture.pixels().filter(|p| **p != background).count() > 640 * 360 / 5);
+    // The embedded head has no targets: refused, by name, in one line.
+    let plain = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1280x720x24"])
+        .arg(env!("CARGO_BIN_EXE_markerskin"))
+        .args(["view", "--rig", "--width", "320", "--height", "180"])
+        .current_dir(root)
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&plain.stderr);
+    assert_eq!(plain.status.code(), Some(2), "{err}");
+    assert!(err.contains("no morph targets"), "{err}");
+}

@@ -14,15 +14,16 @@ use markerskin::mesh::load_mesh;
 use markerskin::retarget::motion::MotionScaling;
 use std::path::{Path, PathBuf};
 
-fn root() -> &'static Path {
+pub(crate) fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-struct Case {
-    perf: Performance,
-    corr: Correspondence,
-    corr_path: PathBuf,
-    set: MarkerSet,
+/// A performance with its correspondence (shared with the rig tests).
+pub(crate) struct Case {
+    pub(crate) perf: Performance,
+    pub(crate) corr: Correspondence,
+    pub(crate) corr_path: PathBuf,
+    pub(crate) set: MarkerSet,
 }
 
 fn lee(motion: &Motion) -> Case {
@@ -47,7 +48,7 @@ fn lee_with(motion: &Motion, teeth: bool) -> Case {
     }
 }
 
-fn facecap() -> Option<Case> {
+pub(crate) fn facecap() -> Option<Case> {
     let mesh_path = root().join("../shared/data/meshes/facecap/facecap_decoded.glb");
     if !mesh_path.exists() {
         eprintln!(

@@ -8,24 +8,15 @@ use markerskin::bind::{BindOptions, Binding, Method};
 use markerskin::experiment::chain::{prepare_markers, ChainOptions};
 use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport};
 use markerskin::fidelity::synthetic::{rig, rig_performance};
-use markerskin::fidelity::{sample_take, take_scale, Performance};
+use markerskin::fidelity::{sample_take, take_scale};
 use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::gltf_animation::load_morph_animation;
 use markerskin::mesh::load_mesh;
 use markerskin::rig::{solve_take, RestPose, RigBasis, SolveOptions};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-struct Case {
-    perf: Performance,
-    corr: Correspondence,
-    corr_path: PathBuf,
-    set: MarkerSet,
-}
+use super::fidelity::{facecap, root, Case};
 
 /// The embedded head as a six-target rig, played with curves of `seed`.
 fn lee_rig(seed: u64) -> Case {
@@ -43,26 +34,23 @@ fn lee_rig(seed: u64) -> Case {
     }
 }
 
-fn facecap() -> Option<Case> {
-    let mesh_path = root().join("../shared/data/meshes/facecap/facecap_decoded.glb");
-    if !mesh_path.exists() {
-        eprintln!(
-            "skipped: {} is not there (the facecap case needs ../shared/data)",
-            mesh_path.display()
-        );
-        return None;
-    }
-    let corr_path = root().join("assets/correspondences/facecap_head.toml");
-    let corr = Correspondence::load(&corr_path).unwrap();
-    let set = MarkerSet::resolve("animface41").unwrap();
-    let mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref()).unwrap();
-    let anim = load_morph_animation(&mesh_path, corr.mesh_node.as_deref()).unwrap();
-    Some(Case {
-        perf: Performance::from_morph_animation(mesh, &anim).unwrap(),
-        corr,
-        corr_path,
-        set,
-    })
+/// The sampled take carried through the marker half of the chain, as the tests' rig solves it.
+fn markers(case: &Case) -> markerskin::experiment::chain::PreparedMarkers {
+    let scale = take_scale(&case.perf.mesh, &case.corr);
+    let take = sample_take(&case.perf, &case.corr, &case.set, scale).unwrap();
+    let chain = ChainOptions {
+        keep_take_as_is: true,
+        ..ChainOptions::default()
+    };
+    prepare_markers(
+        &case.perf.mesh,
+        &take,
+        &case.corr,
+        &case.corr_path,
+        &case.set,
+        &chain,
+    )
+    .unwrap()
 }
 
 fn score(case: &Case, methods: &[Method], rest: RestPose) -> FidelityReport {
@@ -140,21 +128,7 @@ fn the_rest_pose_is_read_from_the_take_when_the_rest_frame_holds_an_expression()
 #[test]
 fn the_solver_keeps_every_weight_in_its_bounds_and_is_causal() {
     let case = lee_rig(5);
-    let scale = take_scale(&case.perf.mesh, &case.corr);
-    let take = sample_take(&case.perf, &case.corr, &case.set, scale).unwrap();
-    let chain = ChainOptions {
-        keep_take_as_is: true,
-        ..ChainOptions::default()
-    };
-    let markers = prepare_markers(
-        &case.perf.mesh,
-        &take,
-        &case.corr,
-        &case.corr_path,
-        &case.set,
-        &chain,
-    )
-    .unwrap();
+    let markers = markers(&case);
     let basis = RigBasis::of_markers(&case.perf.mesh, &markers.retarget).unwrap();
     let opts = SolveOptions::default();
     let whole = solve_take(&markers.take, &markers.retarget, &basis, &opts).unwrap();
@@ -182,21 +156,7 @@ fn the_solver_keeps_every_weight_in_its_bounds_and_is_causal() {
 #[test]
 fn a_rig_fitted_binding_saves_and_loads_with_its_negative_weights() {
     let case = lee_rig(9);
-    let scale = take_scale(&case.perf.mesh, &case.corr);
-    let take = sample_take(&case.perf, &case.corr, &case.set, scale).unwrap();
-    let chain = ChainOptions {
-        keep_take_as_is: true,
-        ..ChainOptions::default()
-    };
-    let markers = prepare_markers(
-        &case.perf.mesh,
-        &take,
-        &case.corr,
-        &case.corr_path,
-        &case.set,
-        &chain,
-    )
-    .unwrap();
+    let markers = markers(&case);
     let mesh = &case.perf.mesh;
     let topo = markerskin::mesh::topology::Topology::new(mesh);
     let opts = BindOptions {
@@ -367,4 +327,44 @@ fn solve_blendshapes_writes_the_rig_back_with_its_curves_as_the_first_animation(
         "{err}"
     );
     assert!(!dir.join("none.glb").exists());
+}
+
+#[test]
+fn marker_noise_moves_the_solved_weights_little() {
+    // 0.3 mm of Gaussian noise per axis on every sample, an optical system's typical jitter,
+    // on the 0.25 m face the take is sampled at.
+    let case = lee_rig(13);
+    let clean = markers(&case);
+    let mut rng = markerskin::clean::corrupt::Rng::new(13);
+    let t = &clean.take;
+    let noisy: Vec<[f64; 3]> = t
+        .samples()
+        .iter()
+        .map(|p| p.map(|c| c + 3e-4 * rng.gaussian()))
+        .collect();
+    let noisy = markerskin::mocap::Take::new(t.labels.clone(), t.rate_hz, noisy).unwrap();
+    let basis = RigBasis::of_markers(&case.perf.mesh, &clean.retarget).unwrap();
+    let truth = case.perf.weights.as_ref().unwrap();
+    let rms = |w: &[f32]| {
+        let e: f64 = w
+            .iter()
+            .zip(truth)
+            .map(|(a, b)| f64::from(a - b).powi(2))
+            .sum();
+        (e / w.len() as f64).sqrt()
+    };
+    for (smoothness, sparsity) in [(0.001, 0.0001), (0.01, 0.001)] {
+        let opts = SolveOptions {
+            smoothness,
+            sparsity,
+            ..SolveOptions::default()
+        };
+        let exact = solve_take(t, &clean.retarget, &basis, &opts).unwrap();
+        let jittered = solve_take(&noisy, &clean.retarget, &basis, &opts).unwrap();
+        let (e, n) = (rms(&exact.weights), rms(&jittered.weights));
+        eprintln!(
+            "smoothness {smoothness} sparsity {sparsity}: weights RMS {e:.4} clean, {n:.4} noisy"
+        );
+        assert!(n < 0.05, "noisy weights {n}");
+    }
 }
