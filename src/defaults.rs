@@ -9,8 +9,13 @@ use crate::mocap::{read_take, Take};
 use crate::retarget::{retarget, Retarget, RetargetOptions};
 use std::path::{Path, PathBuf};
 
-/// A file of `assets/`: relative to the working directory when it is there, else to the crate.
+/// A file of `assets/`: under `MARKERSKIN_DATA` when it is set (the Python package points it at
+/// the copy it carries, so an installed package never reads the build machine's source tree),
+/// else relative to the working directory when it is there, else to the crate.
 pub fn asset(relative: &str) -> PathBuf {
+    if let Some(dir) = std::env::var_os("MARKERSKIN_DATA") {
+        return Path::new(&dir).join(relative);
+    }
     let here = Path::new(relative);
     if here.exists() {
         here.to_path_buf()
