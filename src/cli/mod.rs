@@ -154,8 +154,12 @@ pub fn main() -> i32 {
     }
 }
 
-/// 3 when the device failed (a script may retry elsewhere or with `--cpu`), 2 for the input.
+/// 3 when the device failed (a script may retry elsewhere or with `--cpu`), 1 when `render
+/// --check` found stimuli missing or corrupt, 2 for the input.
 fn exit_code(e: &anyhow::Error) -> i32 {
+    if e.downcast_ref::<render::Incomplete>().is_some() {
+        return 1;
+    }
     let gpu = e.chain().any(|c| {
         c.downcast_ref::<crate::Error>()
             .is_some_and(|e| e.gpu_fault().is_some())

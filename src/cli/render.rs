@@ -45,9 +45,26 @@ pub struct RenderArgs {
     shard: Shard,
     #[command(flatten)]
     engine: super::EngineFlags,
+    /// Render nothing: check the output folder against the experiment (every stimulus finished,
+    /// each one's frames and contact sheet still hashing to its record's SHA-256), rebuild the
+    /// manifest from what is finished, and exit 1 when anything is missing or corrupt.
+    #[arg(long)]
+    check: bool,
     #[arg(short, long)]
     output: PathBuf,
 }
+
+/// `render --check` found stimuli missing or corrupt (exit code 1).
+#[derive(Debug)]
+pub(super) struct Incomplete(String);
+
+impl std::fmt::Display for Incomplete {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Incomplete {}
 
 fn name_of(path: &Path) -> String {
     let stem = path
@@ -134,9 +151,45 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
             .as_deref()
             .unwrap_or(Path::new("command line")),
     )?;
+    if args.check {
+        return check(&exp, &args.output);
+    }
     let preference = args.engine.preference();
     let summary = render_batch(&exp, &args.output, args.shard, preference)?;
     finish(summary)
+}
+
+/// `--check`: what is finished and intact, what is not, one line each.
+fn check(exp: &Experiment, out: &Path) -> Result<()> {
+    let r = crate::experiment::check::check(exp, out)?;
+    for id in &r.missing {
+        println!("missing {id}");
+    }
+    for (id, why) in &r.corrupt {
+        println!("corrupt {id}: {why}");
+    }
+    for id in &r.partial {
+        println!("left half-written in .partial/: {id}");
+    }
+    println!(
+        "{}: {} of {} stimuli finished and intact, {} missing, {} corrupt; manifest {}",
+        exp.name,
+        r.intact.len(),
+        r.intact.len() + r.missing.len() + r.corrupt.len(),
+        r.missing.len(),
+        r.corrupt.len(),
+        out.join(crate::experiment::batch::MANIFEST).display()
+    );
+    if r.complete() {
+        Ok(())
+    } else {
+        Err(anyhow::Error::new(Incomplete(format!(
+            "{}: {} missing, {} corrupt",
+            out.display(),
+            r.missing.len(),
+            r.corrupt.len()
+        ))))
+    }
 }
 
 /// Runs `exp` on the engine `preference` picks and prints what happened.

@@ -4,6 +4,7 @@
 
 pub mod batch;
 pub mod chain;
+pub mod check;
 pub mod progress;
 pub mod spec;
 pub mod stimulus;

@@ -189,6 +189,33 @@ fn experiment_batches_shard_and_resume() {
     assert_ne!(sheet("on"), sheet("off"));
     let sums: std::collections::HashSet<&str> = rows.iter().map(|r| r[18].as_str()).collect();
     assert_eq!(sums.len(), 4);
+    // `--check` (issue 24): all four intact; then a frame corrupted by hand and a stimulus
+    // deleted are both named, the exit code is 1 and the manifest lists what is left.
+    let check = |code: i32| {
+        let o = markerskin(
+            &[
+                "render",
+                "--experiment",
+                spec.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+                "--check",
+            ],
+            &[],
+        );
+        assert_eq!(o.status.code(), Some(code), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    assert!(check(0).contains("4 of 4 stimuli finished and intact"));
+    let frame = out.join(ids[1]).join("frames").join("frame_00001.png");
+    let mut bytes = std::fs::read(&frame).unwrap();
+    bytes[40] ^= 1;
+    std::fs::write(&frame, bytes).unwrap();
+    std::fs::remove_dir_all(out.join(ids[2])).unwrap();
+    let said = check(1);
+    assert!(said.contains(&format!("corrupt {}", ids[1])), "{said}");
+    assert!(said.contains(&format!("missing {}", ids[2])), "{said}");
+    assert_eq!(manifest_rows(&out.join("manifest.csv")).len(), 3);
     // A bad experiment is one line naming the file.
     std::fs::write(dir.join("bad.toml"), "name = \"x\"\nwidth = 3\n").unwrap();
     let bad = markerskin(
