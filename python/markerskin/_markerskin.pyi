@@ -1,7 +1,8 @@
 """Type stubs of the extension module (the Rust library through PyO3)."""
 
 from os import PathLike
-from typing import Any, Optional, Sequence, Tuple, Union
+from pathlib import Path
+from typing import Any, Literal, Optional, Sequence, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -75,6 +76,7 @@ class Engine:
     def __init__(self, mesh: Mesh, binding: Binding, retarget: Retarget, gpu: bool = True) -> None: ...
     @property
     def gpu(self) -> bool: ...
+    @overload
     def deform(
         self,
         take: Take,
@@ -82,9 +84,25 @@ class Engine:
         head_track: Optional[HeadTrack] = None,
         amplify: float = 1.0,
         head_motion: bool = True,
-        normals: bool = False,
-    ) -> Union[npt.NDArray[np.float32], Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]]:
-        """Positions [frames, vertices, 3]; with normals, (positions, normals)."""
+        normals: Literal[False] = False,
+    ) -> npt.NDArray[np.float32]:
+        """Positions, float32 [frames, vertices, 3]."""
+    @overload
+    def deform(
+        self,
+        take: Take,
+        frames: Optional[Sequence[int]] = None,
+        head_track: Optional[HeadTrack] = None,
+        amplify: float = 1.0,
+        head_motion: bool = True,
+        *,
+        normals: Literal[True],
+    ) -> Tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        """(positions, normals), both float32 [frames, vertices, 3]."""
+    def _rust_seconds(
+        self, take: Take, head_track: Optional[HeadTrack] = None, amplify: float = 1.0, head_motion: bool = True
+    ) -> float:
+        """Seconds the Rust work of `deform` takes alone (for measuring the binding's cost)."""
 
 def read_take(path: _Path) -> Take: ...
 def clean(
@@ -115,5 +133,5 @@ def prepare(
 def render_experiment(
     spec_path: _Path, out_dir: _Path, shard: Optional[str] = None, gpu: bool = True
 ) -> list[str]: ...
-def asset(relative: str) -> str:
+def asset(relative: str) -> Path:
     """A file of the embedded default data, e.g. asset("assets/LeePerrySmith.glb")."""
