@@ -224,7 +224,7 @@ fn print_table(r: &FidelityReport) {
             b.rms_seen,
             b.rms_unseen,
             b.shapes.len() - seen,
-            crate::fidelity::rig::SEEN,
+            crate::rig::basis::SEEN,
             b.residual
         );
         let unseen: Vec<&str> = b

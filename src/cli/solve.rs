@@ -138,13 +138,13 @@ pub fn run_solve(args: SolveArgs) -> Result<()> {
         };
         sheet.draw(None, None)?.save_png(path)?;
     }
-    let face = crate::fidelity::rig::marker_box(&markers.retarget).max(f64::MIN_POSITIVE);
+    let face = crate::rig::basis::face_size(&markers.retarget);
     let reach = basis.reach();
     let unseen: Vec<&str> = basis
         .shapes
         .iter()
-        .zip(&reach)
-        .filter(|(_, r)| **r / face <= crate::fidelity::rig::SEEN)
+        .zip(basis.seen(face))
+        .filter(|(_, seen)| !seen)
         .map(|(n, _)| n.as_str())
         .collect();
     let mean_residual = curves.residual.iter().sum::<f64>() / curves.frames().max(1) as f64;

@@ -6,15 +6,12 @@ use super::Performance;
 use crate::error::{Error, Result};
 use crate::mocap::Take;
 use crate::retarget::Retarget;
+use crate::rig::basis::face_size;
 use crate::rig::{solve_take, RigBasis, SolveOptions};
 use serde::Serialize;
 
 /// The run's name in reports.
 pub const RUN: &str = "solve-blendshapes";
-
-/// A markers' full weight of a shape moving no marker by more than this share of the face's
-/// size (the markers' box diagonal) is one the markers cannot see.
-pub const SEEN: f64 = 0.01;
 
 /// One shape's recovered weights.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -23,7 +20,7 @@ pub struct ShapeScore {
     pub name: String,
     /// Largest marker displacement at full weight, over the face's size.
     pub reach: f64,
-    /// Whether the markers see it (`reach` > `SEEN`).
+    /// Whether the markers see it (`reach` > `rig::basis::SEEN`).
     pub seen: bool,
     /// RMS over the frames of (solved − true) weight.
     pub rms_error: f64,
@@ -56,26 +53,27 @@ pub(super) fn score_blendshapes(
 ) -> Result<(Run, BlendshapeScore, Vec<f32>)> {
     let mesh = &perf.mesh;
     let basis = RigBasis::of_markers(mesh, retarget)?;
+    let shapes = basis.shapes.len();
+    // The truth first: a performance that is not a rig's own is refused before any solving.
+    let truth = perf
+        .weights
+        .as_deref()
+        .filter(|w| w.len() == perf.frame_count() * shapes)
+        .ok_or_else(|| {
+            Error::invalid(
+                "fidelity",
+                "the blendshape solve is scored against a rig's own animation, which this \
+                 performance is not",
+            )
+        })?;
     let curves = solve_take(take, retarget, &basis, opts)?;
-    let (shapes, v) = (basis.shapes.len(), mesh.vertex_count());
-    let mut out = Vec::with_capacity(curves.frames() * v);
+    let mut out = Vec::with_capacity(curves.frames() * mesh.vertex_count());
     for f in 0..curves.frames() {
         out.extend(mesh.posed(curves.frame(f)));
     }
     let (score, map) = score_positions(perf, &out, groups);
-    let face = marker_box(retarget).max(f64::MIN_POSITIVE);
-    let truth = perf
-        .weights
-        .as_deref()
-        .filter(|w| w.len() == curves.weights.len());
-    let truth = truth.ok_or_else(|| {
-        Error::invalid(
-            "fidelity",
-            "the blendshape solve is scored against a rig's own animation, which this \
-             performance is not",
-        )
-    })?;
-    let reach = basis.reach();
+    let face = face_size(retarget);
+    let (reach, seen) = (basis.reach(), basis.seen(face));
     let frames = curves.frames() as f64;
     let per_shape: Vec<ShapeScore> = (0..shapes)
         .map(|s| {
@@ -88,7 +86,7 @@ pub(super) fn score_blendshapes(
             ShapeScore {
                 name: basis.shapes[s].clone(),
                 reach: reach[s] / face,
-                seen: reach[s] / face > SEEN,
+                seen: seen[s],
                 rms_error: (e / frames).sqrt(),
                 rms_true: (t / frames).sqrt(),
             }
@@ -116,16 +114,4 @@ pub(super) fn score_blendshapes(
         score,
     };
     Ok((run, blend, map))
-}
-
-/// The diagonal of the retargeted markers' box, mesh units: the face's size.
-pub fn marker_box(retarget: &Retarget) -> f64 {
-    let (lo, hi) = retarget.markers.iter().fold(
-        (glam::DVec3::INFINITY, glam::DVec3::NEG_INFINITY),
-        |(l, h), m| {
-            let p = glam::DVec3::from(m.position);
-            (l.min(p), h.max(p))
-        },
-    );
-    (hi - lo).length()
 }

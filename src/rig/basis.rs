@@ -110,18 +110,29 @@ impl RigBasis {
             .map(|c| c.iter().map(|d| d.length()).fold(0.0, f64::max))
             .collect()
     }
+}
 
-    /// G = DᵀD over the targets as examples: `G[i][j] = Σ_s δ_si · δ_sj` (markers × markers).
-    pub fn marker_gram(&self) -> Vec<f64> {
-        let m = self.markers.len();
-        let mut g = vec![0.0; m * m];
-        for chunk in self.deltas.chunks(m.max(1)) {
-            for i in 0..m {
-                for j in 0..m {
-                    g[i * m + j] += chunk[i].dot(chunk[j]);
-                }
-            }
-        }
-        g
+/// A target whose full weight moves no marker by more than this share of the face's size is one
+/// the markers cannot see.
+pub const SEEN: f64 = 0.01;
+
+impl RigBasis {
+    /// Per target, whether the markers see it: its `reach` over `face` (the face's size,
+    /// `face_size`) above `SEEN`.
+    pub fn seen(&self, face: f64) -> Vec<bool> {
+        self.reach().iter().map(|r| r / face > SEEN).collect()
     }
+}
+
+/// The diagonal of the retargeted markers' box, mesh units: the face's size (never 0).
+pub fn face_size(retarget: &Retarget) -> f64 {
+    let (lo, hi) =
+        retarget
+            .markers
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(l, h), m| {
+                let p = DVec3::from(m.position);
+                (l.min(p), h.max(p))
+            });
+    (hi - lo).length().max(f64::MIN_POSITIVE)
 }

@@ -44,21 +44,6 @@ impl BoxQp {
         }
     }
 
-    /// Unknowns.
-    pub fn len(&self) -> usize {
-        self.n
-    }
-
-    /// Whether there is no unknown.
-    pub fn is_empty(&self) -> bool {
-        self.n == 0
-    }
-
-    /// Q's entry (i, j).
-    pub fn q(&self, i: usize, j: usize) -> f64 {
-        self.q[i * self.n + j]
-    }
-
     /// Solves for c in [lo, hi] (per unknown), starting from and writing into `w` (clamped into
     /// the box first).
     pub fn solve(&mut self, c: &[f64], lo: &[f64], hi: &[f64], w: &mut [f64]) -> QpStats {

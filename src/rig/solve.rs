@@ -59,9 +59,9 @@ pub struct BlendshapeSolver {
     b: Vec<f64>,
     rows: usize,
     qp: BoxQp,
-    /// λ_t and λ_s per target.
-    smooth: Vec<f64>,
-    sparse: Vec<f64>,
+    /// λ_t and λ_s, in units of the targets' mean marker energy.
+    smooth: f64,
+    sparse: f64,
     /// B w_rest.
     rest_y: Vec<f64>,
     rest: Vec<f64>,
@@ -114,10 +114,10 @@ impl BlendshapeSolver {
             .max(f64::MIN_POSITIVE);
         // Both terms in units of the targets' mean marker energy; targets no marker sees are
         // then held where they were (Q stays positive definite).
-        let smooth = vec![opts.smoothness.max(1e-6) * mean_diag; shapes];
-        let sparse = vec![opts.sparsity * mean_diag; shapes];
+        let smooth = opts.smoothness.max(1e-6) * mean_diag;
+        let sparse = opts.sparsity * mean_diag;
         for i in 0..shapes {
-            q[i * shapes + i] += smooth[i];
+            q[i * shapes + i] += smooth;
         }
         let mut rest_y = vec![0.0; rows];
         for (s, &w) in rest.iter().enumerate() {
@@ -179,8 +179,8 @@ impl BlendshapeSolver {
         let rows = self.rows;
         for s in 0..self.c.len() {
             self.c[s] = dot(&self.b[s * rows..(s + 1) * rows], &self.y)
-                + self.smooth[s] * self.previous[s]
-                - self.sparse[s];
+                + self.smooth * self.previous[s]
+                - self.sparse;
         }
         self.qp
             .solve(&self.c, &self.lo, &self.hi, &mut self.weights);

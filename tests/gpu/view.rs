@@ -20,15 +20,21 @@ fn xvfb(what: &str) -> bool {
 
 /// The picture presented as frame `after`, playing every take frame from 600.
 fn screenshot(out: &Path, after: u32) -> String {
+    screenshot_of(&[], out, after)
+}
+
+/// `screenshot` with `view` given `extra` arguments (a mesh, `--rig`).
+fn screenshot_of(extra: &[&std::ffi::OsStr], out: &Path, after: u32) -> String {
     let run = Command::new("xvfb-run")
         .args([
             "-a",
             "-s",
             "-screen 0 1280x720x24",
             env!("CARGO_BIN_EXE_markerskin"),
-        ])
-        .args([
             "view",
+        ])
+        .args(extra)
+        .args([
             "--every-frame",
             "--start",
             "600",
@@ -189,34 +195,16 @@ fn view_rig_plays_a_meshs_own_blendshapes() {
     let rig_path = dir.join("rig.glb");
     markerskin::export::glb::write_animated_glb(&rig_path, &rigged, &keyed, &times).unwrap();
     let out = dir.join("rig.png");
-    let run = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1280x720x24"])
-        .arg(env!("CARGO_BIN_EXE_markerskin"))
-        .args(["view", "--rig", "--mesh"])
-        .arg(&rig_path)
-        .arg("--correspondence")
-        .arg(&corr_path)
-        .args([
-            "--every-frame",
-            "--start",
-            "600",
-            "--width",
-            "640",
-            "--height",
-            "360",
-        ])
-        .arg("--screenshot")
-        .arg(&out)
-        .args(["--screenshot-after", "5"])
-        .current_dir(root)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .output()
-        .unwrap();
-    let said = String::from_utf8_lossy(&run.stdout).to_string();
-    assert!(
-        run.status.success(),
-        "view --rig: {}\n{said}",
-        String::from_utf8_lossy(&run.stderr)
+    screenshot_of(
+        &[
+            "--rig".as_ref(),
+            "--mesh".as_ref(),
+            rig_path.as_os_str(),
+            "--correspondence".as_ref(),
+            corr_path.as_os_str(),
+        ],
+        &out,
+        5,
     );
     let picture = image::open(&out).unwrap().to_rgb8();
     let background = *picture.get_pixel(0, 0);
