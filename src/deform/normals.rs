@@ -8,7 +8,7 @@
 
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
-use glam::Vec3;
+use glam::Vec3A;
 use rayon::prelude::*;
 
 /// Vertices per task: small enough to share a 10 k-vertex frame between threads and keep a
@@ -17,7 +17,7 @@ const CHUNK: usize = 2048;
 
 std::thread_local! {
     /// A block's faces, reused by each worker thread across blocks and frames.
-    static BLOCK_FACES: std::cell::RefCell<Vec<[Vec3; 2]>> = const { std::cell::RefCell::new(Vec::new()) };
+    static BLOCK_FACES: std::cell::RefCell<Vec<[Vec3A; 2]>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// A mesh's normals and tangents, ready to run on any number of deformed frames.
@@ -41,16 +41,18 @@ type FrameOfBlock<'p, 'o> = (&'p [[f32; 3]], &'o mut [[f32; 3]], &'o mut [[f32; 
 
 /// Triangle `t`'s area-weighted normal (e1 × e2) and UV tangent at `positions`.
 #[inline]
-fn face(positions: &[[f32; 3]], t: [u32; 3], [a, b]: [f32; 2]) -> [Vec3; 2] {
-    let p0 = Vec3::from(positions[t[0] as usize]);
-    let e1 = Vec3::from(positions[t[1] as usize]) - p0;
-    let e2 = Vec3::from(positions[t[2] as usize]) - p0;
+fn face(positions: &[[f32; 3]], t: [u32; 3], [a, b]: [f32; 2]) -> [Vec3A; 2] {
+    let p0 = Vec3A::from(positions[t[0] as usize]);
+    let e1 = Vec3A::from(positions[t[1] as usize]) - p0;
+    let e2 = Vec3A::from(positions[t[2] as usize]) - p0;
     [e1.cross(e2), e1 * a + e2 * b]
 }
 
 /// The unit normal and the unit tangent orthogonal to it (w = 1) from their sums.
-#[inline]
-fn finish(mut n: Vec3, mut t: Vec3) -> ([f32; 3], [f32; 4]) {
+#[inline(always)]
+fn finish(mut n: Vec3A, mut t: Vec3A) -> ([f32; 3], [f32; 4]) {
+    // Divided as the shader divides (a reciprocal's rounding shows in the tangents that lie
+    // nearly along the normal: 4.5e-5 off the GPU's on a million vertices).
     let len = n.length();
     if len > 0.0 {
         n /= len;
@@ -172,32 +174,32 @@ impl<'a> Normals<'a> {
         self.block_portable(c, frames)
     }
 
+    /// Plain indexed loops with the faces buffer taken out of its thread-local: an iterator
+    /// adaptor or a closure here compiles as a function of its own, without the AVX2 and FMA
+    /// of `block_avx2` (perf showed the face loop as a separate SSE `fold`).
     #[inline(always)]
     fn block_portable(&self, c: usize, frames: &mut [FrameOfBlock]) {
         let span = self.block_start[c]..self.block_start[c + 1];
         let (corners, terms) = (&self.corners[span.clone()], &self.tangent_terms[span]);
         let first = c * CHUNK;
-        BLOCK_FACES.with_borrow_mut(|faces| {
-            for (positions, ns, ts) in frames.iter_mut() {
-                faces.clear();
-                faces.extend(
-                    corners
-                        .iter()
-                        .zip(terms)
-                        .map(|(&t, &ab)| face(positions, t, ab)),
-                );
-                for (i, (n_out, t_out)) in ns.iter_mut().zip(ts.iter_mut()).enumerate() {
-                    let (mut n, mut t) = (Vec3::ZERO, Vec3::ZERO);
-                    let v = first + i;
-                    for &k in &self.local[self.offsets[v]..self.offsets[v + 1]] {
-                        let [fn_, ft] = faces[k as usize];
-                        n += fn_;
-                        t += ft;
-                    }
-                    (*n_out, *t_out) = finish(n, t);
-                }
+        let mut faces = BLOCK_FACES.take();
+        faces.resize(corners.len(), [Vec3A::ZERO; 2]);
+        for (positions, ns, ts) in frames.iter_mut() {
+            for k in 0..corners.len() {
+                faces[k] = face(positions, corners[k], terms[k]);
             }
-        });
+            for i in 0..ns.len() {
+                let (mut n, mut t) = (Vec3A::ZERO, Vec3A::ZERO);
+                let v = first + i;
+                for &k in &self.local[self.offsets[v]..self.offsets[v + 1]] {
+                    let [fn_, ft] = faces[k as usize];
+                    n += fn_;
+                    t += ft;
+                }
+                (ns[i], ts[i]) = finish(n, t);
+            }
+        }
+        BLOCK_FACES.set(faces);
     }
 
     /// Every frame of `positions` (`[frame][vertex]`) into `normals` and `tangents` laid out
@@ -236,6 +238,7 @@ impl<'a> Normals<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3;
 
     /// A w × w grid in the xy plane, its UVs u = ±x, v = y.
     fn grid(w: u32, u_sign: f32) -> Mesh {
