@@ -35,12 +35,17 @@ pub enum Error {
     },
     /// Input that is well-formed but cannot be used (missing markers, bad indices, ...):
     /// `input` names the stage or input it was given to (`bind`, `rbf`, `take`, `fidelity`,
-    /// a correspondence ...), `message` what is wrong with it.
+    /// a correspondence ...), `field` the option, marker or element at fault where there is
+    /// one, `message` what is wrong with it.
     #[error("{input}: {message}")]
     Invalid {
         /// The stage or input that refused it.
         input: String,
-        /// What is wrong, naming the field or marker where there is one.
+        /// The field at fault, for matching: an option by its field name (`k`, `rest_frame`,
+        /// `scale`), an element by its collection and name or index (`markers[Mouth_Up]`,
+        /// `pairs[brow_L]`, `weights[3]`); `None` where the whole input is at fault.
+        field: Option<String>,
+        /// What is wrong, in words (it names the field too).
         message: String,
     },
     /// No usable GPU, or a GPU operation failed; `fault` says which, so a caller can retry
@@ -96,11 +101,33 @@ impl Error {
         }
     }
 
-    /// Input `input` (a stage's name or the input's) that cannot be used, and why.
+    /// Input `input` (a stage's name or the input's) that cannot be used as a whole, and why.
     pub fn invalid(input: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Invalid {
             input: input.into(),
+            field: None,
             message: message.into(),
+        }
+    }
+
+    /// Input `input` whose `field` (see [`Error::Invalid`]) cannot be used, and why.
+    pub fn invalid_field(
+        input: impl Into<String>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Error::Invalid {
+            input: input.into(),
+            field: Some(field.into()),
+            message: message.into(),
+        }
+    }
+
+    /// The field an invalid input names, when it names one.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Error::Invalid { field, .. } => field.as_deref(),
+            _ => None,
         }
     }
 

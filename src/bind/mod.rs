@@ -263,11 +263,12 @@ pub fn bind(
     opts: &BindOptions,
 ) -> Result<Binding> {
     if opts.k == 0 {
-        return Err(Error::invalid("bind", "k must be at least 1"));
+        return Err(Error::invalid_field("bind", "k", "k must be at least 1"));
     }
     if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "bind",
+            "sigma_rad",
             format!(
                 "sigma {} must be a positive angle in radians",
                 opts.sigma_rad
@@ -289,7 +290,11 @@ pub fn bind(
         .map(|m| match m.vertex {
             Some(v) if (v as usize) < mesh.vertex_count() => Ok(v),
             _ => nearest_vertex(mesh, DVec3::from(m.position)).ok_or_else(|| {
-                Error::invalid("bind", format!("no vertex for marker '{}'", m.name))
+                Error::invalid_field(
+                    "bind",
+                    format!("markers[{}]", m.name),
+                    format!("no vertex for marker '{}'", m.name),
+                )
             }),
         })
         .collect::<Result<_>>()?;

@@ -60,8 +60,9 @@ impl MarkerDiagram {
                 let j = (0..n)
                     .find(|&j| j != i && dist(markers[i], markers[j]) <= 1e-12)
                     .unwrap_or(i);
-                return Err(Error::invalid(
+                return Err(Error::invalid_field(
                     "bind",
+                    format!("markers[{}]", names[i]),
                     format!(
                         "markers '{}' and '{}' project onto the same point of the face",
                         names[i], names[j]

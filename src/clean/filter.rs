@@ -20,14 +20,16 @@ type C = Complex<f64>;
 /// Checks a low-pass design before use: order 1..=8, `wn` strictly inside (0, 1).
 pub fn validate_design(order: usize, wn: f64) -> Result<()> {
     if !(1..=MAX_ORDER).contains(&order) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "filter",
+            "order",
             format!("low-pass order {order} is outside 1..={MAX_ORDER}"),
         ));
     }
     if !(wn > 0.0 && wn < 1.0) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "filter",
+            "wn",
             format!(
                 "low-pass cut-off {wn} must lie strictly between 0 and 1 (fraction of Nyquist)"
             ),

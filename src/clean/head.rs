@@ -46,8 +46,9 @@ pub(super) fn head_motion(
     let residual_m = skull.residuals(&shape, &frames);
     let to_reference = frames[reference_frame]
         .ok_or_else(|| {
-            Error::invalid(
+            Error::invalid_field(
                 "head motion",
+                "reference_frame",
                 format!("reference frame {reference_frame} has fewer than 3 rigid markers to fit"),
             )
         })?

@@ -44,8 +44,9 @@ impl Reference {
     /// One frame of a labelled take; every marker must be present in it.
     pub fn from_take_frame(take: &Take, frame: usize) -> Result<Reference> {
         if frame >= take.frames() {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "labelling",
+                "frame",
                 format!(
                     "reference frame {frame} is past the take's {} frames",
                     take.frames()
@@ -57,8 +58,9 @@ impl Reference {
             .map(|m| take.labels[m].as_str())
             .collect();
         if !missing.is_empty() {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "labelling",
+                "frame",
                 format!(
                     "reference frame {frame} lacks markers: {}",
                     missing.join(", ")
@@ -102,14 +104,16 @@ impl Reference {
         let mut seen = HashSet::new();
         for (l, p) in self.labels.iter().zip(&self.positions) {
             if !seen.insert(l.as_str()) {
-                return Err(Error::invalid(
+                return Err(Error::invalid_field(
                     "labelling",
+                    format!("labels[{l}]"),
                     format!("reference names '{l}' twice"),
                 ));
             }
             if !p.iter().all(|v| v.is_finite()) {
-                return Err(Error::invalid(
+                return Err(Error::invalid_field(
                     "labelling",
+                    format!("labels[{l}]"),
                     format!("reference position of '{l}' is not finite"),
                 ));
             }

@@ -202,8 +202,9 @@ pub fn estimate_head_motion(
         ));
     }
     if let Some(&bad) = rigid.iter().find(|&&m| m >= take.markers()) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "head motion",
+            format!("rigid[{bad}]"),
             format!(
                 "rigid marker index {bad} is out of range: the take has {} markers",
                 take.markers()
@@ -219,8 +220,9 @@ pub fn estimate_head_motion(
         }
     }
     if reference_frame >= take.frames() {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "head motion",
+            "reference_frame",
             format!(
                 "reference frame {reference_frame} is out of range: the take has {} frames",
                 take.frames()
@@ -238,8 +240,9 @@ pub fn estimate_head_motion(
         .map(|(m, _)| *m)
         .collect();
     if rigid.len() - absent.len() < 3 {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "head motion",
+            "reference_frame",
             format!(
                 "reference frame {reference_frame} has fewer than 3 rigid markers: missing {}",
                 names(take, &absent)

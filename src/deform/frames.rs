@@ -149,8 +149,9 @@ impl<'a> FrameMapper<'a> {
                 source
                     .and_then(|s| Some((s, retarget.rest_of(s)?)))
                     .ok_or_else(|| {
-                        Error::invalid(
+                        Error::invalid_field(
                             "frames",
+                            format!("markers[{n}]"),
                             format!("binding marker '{n}' is not in the retarget"),
                         )
                     })

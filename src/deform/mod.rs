@@ -87,8 +87,9 @@ impl Influences {
             .iter()
             .position(|&m| m as usize >= marker_count)
         {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "influences",
+                format!("vertices[{}]", i / self.k),
                 format!(
                     "vertex {} slot {} names marker {} of {marker_count}",
                     i / self.k,

@@ -178,8 +178,9 @@ fn chain_options(exp: &Experiment, s: &Stimulus) -> Result<crate::experiment::ch
     if let Some(p) = &m.binding {
         let b = crate::bind::Binding::load(p)?;
         if b.options.method != s.method {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "batch",
+                "conditions.method",
                 format!(
                 "{}: the binding was made with {}, the stimulus asks for {} (conditions.method)",
                 p.display(),

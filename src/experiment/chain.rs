@@ -180,8 +180,9 @@ pub fn prepare(
                 .iter()
                 .find(|n| retarget.rest_position(n).is_none())
             {
-                return Err(Error::invalid(
+                return Err(Error::invalid_field(
                     "chain",
+                    format!("markers[{missing}]"),
                     format!("the saved binding's marker '{missing}' is not in the retarget"),
                 ));
             }

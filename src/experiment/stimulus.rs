@@ -162,8 +162,9 @@ pub fn render_stimulus(
         job.settings.fps,
     );
     if keys.is_empty() {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "stimulus",
+            format!("stimuli[{}]", s.id),
             format!("{}: the take's span holds no frames", s.id),
         ));
     }

@@ -61,8 +61,9 @@ impl Skin {
         influences.validate(m)?;
         // A glTF skin's weights are non-negative; a rig-fitted binding's may not be.
         if let Some(i) = influences.weights.iter().position(|&w| w < 0.0) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "skin",
+                "weights",
                 format!(
                     "vertex {} has a negative weight ({}): a glTF skin cannot hold it (a \
                      binding fitted to a rig); export the frames as morph targets instead",

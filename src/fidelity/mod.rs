@@ -34,8 +34,9 @@ impl Performance {
     /// A mesh's own morph-target animation.
     pub fn from_morph_animation(mesh: Mesh, anim: &MorphAnimation) -> Result<Performance> {
         if anim.targets != mesh.morph_targets.len() {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "fidelity",
+                "targets",
                 format!(
                     "the animation drives {} morph targets, the mesh has {}",
                     anim.targets,
@@ -95,8 +96,9 @@ pub fn sample_take(
         .collect();
     let vertices: Vec<usize> = names.iter().map(|n| corr.vertices[n] as usize).collect();
     if let Some(&v) = vertices.iter().find(|&&v| v >= perf.mesh.vertex_count()) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "fidelity",
+            format!("vertices[{v}]"),
             format!(
                 "the correspondence names vertex {v}, the mesh has {}",
                 perf.mesh.vertex_count()

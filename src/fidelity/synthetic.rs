@@ -85,14 +85,16 @@ fn gauss(d: DVec3, sigma: f64) -> f64 {
 /// A correspondence marker's rest position in the mesh's face frame.
 fn local_at(mesh: &Mesh, corr: &Correspondence, frame: &FaceFrame, name: &str) -> Result<DVec3> {
     let v = corr.vertices.get(name).ok_or_else(|| {
-        Error::invalid(
+        Error::invalid_field(
             "synthetic performance",
+            format!("vertices[{name}]"),
             format!("the correspondence lacks '{name}'"),
         )
     })?;
     let p = mesh.positions.get(*v as usize).ok_or_else(|| {
-        Error::invalid(
+        Error::invalid_field(
             "synthetic performance",
+            format!("vertices[{name}]"),
             format!("'{name}' names vertex {v} of {}", mesh.vertex_count()),
         )
     })?;

@@ -74,8 +74,9 @@ impl LivePacket {
         let mut at = 0usize;
         let mut take = |n: usize, what: &str| -> Result<&[u8]> {
             let got = bytes.get(at..at + n).ok_or_else(|| {
-                Error::invalid(
+                Error::invalid_field(
                     "live packet",
+                    what,
                     format!("ends at byte {} inside the {what}", bytes.len()),
                 )
             })?;
@@ -92,7 +93,13 @@ impl LivePacket {
         for m in 0..count {
             let len = take(1, "label length")?[0] as usize;
             let label = std::str::from_utf8(take(len, "label")?)
-                .map_err(|_| Error::invalid("live packet", format!("marker {m}: label not UTF-8")))?
+                .map_err(|_| {
+                    Error::invalid_field(
+                        "live packet",
+                        format!("markers[{m}]"),
+                        format!("marker {m}: label not UTF-8"),
+                    )
+                })?
                 .to_string();
             let xyz = take(12, "position")?;
             let c =
@@ -256,7 +263,11 @@ pub fn send_take(
     .map_err(|e| Error::io(url, e))?;
     let rate = rate_hz.unwrap_or(take.rate_hz);
     if !(rate.is_finite() && rate >= 0.0) {
-        return Err(Error::invalid("stream", format!("rate {rate} Hz")));
+        return Err(Error::invalid_field(
+            "stream",
+            "rate",
+            format!("rate {rate} Hz"),
+        ));
     }
     let start = Instant::now();
     let frames = frames.start.min(take.frames())..frames.end.min(take.frames());

@@ -38,8 +38,9 @@ pub fn check_recorded_hash(
     hash: &str,
 ) -> Result<()> {
     match recorded {
-        Some(h) if h != hash => Err(Error::invalid(
+        Some(h) if h != hash => Err(Error::invalid_field(
             "mesh",
+            "content_hash",
             format!(
                 "{what} was made for another mesh (content hash {h}, '{}' has {hash})",
                 mesh.name

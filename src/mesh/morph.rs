@@ -227,8 +227,9 @@ pub fn mesh_face_frame(
     let (mut names, mut points) = (Vec::new(), Vec::new());
     for (name, &v) in &correspondence.vertices {
         let p = mesh.positions.get(v as usize).ok_or_else(|| {
-            Error::invalid(
+            Error::invalid_field(
                 "correspondence",
+                format!("vertices[{name}]"),
                 format!("'{name}' names vertex {v} of {}", mesh.vertex_count()),
             )
         })?;

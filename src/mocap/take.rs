@@ -117,8 +117,9 @@ impl Take {
             ));
         }
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "take",
+                "rate_hz",
                 format!("rate {rate_hz} Hz is not a positive number"),
             ));
         }

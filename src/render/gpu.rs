@@ -89,14 +89,16 @@ impl StimulusRenderer {
             format,
             F::Rgba8UnormSrgb | F::Rgba8Unorm | F::Bgra8UnormSrgb | F::Bgra8Unorm
         ) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "render",
+                "format",
                 format!("{format:?} pictures; 8-bit RGBA or BGRA only"),
             ));
         }
         if width == 0 || height == 0 || width > 8192 || height > 8192 {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "render",
+                "size",
                 format!("size {width}×{height} is outside 1…8192"),
             ));
         }

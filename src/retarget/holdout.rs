@@ -84,8 +84,9 @@ pub fn evaluate_holdout(
     let sources = rest_positions(take, &names, opts.rest_frame)?;
     let n = names.len();
     if !(opts.fraction > 0.0 && opts.fraction < 1.0) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "holdout",
+            "fraction",
             format!(
                 "--evaluate-holdout {} must lie strictly between 0 and 1",
                 opts.fraction

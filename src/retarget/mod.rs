@@ -233,8 +233,9 @@ pub fn rest_frame(take: &Take, requested: Option<usize>) -> Result<usize> {
 /// Rest positions of `names` in `take` at `frame`; a missing one is an error naming it.
 pub fn rest_positions(take: &Take, names: &[String], frame: usize) -> Result<Vec<DVec3>> {
     if frame >= take.frames() {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "retarget",
+            "rest_frame",
             format!(
                 "rest frame {frame} is out of range: the take has {} frames",
                 take.frames()
@@ -245,14 +246,19 @@ pub fn rest_positions(take: &Take, names: &[String], frame: usize) -> Result<Vec
         .iter()
         .map(|n| {
             let m = take.marker_index(n).ok_or_else(|| {
-                Error::invalid("retarget", format!("marker '{n}' is not in the take"))
+                Error::invalid_field(
+                    "retarget",
+                    format!("markers[{n}]"),
+                    format!("marker '{n}' is not in the take"),
+                )
             })?;
             let p = DVec3::from(take.position(frame, m));
             if p.is_finite() {
                 Ok(p)
             } else {
-                Err(Error::invalid(
+                Err(Error::invalid_field(
                     "retarget",
+                    format!("markers[{n}]"),
                     format!("marker '{n}' is missing at rest frame {frame}"),
                 ))
             }
@@ -521,8 +527,9 @@ impl Retarget {
             .iter()
             .find(|m| m.vertex.is_some_and(|v| v as usize >= mesh.vertex_count()))
         {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "retarget",
+                format!("markers[{}]", m.name),
                 format!(
                     "the retarget puts marker '{}' at vertex {}, '{}' has {} vertices",
                     m.name,

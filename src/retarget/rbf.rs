@@ -100,15 +100,17 @@ impl RbfNetwork {
             ));
         }
         if !(length_unit.is_finite() && length_unit > 0.0) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "rbf",
+                "length_unit",
                 format!("length unit L = {length_unit} must be positive"),
             ));
         }
         for (i, (s, t)) in source.iter().zip(target).enumerate() {
             if !s.is_finite() || !t.is_finite() {
-                return Err(Error::invalid(
+                return Err(Error::invalid_field(
                     "rbf",
+                    format!("markers[{}]", names[i]),
                     format!("marker '{}' has no finite position", names[i]),
                 ));
             }
@@ -121,8 +123,9 @@ impl RbfNetwork {
                 }
                 let d = (source[i] - source[j]).length() / length_unit;
                 if d <= 1e-9 {
-                    return Err(Error::invalid(
+                    return Err(Error::invalid_field(
                         "rbf",
+                        format!("markers[{}]", names[i]),
                         format!(
                             "markers '{}' and '{}' coincide (singular configuration)",
                             names[i], names[j]

@@ -31,8 +31,9 @@ impl TakeReader {
     /// A frame past the take's end is an error, not its last frame.
     pub fn frame(&mut self, take: &Take, frame: usize) -> Result<&[DVec3]> {
         if frame >= take.frames() {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "retarget",
+                "frame",
                 format!("frame {frame} is past the take's {} frames", take.frames()),
             ));
         }

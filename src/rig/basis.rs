@@ -33,8 +33,9 @@ impl RigBasis {
             let m = &retarget.markers[i];
             match m.vertex {
                 Some(v) if (v as usize) < mesh.vertex_count() => Ok(v as usize),
-                _ => Err(Error::invalid(
+                _ => Err(Error::invalid_field(
                     "rig",
+                    format!("markers[{}]", m.name),
                     format!("marker '{}' has no vertex on mesh '{}'", m.name, mesh.name),
                 )),
             }
@@ -43,7 +44,11 @@ impl RigBasis {
             .iter()
             .map(|n| {
                 retarget.source(n).ok_or_else(|| {
-                    Error::invalid("rig", format!("marker '{n}' is not in the retarget"))
+                    Error::invalid_field(
+                        "rig",
+                        format!("markers[{n}]"),
+                        format!("marker '{n}' is not in the retarget"),
+                    )
                 })
             })
             .collect::<Result<_>>()?;

@@ -87,8 +87,9 @@ impl BlendshapeSolver {
     pub fn new(basis: &RigBasis, opts: &SolveOptions, rest: &[f64]) -> Result<BlendshapeSolver> {
         let (shapes, markers) = (basis.shapes.len(), basis.markers.len());
         if rest.len() != shapes || rest.iter().any(|w| !(0.0..=1.0).contains(w)) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "rest weights",
+                "rest_weights",
                 format!(
                     "{} rest weights for {shapes} targets, each in [0, 1]",
                     rest.len()
@@ -97,7 +98,11 @@ impl BlendshapeSolver {
         }
         for (name, x) in [("smoothness", opts.smoothness), ("sparsity", opts.sparsity)] {
             if !(x.is_finite() && x >= 0.0) {
-                return Err(Error::invalid(name, format!("{x} must be 0 or more")));
+                return Err(Error::invalid_field(
+                    "blendshape solve",
+                    name,
+                    format!("{name} {x} must be 0 or more"),
+                ));
             }
         }
         let rows = 3 * markers;
@@ -157,8 +162,9 @@ impl BlendshapeSolver {
     /// in the basis' marker order.
     pub fn solve_frame(&mut self, deltas: &[[f32; 3]]) -> Result<FrameSolve<'_>> {
         if 3 * deltas.len() != self.rows {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "blendshape solve",
+                "deltas",
                 format!(
                     "{} marker displacements for {} markers",
                     deltas.len(),

@@ -14,8 +14,9 @@ pub fn check_maps(base: &NormalMap, regions: &[NormalMap], weights: Option<&[f32
         .iter()
         .position(|r| (r.width, r.height) != (base.width, base.height))
     {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "wrinkle blend",
+            format!("regions[{i}]"),
             format!(
                 "wrinkle region map {i} is {}×{}, the base map {}×{}",
                 regions[i].width, regions[i].height, base.width, base.height
@@ -24,8 +25,9 @@ pub fn check_maps(base: &NormalMap, regions: &[NormalMap], weights: Option<&[f32
     }
     if let Some(w) = weights {
         if w.len() != regions.len() {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "wrinkle blend",
+                "weights",
                 format!(
                     "{} wrinkle weights for {} region maps",
                     w.len(),
@@ -34,8 +36,9 @@ pub fn check_maps(base: &NormalMap, regions: &[NormalMap], weights: Option<&[f32
             ));
         }
         if let Some(i) = w.iter().position(|x| !x.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "wrinkle blend",
+                format!("weights[{i}]"),
                 format!("wrinkle weight {i} is {}", w[i]),
             ));
         }

@@ -99,14 +99,16 @@ pub fn compression_track(
     opts: &CompressionOptions,
 ) -> Result<CompressionTrack> {
     if !(opts.scale.is_finite() && opts.scale >= 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "compression",
+            "scale",
             format!("scale {} must be a non-negative number", opts.scale),
         ));
     }
     if !(opts.amplify.is_finite() && opts.amplify >= 0.0) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "compression",
+            "amplify",
             format!(
                 "amplification {} must be a non-negative number",
                 opts.amplify
@@ -115,8 +117,9 @@ pub fn compression_track(
     }
     let r = opts.reference_frame;
     if r >= take.frames() {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "compression",
+            "reference_frame",
             format!(
                 "reference frame {r} is out of range: the take has {} frames",
                 take.frames()
@@ -125,8 +128,9 @@ pub fn compression_track(
     }
     let index = |name: &str, pair: &str| {
         take.marker_index(name).ok_or_else(|| {
-            Error::invalid(
+            Error::invalid_field(
                 "compression",
+                format!("pairs[{pair}]"),
                 format!("wrinkle pair '{pair}': marker '{name}' is not in the take"),
             )
         })
@@ -144,8 +148,9 @@ pub fn compression_track(
         );
         let d0 = pa.distance(pb);
         if !d0.is_finite() {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "compression",
+                format!("pairs[{}]", pair.name),
                 format!(
                     "wrinkle pair '{}': a marker is missing at reference frame {r}",
                     pair.name
@@ -153,8 +158,9 @@ pub fn compression_track(
             ));
         }
         if d0 <= 0.0 {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "compression",
+                format!("pairs[{}]", pair.name),
                 format!(
                     "wrinkle pair '{}': its markers coincide at reference frame {r}",
                     pair.name

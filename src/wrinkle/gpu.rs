@@ -66,7 +66,11 @@ impl WrinkleBlender {
         check_maps(base, regions, None)?;
         let (width, height) = (base.width, base.height);
         if width == 0 || height == 0 {
-            return Err(Error::invalid("wrinkle maps", "an empty base map"));
+            return Err(Error::invalid_field(
+                "wrinkle maps",
+                "base",
+                "an empty base map",
+            ));
         }
         let d = &ctx.device;
         ctx.checked("wrinkle blend setup", || {
@@ -155,8 +159,9 @@ impl WrinkleBlender {
     /// Blends one frame's map into `output` (one submission).
     pub fn blend(&self, ctx: &GpuContext, weights: &[f32]) -> Result<()> {
         if weights.len() != self.regions {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "wrinkle maps",
+                "weights",
                 format!(
                     "{} wrinkle weights for {} region maps",
                     weights.len(),
@@ -165,8 +170,9 @@ impl WrinkleBlender {
             ));
         }
         if let Some(i) = weights.iter().position(|w| !w.is_finite()) {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "wrinkle maps",
+                format!("weights[{i}]"),
                 format!("wrinkle weight {i} is {}", weights[i]),
             ));
         }

@@ -127,8 +127,9 @@ fn paint(mask: &mut [f32], size: u32, strokes: &[Stroke], sigma: f32) {
 /// A marker's texture coordinate: its correspondence vertex's, or the nearest vertex's.
 fn marker_uv(mesh: &Mesh, uvs: &[[f32; 2]], r: &Retarget, name: &str) -> Result<Vec2> {
     let m = r.markers.iter().find(|m| m.name == name).ok_or_else(|| {
-        Error::invalid(
+        Error::invalid_field(
             "wrinkle maps",
+            format!("markers[{name}]"),
             format!("marker '{name}' was not retargeted"),
         )
     })?;
@@ -142,8 +143,9 @@ fn marker_uv(mesh: &Mesh, uvs: &[[f32; 2]], r: &Retarget, name: &str) -> Result<
             .unwrap_or(0)
     });
     uvs.get(vertex).map(|&uv| Vec2::from(uv)).ok_or_else(|| {
-        Error::invalid(
+        Error::invalid_field(
             "wrinkle maps",
+            format!("markers[{name}]"),
             format!("marker '{name}' has vertex {vertex} beyond the mesh"),
         )
     })
@@ -158,8 +160,9 @@ pub fn default_region_maps(
     opts: &LineOptions,
 ) -> Result<RegionMaps> {
     let uvs = mesh.uvs.as_ref().ok_or_else(|| {
-        Error::invalid(
+        Error::invalid_field(
             "wrinkle maps",
+            "uvs",
             format!(
                 "mesh '{}' has no texture coordinates: wrinkle maps live in UV space",
                 mesh.name
@@ -167,8 +170,9 @@ pub fn default_region_maps(
         )
     })?;
     if !(16..=8192).contains(&resolution) {
-        return Err(Error::invalid(
+        return Err(Error::invalid_field(
             "wrinkle maps",
+            "resolution",
             format!("wrinkle map resolution {resolution} is outside 16…8192"),
         ));
     }

@@ -284,11 +284,23 @@ fn bad_options_are_refused_with_the_stage_that_refused_them() {
     let (mesh, topo, r, set) = setup();
     let err = bind(&mesh, &topo, &r, &set, &with(Method::Biharmonic, true, 0)).unwrap_err();
     match &err {
-        markerskin::Error::Invalid { input, message } => {
+        markerskin::Error::Invalid {
+            input,
+            field,
+            message,
+            ..
+        } => {
             assert_eq!(input, "bind", "{err}");
+            assert_eq!(field.as_deref(), Some("k"), "{err}");
             assert!(message.contains('k'), "{message}");
         }
         other => panic!("not an invalid input: {other:?}"),
     }
     assert_eq!(err.gpu_fault(), None);
+    // Another stage's option by its own field name; an input wrong as a whole names none.
+    let err = markerskin::clean::filter::validate_design(2, 1.5).unwrap_err();
+    assert_eq!(err.field(), Some("wn"), "{err}");
+    let err = markerskin::face_frame::FaceFrame::new(DVec3::ZERO, DVec3::Y, DVec3::Y).unwrap_err();
+    assert!(matches!(err, markerskin::Error::Invalid { .. }), "{err}");
+    assert_eq!(err.field(), None);
 }

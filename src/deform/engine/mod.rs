@@ -197,8 +197,9 @@ impl DeformEngine {
             .iter()
             .position(|ab| ab.iter().any(|&m| m as usize >= markers))
         {
-            return Err(Error::invalid(
+            return Err(Error::invalid_field(
                 "engine",
+                format!("pairs[{p}]"),
                 format!("wrinkle pair {p} names a marker beyond the {markers} with rest positions"),
             ));
         }
