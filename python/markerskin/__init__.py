@@ -9,7 +9,9 @@ Each call is a stage of the pipeline with the library's own types, arrays as Num
     b = markerskin.bind(mesh, r)
     frames = markerskin.Engine(mesh, b, r, gpu=False).deform(clean, head_track=head)
 
-Errors are raised as ``MarkerskinError`` with the command line's one-line messages.
+Errors are raised as ``MarkerskinError`` with the command line's one-line messages; an invalid
+input also says which stage refused it and the field at fault (``e.input``, ``e.field``: ``"bind"``,
+``"k"``; ``field`` is None where the input is wrong as a whole, both None for files and GPU faults).
 """
 
 import os as _os
@@ -36,6 +38,10 @@ from ._markerskin import (  # noqa: E402
     render_experiment,
     retarget,
 )
+
+# What an invalid input named, set on each raised error that has it (see MarkerskinError).
+MarkerskinError.input = None
+MarkerskinError.field = None
 
 __all__ = [
     "Binding",

@@ -12,6 +12,11 @@ _Path = Union[str, "PathLike[str]"]
 class MarkerskinError(Exception):
     """Bad input (naming the file and field) or a GPU fault, with the CLI's one-line message."""
 
+    input: Optional[str]
+    """The stage or input that refused an invalid input (`bind`, `retarget`, ...); else None."""
+    field: Optional[str]
+    """The field at fault (`k`, `rest_frame`, `markers[Mouth_Up]`); None where there is none."""
+
 class Take:
     """Labelled marker trajectories in metres, NaN where a marker is missing."""
     @property

@@ -30,7 +30,7 @@ pub(crate) fn run<T: Send>(
     let outcome = py.detach(|| std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)));
     match outcome {
         Ok(Ok(v)) => Ok(v),
-        Ok(Err(e)) => Err(MarkerskinError::new_err(e.to_string())),
+        Ok(Err(e)) => Err(py_error(py, e)),
         Err(panic) => {
             let what = panic
                 .downcast_ref::<&str>()
@@ -42,6 +42,26 @@ pub(crate) fn run<T: Send>(
             )))
         }
     }
+}
+
+/// `e` as a `MarkerskinError` whose `input` and `field` attributes name what an invalid input
+/// named (the library's `Error::Invalid`; the class's own `None` otherwise), for matching.
+fn py_error(py: Python<'_>, e: markerskin::Error) -> PyErr {
+    let named = match &e {
+        markerskin::Error::Invalid { input, field, .. } => Some((input.clone(), field.clone())),
+        _ => None,
+    };
+    let err = MarkerskinError::new_err(e.to_string());
+    if let Some((input, field)) = named {
+        let value = err.value(py);
+        if let Err(set) = value
+            .setattr("input", input)
+            .and_then(|()| value.setattr("field", field))
+        {
+            return set;
+        }
+    }
+    err
 }
 
 /// A marker set by preset name or TOML path.

@@ -101,6 +101,11 @@ def test_errors_are_one_line_exceptions_that_name_the_file(tmp_path):
     r = ms.retarget(ms.read_take(TAKE), mesh, CORR)
     with pytest.raises(ms.MarkerskinError, match="method 'voodoo'"):
         ms.bind(mesh, r, method="voodoo")
+    # An invalid option names the stage and the field, for matching without the wording.
+    with pytest.raises(ms.MarkerskinError) as e:
+        ms.bind(mesh, r, k=0)
+    assert (e.value.input, e.value.field) == ("bind", "k")
+    assert e.value.__class__.field is None
 
 
 def test_render_experiment_writes_a_manifest(tmp_path):
