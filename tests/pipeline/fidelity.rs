@@ -124,6 +124,80 @@ fn the_default_chain_reproduces_the_synthetic_performance_on_the_embedded_head()
     }
 }
 
+/// `case` with its mesh and every frame of its truth moved by `x` (normals by `turn`).
+fn moved(case: &Case, x: impl Fn(glam::Vec3) -> glam::Vec3, turn: glam::Mat3) -> Case {
+    let mut perf = case.perf.clone();
+    let map = |p: &mut [f32; 3]| *p = x(glam::Vec3::from(*p)).to_array();
+    perf.mesh.positions.iter_mut().for_each(map);
+    perf.frames.iter_mut().flatten().for_each(map);
+    if let Some(normals) = perf.mesh.normals.as_mut() {
+        for n in normals {
+            *n = (turn * glam::Vec3::from(*n)).to_array();
+        }
+    }
+    Case {
+        perf,
+        corr: case.corr.clone(),
+        corr_path: case.corr_path.clone(),
+        set: case.set.clone(),
+    }
+}
+
+#[test]
+fn the_score_depends_on_neither_the_heads_units_nor_its_placement_nor_its_resolution() {
+    // Checks on heads no constant was chosen on: the same head and performance a hundred times
+    // larger, turned 35° and tipped 20° off the axes, and subdivided to four times the vertices
+    // (the synthetic field is defined in space, so its truth holds on any mesh of the head).
+    let case = lee(&Motion::JAW_BROWS_SMILE);
+    let base = score(&case, &[Method::Biharmonic], ChainOptions::default()).runs[0]
+        .score
+        .clone();
+    let turn = glam::Mat3::from_rotation_y(0.61) * glam::Mat3::from_rotation_x(0.35);
+    let offset = glam::Vec3::new(40.0, -25.0, 10.0);
+    let placed = moved(&case, |p| turn * p * 100.0 + offset, turn);
+    let placed = score(&placed, &[Method::Biharmonic], ChainOptions::default()).runs[0]
+        .score
+        .clone();
+    let mesh = markerskin::mesh::subdivide::subdivide_uniform(&case.perf.mesh, 2);
+    let fine = Case {
+        perf: performance(&mesh, &case.corr, &case.set, &Motion::JAW_BROWS_SMILE).unwrap(),
+        corr: case.corr.clone(),
+        corr_path: case.corr_path.clone(),
+        set: case.set.clone(),
+    };
+    let fine = score(&fine, &[Method::Biharmonic], ChainOptions::default()).runs[0]
+        .score
+        .clone();
+    eprintln!(
+        "overall / at the markers / lips: as shipped {:.4} / {:.4} / {:?}, scaled and turned \
+         {:.4} / {:.4} / {:?}, subdivided to {} vertices {:.4} / {:.4} / {:?}",
+        base.overall,
+        base.at_markers,
+        base.lips_open,
+        placed.overall,
+        placed.at_markers,
+        placed.lips_open,
+        mesh.vertex_count(),
+        fine.overall,
+        fine.at_markers,
+        fine.lips_open
+    );
+    assert!(
+        (placed.overall - base.overall).abs() < 1e-3,
+        "placed {placed:?}"
+    );
+    assert!(
+        (placed.at_markers - base.at_markers).abs() < 1e-3,
+        "placed {placed:?}"
+    );
+    assert!(
+        (fine.overall - base.overall).abs() < 0.01,
+        "subdivided {fine:?}"
+    );
+    assert!(fine.at_markers <= 0.01, "subdivided {fine:?}");
+    assert!(fine.lips_open.unwrap() <= 0.1, "subdivided {fine:?}");
+}
+
 #[test]
 fn similarity_scaling_keeps_identity_when_the_rest_frame_holds_an_expression() {
     // Start the take mid-expression (jaw half open, brows up): the rest frame is not the bind
