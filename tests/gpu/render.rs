@@ -237,7 +237,9 @@ fn experiment_batches_shard_and_resume() {
 #[test]
 fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
     let dir = temp("kill");
-    let spec = spec(&dir, "0.0, 8.0");
+    // Two seconds (60 frames): long enough to be killed after its third frame; the test takes
+    // 6.3 s on lavapipe where eight seconds of stimulus took 26.7 s.
+    let spec = spec(&dir, "0.0, 2.0");
     let out = dir.join("out");
     let mut child = Command::new(env!("CARGO_BIN_EXE_markerskin"))
         .args([
@@ -292,7 +294,7 @@ fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
     let rows = manifest_rows(&out.join("manifest.csv"));
     assert_eq!(rows.len(), 1);
     assert_eq!(rows[0][0], id);
-    assert_eq!(rows[0][8], "240");
+    assert_eq!(rows[0][8], "60");
     assert!(!partial.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
