@@ -53,8 +53,16 @@ start=$(date +%s.%N)
 read -r array check < <(scripts/slurm/submit.sh 4 "$spec" "$work/cluster" --cpu)
 echo "submitted array $array, check $check"
 requeued=no
+queued=no
 for _ in $(seq $((limit * 5))); do
     state=$(squeue -h -j "${array}_2" -o %T 2>/dev/null || true)
+    # Seen in the queue, then gone before it was seen running: say so now, not after the
+    # whole limit.
+    if [ -n "$state" ]; then
+        queued=yes
+    elif [ "$queued" = yes ]; then
+        fail "task 2 left the queue before it was seen running to requeue"
+    fi
     if [ "$state" = RUNNING ] && [ -n "$(ls -A "$work/cluster/.partial" 2>/dev/null)" ]; then
         scontrol requeue "${array}_2" && requeued=yes
         # A requeued job waits two minutes before it may start again; once it does, let it
