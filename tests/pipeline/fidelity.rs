@@ -5,7 +5,7 @@
 
 use markerskin::bind::Method;
 use markerskin::experiment::chain::{prepare, ChainOptions};
-use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport, Run};
+use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport, Run, Score};
 use markerskin::fidelity::synthetic::{jaw_hinge, performance, with_lower_teeth, Motion};
 use markerskin::fidelity::Performance;
 use markerskin::markerset::{Correspondence, MarkerSet};
@@ -124,6 +124,26 @@ fn the_default_chain_reproduces_the_synthetic_performance_on_the_embedded_head()
     }
 }
 
+impl Case {
+    /// The same correspondence and marker set with another performance.
+    fn with(&self, perf: Performance) -> Case {
+        Case {
+            perf,
+            corr: self.corr.clone(),
+            corr_path: self.corr_path.clone(),
+            set: self.set.clone(),
+        }
+    }
+}
+
+/// The default chain's score on `case`.
+fn biharmonic(case: &Case) -> Score {
+    score(case, &[Method::Biharmonic], ChainOptions::default())
+        .runs
+        .remove(0)
+        .score
+}
+
 /// `case` with its mesh and every frame of its truth moved by `x` (normals by `turn`).
 fn moved(case: &Case, x: impl Fn(glam::Vec3) -> glam::Vec3, turn: glam::Mat3) -> Case {
     let mut perf = case.perf.clone();
@@ -135,12 +155,7 @@ fn moved(case: &Case, x: impl Fn(glam::Vec3) -> glam::Vec3, turn: glam::Mat3) ->
             *n = (turn * glam::Vec3::from(*n)).to_array();
         }
     }
-    Case {
-        perf,
-        corr: case.corr.clone(),
-        corr_path: case.corr_path.clone(),
-        set: case.set.clone(),
-    }
+    case.with(perf)
 }
 
 #[test]
@@ -149,25 +164,13 @@ fn the_score_depends_on_neither_the_heads_units_nor_its_placement_nor_its_resolu
     // larger, turned 35° and tipped 20° off the axes, and subdivided to four times the vertices
     // (the synthetic field is defined in space, so its truth holds on any mesh of the head).
     let case = lee(&Motion::JAW_BROWS_SMILE);
-    let base = score(&case, &[Method::Biharmonic], ChainOptions::default()).runs[0]
-        .score
-        .clone();
+    let base = biharmonic(&case);
     let turn = glam::Mat3::from_rotation_y(0.61) * glam::Mat3::from_rotation_x(0.35);
     let offset = glam::Vec3::new(40.0, -25.0, 10.0);
-    let placed = moved(&case, |p| turn * p * 100.0 + offset, turn);
-    let placed = score(&placed, &[Method::Biharmonic], ChainOptions::default()).runs[0]
-        .score
-        .clone();
+    let placed = biharmonic(&moved(&case, |p| turn * p * 100.0 + offset, turn));
     let mesh = markerskin::mesh::subdivide::subdivide_uniform(&case.perf.mesh, 2);
-    let fine = Case {
-        perf: performance(&mesh, &case.corr, &case.set, &Motion::JAW_BROWS_SMILE).unwrap(),
-        corr: case.corr.clone(),
-        corr_path: case.corr_path.clone(),
-        set: case.set.clone(),
-    };
-    let fine = score(&fine, &[Method::Biharmonic], ChainOptions::default()).runs[0]
-        .score
-        .clone();
+    let fine = performance(&mesh, &case.corr, &case.set, &Motion::JAW_BROWS_SMILE).unwrap();
+    let fine = biharmonic(&case.with(fine));
     eprintln!(
         "overall / at the markers / lips: as shipped {:.4} / {:.4} / {:?}, scaled and turned \
          {:.4} / {:.4} / {:?}, subdivided to {} vertices {:.4} / {:.4} / {:?}",
