@@ -37,6 +37,7 @@ pub mod render;
 pub mod retarget;
 pub mod rig;
 pub mod shaders;
+pub mod sparse;
 pub mod wrinkle;
 
 pub use error::{Error, GpuFault, Result};

@@ -11,11 +11,11 @@
 
 use super::surface::Surface;
 use crate::error::{Error, Result};
-use faer::linalg::solvers::SolveCore;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use crate::sparse::{solve_in_place, Cholesky, CholeskyError};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use faer::{Conj, Mat, Side};
+use faer::Mat;
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// The knobs of the fit, in units of the landmarks' RMS radius about their centroid.
 #[derive(Clone, Debug)]
@@ -146,8 +146,8 @@ fn diag_index(r: usize, c: usize) -> usize {
 pub fn fit(
     graph: &TemplateGraph,
     target: &Surface,
-    to_target: impl Fn(DVec3) -> DVec3,
-    from_target: impl Fn(DVec3) -> DVec3,
+    to_target: impl Fn(DVec3) -> DVec3 + Sync,
+    from_target: impl Fn(DVec3) -> DVec3 + Sync,
     landmarks: &[(u32, DVec3)],
     opts: &NicpOptions,
 ) -> Result<Fit> {
@@ -160,9 +160,9 @@ pub fn fit(
         None,
         pat.rows.clone(),
     );
-    let llt_symbolic = SymbolicLlt::try_new(symbolic.as_ref(), Side::Lower).map_err(|e| {
-        Error::invalid("register", format!("symbolic factorisation failed ({e:?})"))
-    })?;
+    let refused = |e: CholeskyError| Error::invalid("register", e.describe("the fit"));
+    let mut cholesky = Cholesky::analyse(symbolic.as_ref()).map_err(refused)?;
+    let mut workspace = cholesky.solve_workspace(3).map_err(refused)?;
     let v4 = |i: usize| {
         let p = graph.rest[i];
         [p.x, p.y, p.z, 1.0]
@@ -203,18 +203,23 @@ pub fn fit(
                     }
                 }
             };
-            for i in 0..n {
-                let Some(hit) = target.closest(to_target(positions[i])) else {
-                    continue;
-                };
-                let u = from_target(hit.point);
-                let far = u.distance(positions[i]) > opts.max_distance;
-                let turned = normals[i].dot(hit.normal) < cos_limit;
-                if hit.on_boundary || far || turned {
-                    continue;
+            // The closest points in parallel (the queries are most of a round's own work),
+            // then added in vertex order.
+            let data: Vec<Option<DVec3>> = (0..n)
+                .into_par_iter()
+                .map(|i| {
+                    let hit = target.closest(to_target(positions[i]))?;
+                    let u = from_target(hit.point);
+                    let far = u.distance(positions[i]) > opts.max_distance;
+                    let turned = normals[i].dot(hit.normal) < cos_limit;
+                    (!(hit.on_boundary || far || turned)).then_some(u)
+                })
+                .collect();
+            for (i, u) in data.into_iter().enumerate() {
+                if let Some(u) = u {
+                    kept += 1;
+                    add_point(&mut vals, &mut rhs, i, 1.0, u);
                 }
-                kept += 1;
-                add_point(&mut vals, &mut rhs, i, 1.0, u);
             }
             matched = kept as f64 / n.max(1) as f64;
             let beta2 = opts.landmark_weight * opts.landmark_weight;
@@ -240,12 +245,8 @@ pub fn fit(
                 }
             }
             let matrix = SparseColMat::new(symbolic.clone(), vals);
-            let llt =
-                Llt::try_new_with_symbolic(llt_symbolic.clone(), matrix.as_ref(), Side::Lower)
-                    .map_err(|e| {
-                        Error::invalid("register", format!("the fit cannot be factorised ({e:?})"))
-                    })?;
-            llt.solve_in_place_with_conj(Conj::No, rhs.as_mut());
+            let llt = cholesky.factorize(matrix.as_ref()).map_err(refused)?;
+            solve_in_place(llt, rhs.as_mut(), &mut workspace);
             x = rhs;
             let next: Vec<DVec3> = (0..n).map(|i| apply(&x, i)).collect();
             let change = (next

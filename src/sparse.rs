@@ -1,0 +1,177 @@
+//! faer's sparse Cholesky as the stages use it (the biharmonic binding's one factorisation, the
+//! registration's one per ICP round): a single symbolic analysis with faer's minimum-degree
+//! ordering, numeric factorisations into a factor buffer kept between them, and one
+//! parallelism policy.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Par, Side};
+
+/// Why a factorisation could not be made; the stage says what it was factorising.
+#[derive(Debug)]
+pub enum CholeskyError {
+    /// The factor or its workspace (named) does not fit in memory.
+    OutOfMemory(&'static str),
+    /// The symbolic analysis (ordering) failed.
+    Ordering(String),
+    /// The matrix is not positive definite.
+    Numeric(String),
+}
+
+impl CholeskyError {
+    /// What failed, for `what` (the system the stage was factorising).
+    pub fn describe(&self, what: &str) -> String {
+        match self {
+            CholeskyError::OutOfMemory(part) => format!("{what}'s {part} does not fit in memory"),
+            CholeskyError::Ordering(e) => format!("{what} cannot be ordered ({e})"),
+            CholeskyError::Numeric(e) => format!("{what} cannot be factorised ({e})"),
+        }
+    }
+}
+
+/// Parallelism of a numeric factorisation: sequential on two threads or fewer. There faer's
+/// parallel factorisation took 3.5–4.0 s where the sequential one took 2.5–2.7 s (the
+/// biharmonic system at 1.07 M vertices), and a registration of the embedded head 6.2 s
+/// against 4.1 s, half of it spent by its threads waiting on each other (README). More
+/// threads keep faer's own parallelism (not measured).
+pub fn factor_par() -> Par {
+    if rayon::current_num_threads() > 2 {
+        Par::rayon(0)
+    } else {
+        Par::Seq
+    }
+}
+
+/// A sparse matrix's Cholesky factorisation, analysed once for its pattern and refactorised
+/// as often as its values change.
+pub struct Cholesky {
+    symbolic: SymbolicCholesky<usize>,
+    factor: Vec<f64>,
+    workspace: MemBuffer,
+    par: Par,
+}
+
+impl Cholesky {
+    /// Analyses `pattern` (the lower triangle of a symmetric matrix).
+    pub fn analyse(pattern: SymbolicSparseColMatRef<'_, usize>) -> Result<Cholesky, CholeskyError> {
+        let symbolic = factorize_symbolic_cholesky(
+            pattern,
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| CholeskyError::Ordering(format!("{e:?}")))?;
+        let par = factor_par();
+        let mut factor = Vec::new();
+        factor
+            .try_reserve_exact(symbolic.len_val())
+            .map_err(|_| CholeskyError::OutOfMemory("factor"))?;
+        factor.resize(symbolic.len_val(), 0.0);
+        let workspace = MemBuffer::try_new(
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+        )
+        .map_err(|_| CholeskyError::OutOfMemory("workspace"))?;
+        Ok(Cholesky {
+            symbolic,
+            factor,
+            workspace,
+            par,
+        })
+    }
+
+    /// Workspace for solving `columns` right-hand sides at once with `solve_in_place`.
+    pub fn solve_workspace(&self, columns: usize) -> Result<MemBuffer, CholeskyError> {
+        MemBuffer::try_new(
+            self.symbolic
+                .solve_in_place_scratch::<f64>(columns, Par::Seq),
+        )
+        .map_err(|_| CholeskyError::OutOfMemory("solve workspace"))
+    }
+
+    /// Factorises `lower` (values on the analysed pattern); the factor is valid until the next
+    /// call.
+    pub fn factorize(
+        &mut self,
+        lower: SparseColMatRef<'_, usize, f64>,
+    ) -> Result<LltRef<'_, usize, f64>, CholeskyError> {
+        self.symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut self.factor,
+                lower,
+                Side::Lower,
+                Default::default(),
+                self.par,
+                MemStack::new(&mut self.workspace),
+                Default::default(),
+            )
+            .map_err(|e| CholeskyError::Numeric(format!("{e:?}")))
+    }
+}
+
+/// Solves `llt · x = rhs` in place, sequentially, in `workspace` (from
+/// `Cholesky::solve_workspace` for at least `rhs`'s columns).
+pub fn solve_in_place(
+    llt: LltRef<'_, usize, f64>,
+    rhs: faer::MatMut<'_, f64>,
+    workspace: &mut MemBuffer,
+) {
+    llt.solve_in_place_with_conj(faer::Conj::No, rhs, Par::Seq, MemStack::new(workspace));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::sparse::{SparseColMat, SymbolicSparseColMat};
+    use faer::Mat;
+
+    /// The lower triangle of the n × n tridiagonal matrix with `diag` on its diagonal and −1
+    /// beside it.
+    fn tridiagonal(n: usize, diag: f64) -> SparseColMat<usize, f64> {
+        let (mut col_ptr, mut rows, mut vals) = (vec![0], Vec::new(), Vec::new());
+        for j in 0..n {
+            rows.push(j);
+            vals.push(diag);
+            if j + 1 < n {
+                rows.push(j + 1);
+                vals.push(-1.0);
+            }
+            col_ptr.push(rows.len());
+        }
+        SparseColMat::new(
+            SymbolicSparseColMat::new_checked(n, n, col_ptr, None, rows),
+            vals,
+        )
+    }
+
+    #[test]
+    fn one_analysis_serves_refactorisations_and_a_matrix_that_is_not_positive_definite_is_refused()
+    {
+        let n = 50;
+        let mut cholesky = Cholesky::analyse(tridiagonal(n, 3.0).symbolic()).unwrap();
+        let mut workspace = cholesky.solve_workspace(2).unwrap();
+        for diag in [3.0, 2.5] {
+            let a = tridiagonal(n, diag);
+            // b = A x for a known x (two columns), through the full symmetric product.
+            let x = Mat::<f64>::from_fn(n, 2, |i, c| (i as f64 * 0.37 + c as f64).sin());
+            let mut b = Mat::<f64>::from_fn(n, 2, |i, c| {
+                let at = |k: usize| x[(k, c)];
+                diag * at(i)
+                    - if i > 0 { at(i - 1) } else { 0.0 }
+                    - if i + 1 < n { at(i + 1) } else { 0.0 }
+            });
+            let llt = cholesky.factorize(a.as_ref()).unwrap();
+            solve_in_place(llt, b.as_mut(), &mut workspace);
+            let worst = (0..n)
+                .flat_map(|i| (0..2).map(move |c| (i, c)))
+                .map(|(i, c)| (b[(i, c)] - x[(i, c)]).abs())
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-12, "diagonal {diag}: worst {worst:e}");
+        }
+        // A diagonal of 1 with −1 beside it is indefinite for n = 50.
+        let refused = cholesky.factorize(tridiagonal(n, 1.0).as_ref());
+        assert!(matches!(refused, Err(CholeskyError::Numeric(_))));
+    }
+}
