@@ -133,7 +133,11 @@ fn view_live_shows_the_frames_a_stream_sends() {
         ])
         .args(["--width", "640", "--height", "360", "--screenshot"])
         .arg(&out)
-        .args(["--screenshot-after", "400"])
+        // 150 frames (about 9 s on lavapipe at this size) inside the stream's 10 s: the
+        // stream goes on after the viewer exits (datagrams to a closed port are not an error
+        // for `send_to`), so the test lasts the stream, not 400 frames (24 s alone, 38 s beside
+        // the other GPU tests, the binary's longest test).
+        .args(["--screenshot-after", "150"])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .env("XDG_RUNTIME_DIR", "/tmp")
         .stdout(std::process::Stdio::piped())
