@@ -34,10 +34,10 @@ impl CholeskyError {
 
 /// Parallelism of a numeric factorisation: sequential on two threads or fewer. There faer's
 /// parallel factorisation took 3.5–4.0 s where the sequential one took 2.5–2.7 s (the
-/// biharmonic system at 1.07 M vertices), and a registration of the embedded head 6.2 s
-/// against 4.1 s, half of it spent by its threads waiting on each other (README). More
-/// threads keep faer's own parallelism (not measured).
-pub fn factor_par() -> Par {
+/// biharmonic system at 1.07 M vertices), and a registration onto the embedded head's `alien`
+/// reshaping 6.2 s against 4.1 s, half of it spent by its threads waiting on each other
+/// (README). More threads keep faer's own parallelism (not measured).
+fn factor_par() -> Par {
     if rayon::current_num_threads() > 2 {
         Par::rayon(0)
     } else {
