@@ -16,8 +16,9 @@ pub fn available() -> bool {
     is_x86_feature_detected!("avx512f")
 }
 
+/// Sixteen vertices' rows of sixteen frames, one 64-byte line each.
 #[repr(align(64))]
-struct Rows([[f32; LANES]; TILE16]);
+pub(super) struct Rows(pub(super) [[f32; LANES]; TILE16]);
 
 /// Deforms vertices `v0..v0 + 16` for every frame of `b` into `rows` (row f at `f * stride`,
 /// vertex v at `3 * (v - at)`), exactly as `Job::run` does.
@@ -103,7 +104,7 @@ pub unsafe fn tile(job: &Job, b: &Block, v0: usize, at: usize, stride: usize, ro
 /// Column f of `m` (frame f of the tile's sixteen vertices) as register f: unpack pairs,
 /// shuffle quads inside 128-bit lanes, then exchange lanes twice.
 #[target_feature(enable = "avx512f")]
-fn transpose(m: &Rows) -> [__m512; 16] {
+pub(super) fn transpose(m: &Rows) -> [__m512; 16] {
     // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
     let r: [__m512; 16] = std::array::from_fn(|i| unsafe { _mm512_load_ps(m.0[i].as_ptr()) });
     let mut t = [_mm512_setzero_ps(); 16];
@@ -138,7 +139,7 @@ fn transpose(m: &Rows) -> [__m512; 16] {
 /// Permutation indices that turn sixteen x, y and z into 48 floats x0 y0 z0 x1 …: first x and
 /// y into place (z lanes left for later), then z.
 #[target_feature(enable = "avx512f")]
-fn interleave_indices() -> ([__m512i; 3], [__m512i; 3]) {
+pub(super) fn interleave_indices() -> ([__m512i; 3], [__m512i; 3]) {
     let mut xy = [[0i32; 16]; 3];
     let mut z = [[0i32; 16]; 3];
     for j in 0..3 {

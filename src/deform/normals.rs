@@ -4,7 +4,11 @@
 //! block's own list) is computed once. A block's faces are computed into a per-thread buffer
 //! that stays in cache and gathered at once, so no frame-sized face buffer goes to memory and
 //! back, and a frame allocates nothing; a batch runs every frame through a block while its
-//! lists are in cache (the gather is the same for every frame).
+//! lists are in cache (the gather is the same for every frame); on AVX-512, sixteen frames at a
+//! time in lanes (`lanes`).
+
+#[cfg(target_arch = "x86_64")]
+mod lanes;
 
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
@@ -34,6 +38,9 @@ pub struct Normals<'a> {
     /// `local[offsets[v]..offsets[v + 1]]`.
     local: Vec<u32>,
     offsets: Vec<usize>,
+    /// The sixteen-frame path's lists, where the processor has AVX-512.
+    #[cfg(target_arch = "x86_64")]
+    lanes: Option<lanes::LanePlan>,
 }
 
 /// One frame's positions, and a block's normals and tangents in that frame.
@@ -122,6 +129,9 @@ impl<'a> Normals<'a> {
         }
         Normals {
             topo,
+            #[cfg(target_arch = "x86_64")]
+            lanes: lanes::available()
+                .then(|| lanes::LanePlan::new(&mesh.triangles, &tangent_terms, topo)),
             block_start,
             corners,
             tangent_terms: terms,
@@ -203,7 +213,8 @@ impl<'a> Normals<'a> {
     }
 
     /// Every frame of `positions` (`[frame][vertex]`) into `normals` and `tangents` laid out
-    /// the same way.
+    /// the same way. Where the processor has AVX-512, sixteen frames run at once, one per lane
+    /// (`lanes`), and give the one-frame pass's results bit for bit.
     pub fn frames(
         &mut self,
         positions: &[[f32; 3]],
@@ -227,6 +238,17 @@ impl<'a> Normals<'a> {
         {
             for (c, (ns, ts)) in n.chunks_mut(CHUNK).zip(t.chunks_mut(CHUNK)).enumerate() {
                 jobs[c].push((p, ns, ts));
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(plan) = &self.lanes {
+            if 48 * v < i32::MAX as usize {
+                return jobs.into_par_iter().enumerate().for_each(|(c, mut job)| {
+                    // SAFETY: `plan` exists only where the processor has AVX-512F; `positions`
+                    // holds the jobs' whole frames (checked above), few enough floats for
+                    // sixteen of them; job c holds block c of each frame.
+                    unsafe { lanes::block(plan, c, positions, &mut job) }
+                });
             }
         }
         jobs.into_par_iter()
@@ -259,6 +281,79 @@ mod tests {
         }
         m.uvs = Some(uvs);
         m
+    }
+
+    /// 37 frames of the embedded head (two groups of sixteen and five more; its 9 279 vertices
+    /// end in a short tile), each bent by its own smooth field, one with a patch collapsed to a
+    /// point (zero-length normals): the batch equals one frame at a time bit for bit, whichever
+    /// kernel the processor runs.
+    #[test]
+    fn a_batch_of_frames_equals_one_frame_at_a_time_bit_for_bit() {
+        let mesh =
+            crate::mesh::load_mesh(&crate::defaults::asset("assets/LeePerrySmith.glb"), None)
+                .expect("the embedded head");
+        let topo = Topology::new(&mesh);
+        let v = mesh.vertex_count();
+        let frames = 37;
+        let mut all = Vec::with_capacity(frames * v);
+        for f in 0..frames {
+            let a = 0.02 * (f as f32 + 1.0);
+            all.extend(mesh.positions.iter().map(|p| {
+                let w = (p[0] * 9.0 + f as f32).sin() * (p[1] * 7.0).cos();
+                let p = [
+                    p[0] + a * w,
+                    p[1] - a * w * w,
+                    p[2] + a * (p[0] * p[1] * 40.0).sin(),
+                ];
+                if f == 20 && p[1] > 0.2 {
+                    [0.0, 0.3, 0.1]
+                } else {
+                    p
+                }
+            }));
+        }
+        let mut normals = Normals::new(&mesh, &topo);
+        #[cfg(target_arch = "x86_64")]
+        eprintln!(
+            "batch kernel: {}",
+            if normals.lanes.is_some() {
+                "AVX-512, sixteen frames in lanes"
+            } else {
+                "one frame at a time (no AVX-512)"
+            }
+        );
+        let (mut n, mut t) = (vec![[0.0; 3]; frames * v], vec![[0.0; 4]; frames * v]);
+        normals.frames(&all, &mut n, &mut t);
+        let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
+        // The first vertex whose bits differ, if any.
+        let first_off = |a: &[f32], b: &[f32], width: usize| {
+            let bits = |x: &f32| x.to_bits();
+            a.iter()
+                .map(bits)
+                .zip(b.iter().map(bits))
+                .position(|(x, y)| x != y)
+                .map(|i| i / width)
+        };
+        let mut zero = 0;
+        for f in 0..frames {
+            let frame = f * v..(f + 1) * v;
+            normals.frame(&all[frame.clone()], &mut n1, &mut t1);
+            let off = first_off(n[frame.clone()].as_flattened(), n1.as_flattened(), 3);
+            assert_eq!(
+                off, None,
+                "normals of frame {f} differ from vertex {off:?} on"
+            );
+            let off = first_off(t[frame.clone()].as_flattened(), t1.as_flattened(), 4);
+            assert_eq!(
+                off, None,
+                "tangents of frame {f} differ from vertex {off:?} on"
+            );
+            zero += n1.iter().filter(|n| **n == [0.0; 3]).count();
+        }
+        assert!(
+            zero > 100,
+            "the collapsed patch gives zero normals ({zero})"
+        );
     }
 
     #[test]
