@@ -47,7 +47,8 @@ pub(super) fn available() -> bool {
 impl LanePlan {
     /// From the mesh's triangles, each one's tangent terms, and the vertex → triangle gather.
     pub(super) fn new(triangles: &[[u32; 3]], terms: &[[f32; 2]], topo: &Topology) -> LanePlan {
-        const _: () = assert!(CHUNK.is_multiple_of(LANE_BLOCK) && LANE_BLOCK.is_multiple_of(TILE16));
+        const _: () =
+            assert!(CHUNK.is_multiple_of(LANE_BLOCK) && LANE_BLOCK.is_multiple_of(TILE16));
         let v = topo.weld.len();
         let tile = TILE16 as u32;
         let blocks: Vec<_> = (0..v.div_ceil(LANE_BLOCK))
