@@ -244,10 +244,11 @@ impl<'a> Normals<'a> {
         if let Some(plan) = &self.lanes {
             if 48 * v < i32::MAX as usize {
                 return jobs.into_par_iter().enumerate().for_each(|(c, mut job)| {
-                    // SAFETY: `plan` exists only where the processor has AVX-512F; `positions`
-                    // holds the jobs' whole frames (checked above), few enough floats for
-                    // sixteen of them; job c holds block c of each frame.
-                    unsafe { lanes::block(plan, c, positions, &mut job) }
+                    // SAFETY: `plan` exists only where the processor has AVX-512F and was made
+                    // with these offsets' mesh; `positions` holds the jobs' whole frames
+                    // (checked above), few enough floats for sixteen of them; job c holds
+                    // block c of each frame.
+                    unsafe { lanes::block(plan, &self.offsets, c, positions, &mut job) }
                 });
             }
         }

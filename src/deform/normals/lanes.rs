@@ -34,8 +34,8 @@ pub(super) struct LanePlan {
     faces_start: Vec<usize>,
     corners: Vec<[u32; 3]>,
     terms: Vec<[f32; 2]>,
-    /// Vertex v's triangles: `slots[slot_start[v]..slot_start[v + 1]]`, into its block's faces.
-    slot_start: Vec<usize>,
+    /// Vertex v's triangles, into its block's faces: `slots[offsets[v]..offsets[v + 1]]` with
+    /// `Normals::offsets` (the same counts).
     slots: Vec<u32>,
 }
 
@@ -86,7 +86,6 @@ impl LanePlan {
             faces_start: vec![0],
             corners: Vec::new(),
             terms: Vec::new(),
-            slot_start: Vec::with_capacity(v + 1),
             slots: Vec::new(),
         };
         for (tiles, corners, terms, slots) in blocks {
@@ -97,11 +96,6 @@ impl LanePlan {
             plan.faces_start.push(plan.corners.len());
             plan.slots.extend(slots);
         }
-        plan.slot_start.push(0);
-        for u in 0..v {
-            let next = plan.slot_start[u] + topo.triangles_of(u as u32).len();
-            plan.slot_start.push(next);
-        }
         plan
     }
 }
@@ -110,16 +104,18 @@ impl LanePlan {
 /// `positions[f · V..]`), sixteen frames at a time, one lane block after another.
 ///
 /// # Safety
-/// AVX-512F is available; `positions` holds `out.len()` whole frames of the plan's vertices,
-/// fewer than 2³¹ floats for sixteen of them; each of `out`'s slices is block `c` of a frame.
+/// AVX-512F is available; `offsets` are `Normals::offsets` of the plan's mesh; `positions`
+/// holds `out.len()` whole frames of its vertices, fewer than 2³¹ floats for sixteen of them;
+/// each of `out`'s slices is block `c` of a frame.
 #[target_feature(enable = "avx512f")]
 pub(super) unsafe fn block(
     plan: &LanePlan,
+    offsets: &[usize],
     c: usize,
     positions: &[[f32; 3]],
     out: &mut [FrameOfBlock],
 ) {
-    let v = plan.slot_start.len() - 1;
+    let v = offsets.len() - 1;
     debug_assert!(positions.len() == out.len() * v && 48 * v < i32::MAX as usize);
     let mut lanes = TOUCHED.take();
     let picks = deinterleave_indices();
@@ -149,7 +145,17 @@ pub(super) unsafe fn block(
             for t in (at..end).step_by(TILE16) {
                 let first = c * CHUNK + t;
                 // SAFETY: the plan's corners index the block's tiles' vertices, all in `lanes`.
-                unsafe { tile(plan, b, &lanes, first, (end - t).min(TILE16), &mut result) };
+                unsafe {
+                    tile(
+                        plan,
+                        offsets,
+                        b,
+                        &lanes,
+                        first,
+                        (end - t).min(TILE16),
+                        &mut result,
+                    )
+                };
                 store(&result, group, t);
             }
         }
@@ -258,6 +264,7 @@ struct Tile {
 #[target_feature(enable = "avx512f")]
 unsafe fn tile(
     plan: &LanePlan,
+    offsets: &[usize],
     b: usize,
     lanes: &[[__m512; 3]],
     v0: usize,
@@ -269,7 +276,7 @@ unsafe fn tile(
     for i in 0..len {
         let v = v0 + i;
         let (mut n, mut t) = ([_mm512_setzero_ps(); 3], [_mm512_setzero_ps(); 3]);
-        for &k in &plan.slots[plan.slot_start[v]..plan.slot_start[v + 1]] {
+        for &k in &plan.slots[offsets[v]..offsets[v + 1]] {
             let k = faces + k as usize;
             let [a, b] = plan.terms[k];
             let (a, b) = (_mm512_set1_ps(a), _mm512_set1_ps(b));
