@@ -228,34 +228,43 @@ impl<'a> Normals<'a> {
                 && tangents.len() == positions.len(),
             "whole frames of {v} vertices"
         );
-        // Per block, its slice of every frame: blocks run in parallel, frames in turn.
-        let blocks = v.div_ceil(CHUNK);
-        let mut jobs: Vec<Vec<FrameOfBlock>> = (0..blocks).map(|_| Vec::new()).collect();
-        for ((p, n), t) in positions
-            .chunks(v)
-            .zip(normals.chunks_mut(v))
-            .zip(tangents.chunks_mut(v))
-        {
-            for (c, (ns, ts)) in n.chunks_mut(CHUNK).zip(t.chunks_mut(CHUNK)).enumerate() {
-                jobs[c].push((p, ns, ts));
-            }
-        }
         #[cfg(target_arch = "x86_64")]
-        if let Some(plan) = &self.lanes {
-            if 48 * v < i32::MAX as usize {
-                return jobs.into_par_iter().enumerate().for_each(|(c, mut job)| {
-                    // SAFETY: `plan` exists only where the processor has AVX-512F and was made
-                    // with these offsets' mesh; `positions` holds the jobs' whole frames
-                    // (checked above), few enough floats for sixteen of them; job c holds
-                    // block c of each frame.
-                    unsafe { lanes::block(plan, &self.offsets, c, positions, &mut job) }
-                });
-            }
+        if let Some(plan) = self.lanes.as_ref().filter(|_| 48 * v < i32::MAX as usize) {
+            let jobs = block_jobs(lanes::LANE_BLOCK, v, positions, normals, tangents);
+            return jobs.into_par_iter().enumerate().for_each(|(b, mut job)| {
+                // SAFETY: `plan` exists only where the processor has AVX-512F and was made with
+                // these offsets' mesh; `positions` holds the jobs' whole frames (checked above),
+                // few enough floats for sixteen of them; job b holds lane block b of each frame.
+                unsafe { lanes::block(plan, &self.offsets, b, positions, &mut job) }
+            });
         }
-        jobs.into_par_iter()
+        block_jobs(CHUNK, v, positions, normals, tangents)
+            .into_par_iter()
             .enumerate()
             .for_each(|(c, mut job)| self.block(c, &mut job));
     }
+}
+
+/// Per block of `size` vertices, its slice of every frame (blocks run in parallel, frames in
+/// turn).
+fn block_jobs<'p, 'o>(
+    size: usize,
+    v: usize,
+    positions: &'p [[f32; 3]],
+    normals: &'o mut [[f32; 3]],
+    tangents: &'o mut [[f32; 4]],
+) -> Vec<Vec<FrameOfBlock<'p, 'o>>> {
+    let mut jobs: Vec<Vec<FrameOfBlock>> = (0..v.div_ceil(size)).map(|_| Vec::new()).collect();
+    for ((p, n), t) in positions
+        .chunks(v)
+        .zip(normals.chunks_mut(v))
+        .zip(tangents.chunks_mut(v))
+    {
+        for (c, (ns, ts)) in n.chunks_mut(size).zip(t.chunks_mut(size)).enumerate() {
+            jobs[c].push((p, ns, ts));
+        }
+    }
+    jobs
 }
 
 #[cfg(test)]

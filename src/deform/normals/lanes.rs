@@ -8,7 +8,7 @@
 //! Written with intrinsics because no library offers this kernel and the compiler does not find
 //! the layout.
 
-use super::{FrameOfBlock, CHUNK};
+use super::FrameOfBlock;
 use crate::deform::avx512::{interleave_indices, transpose, Rows, TILE16};
 use crate::deform::cpu::LANES;
 use crate::mesh::topology::Topology;
@@ -20,9 +20,10 @@ std::thread_local! {
     static TOUCHED: std::cell::RefCell<Vec<[__m512; 3]>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// Vertices per lane block, a divisor of `CHUNK`: a block's tiles in lanes (3 KB a tile, its own
-/// and those its triangles reach into) stay in the core's L2 cache while its triangles read them.
-const LANE_BLOCK: usize = 512;
+/// Vertices per lane block (a task), a multiple of 16: a block's tiles in lanes (3 KB a tile,
+/// its own and those its triangles reach into) stay in the core's L2 cache while its triangles
+/// read them.
+pub(super) const LANE_BLOCK: usize = 512;
 
 /// The sixteen-frame path's own lists, per block of `LANE_BLOCK` vertices: the tiles of sixteen
 /// vertices (by index) its triangles touch, each of its triangles once with its corners as
@@ -47,8 +48,7 @@ pub(super) fn available() -> bool {
 impl LanePlan {
     /// From the mesh's triangles, each one's tangent terms, and the vertex → triangle gather.
     pub(super) fn new(triangles: &[[u32; 3]], terms: &[[f32; 2]], topo: &Topology) -> LanePlan {
-        const _: () =
-            assert!(CHUNK.is_multiple_of(LANE_BLOCK) && LANE_BLOCK.is_multiple_of(TILE16));
+        const _: () = assert!(LANE_BLOCK.is_multiple_of(TILE16));
         let v = topo.weld.len();
         let tile = TILE16 as u32;
         let blocks: Vec<_> = (0..v.div_ceil(LANE_BLOCK))
@@ -100,18 +100,18 @@ impl LanePlan {
     }
 }
 
-/// Block `c` of `CHUNK` vertices in every frame of `out` (frame f's positions at
-/// `positions[f · V..]`), sixteen frames at a time, one lane block after another.
+/// Lane block `b` in every frame of `out` (frame f's positions at `positions[f · V..]`),
+/// sixteen frames at a time.
 ///
 /// # Safety
 /// AVX-512F is available; `offsets` are `Normals::offsets` of the plan's mesh; `positions`
 /// holds `out.len()` whole frames of its vertices, fewer than 2³¹ floats for sixteen of them;
-/// each of `out`'s slices is block `c` of a frame.
+/// each of `out`'s slices is block `b` of a frame.
 #[target_feature(enable = "avx512f")]
 pub(super) unsafe fn block(
     plan: &LanePlan,
     offsets: &[usize],
-    c: usize,
+    b: usize,
     positions: &[[f32; 3]],
     out: &mut [FrameOfBlock],
 ) {
@@ -128,36 +128,22 @@ pub(super) unsafe fn block(
         n: [rows(), rows(), rows()],
         t: [rows(), rows(), rows()],
     };
-    for at in (0..count).step_by(LANE_BLOCK) {
-        let b = (c * CHUNK + at) / LANE_BLOCK;
-        let tiles = &plan.tiles[plan.tiles_start[b]..plan.tiles_start[b + 1]];
-        lanes.resize(TILE16 * tiles.len(), [_mm512_setzero_ps(); 3]);
-        for (g, group) in out.chunks_mut(LANES).enumerate() {
-            let frames = &positions[g * LANES * v..(g * LANES + group.len()) * v];
-            for (slot, &tile) in tiles.iter().enumerate() {
-                if let Some(&ahead) = tiles.get(slot + PREFETCH_TILES) {
-                    prefetch_tile(frames, v, ahead as usize * TILE16);
-                }
-                let into = &mut lanes[TILE16 * slot..TILE16 * (slot + 1)];
-                load_tile(frames, v, tile as usize * TILE16, &picks, &mut split, into);
+    let tiles = &plan.tiles[plan.tiles_start[b]..plan.tiles_start[b + 1]];
+    lanes.resize(TILE16 * tiles.len(), [_mm512_setzero_ps(); 3]);
+    for (g, group) in out.chunks_mut(LANES).enumerate() {
+        let frames = &positions[g * LANES * v..(g * LANES + group.len()) * v];
+        for (slot, &tile) in tiles.iter().enumerate() {
+            if let Some(&ahead) = tiles.get(slot + PREFETCH_TILES) {
+                prefetch_tile(frames, v, ahead as usize * TILE16);
             }
-            let end = (at + LANE_BLOCK).min(count);
-            for t in (at..end).step_by(TILE16) {
-                let first = c * CHUNK + t;
-                // SAFETY: the plan's corners index the block's tiles' vertices, all in `lanes`.
-                unsafe {
-                    tile(
-                        plan,
-                        offsets,
-                        b,
-                        &lanes,
-                        first,
-                        (end - t).min(TILE16),
-                        &mut result,
-                    )
-                };
-                store(&result, group, t);
-            }
+            let into = &mut lanes[TILE16 * slot..TILE16 * (slot + 1)];
+            load_tile(frames, v, tile as usize * TILE16, &picks, &mut split, into);
+        }
+        for t in (0..count).step_by(TILE16) {
+            let (first, len) = (b * LANE_BLOCK + t, (count - t).min(TILE16));
+            // SAFETY: the plan's corners index the block's tiles' vertices, all in `lanes`.
+            unsafe { tile(plan, offsets, b, &lanes, first, len, &mut result) };
+            store(&result, group, t);
         }
     }
     TOUCHED.set(lanes);
