@@ -3,10 +3,10 @@
 //! vertices a block's triangles touch are read as whole rows and transposed in registers, once
 //! per sixteen frames, so each vertex's x, y and z over the frames sit in three registers; each
 //! triangle is computed with whole-register arithmetic where a vertex gathers it, and a tile's
-//! results leave through the positions kernel's transpose as full vector stores. The arithmetic is the one-frame pass's, operation for operation (glam's
-//! cross, dot and division, no fused multiply-adds), so every lane equals it bit for bit.
-//! Written with intrinsics because no library offers this kernel and the compiler does not find
-//! the layout.
+//! results leave through the positions kernel's transpose as full vector stores. The arithmetic
+//! is the one-frame pass's, operation for operation (glam's cross, dot and division, no fused
+//! multiply-adds), so every lane equals it bit for bit. Written with intrinsics because no
+//! library offers this kernel and the compiler does not find the layout.
 
 use super::FrameOfBlock;
 use crate::deform::avx512::{interleave_indices, transpose, Rows, TILE16};
@@ -17,7 +17,7 @@ use std::arch::x86_64::*;
 
 std::thread_local! {
     /// The vertices of a lane block's tiles in lanes, reused by each worker thread.
-    static TOUCHED: std::cell::RefCell<Vec<[__m512; 3]>> = const { std::cell::RefCell::new(Vec::new()) };
+    static TILE_LANES: std::cell::RefCell<Vec<[__m512; 3]>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Vertices per lane block (a task), a multiple of 16: a block's tiles in lanes (3 KB a tile,
@@ -117,7 +117,7 @@ pub(super) unsafe fn block(
 ) {
     let v = offsets.len() - 1;
     debug_assert!(positions.len() == out.len() * v && 48 * v < i32::MAX as usize);
-    let mut lanes = TOUCHED.take();
+    let mut lanes = TILE_LANES.take();
     let picks = deinterleave_indices();
     let count = out.first().map_or(0, |f| f.1.len());
     // Written over for each tile: rows past a short tile or group hold an earlier tile's values,
@@ -146,7 +146,7 @@ pub(super) unsafe fn block(
             store(&result, group, t);
         }
     }
-    TOUCHED.set(lanes);
+    TILE_LANES.set(lanes);
 }
 
 /// Tiles loaded ahead of the one being read: the block's tiles beyond its own vertices lie
