@@ -40,6 +40,9 @@ pub(super) struct LanePlan {
     slots: Vec<u32>,
 }
 
+/// One lane block's tiles, triangles' corners, their tangent terms and its vertices' slots.
+type BlockLists = (Vec<u32>, Vec<[u32; 3]>, Vec<[f32; 2]>, Vec<u32>);
+
 /// Whether the running processor can take this path.
 pub(super) fn available() -> bool {
     is_x86_feature_detected!("avx512f")
@@ -51,7 +54,7 @@ impl LanePlan {
         const _: () = assert!(LANE_BLOCK.is_multiple_of(TILE16));
         let v = topo.weld.len();
         let tile = TILE16 as u32;
-        let blocks: Vec<_> = (0..v.div_ceil(LANE_BLOCK))
+        let blocks: Vec<BlockLists> = (0..v.div_ceil(LANE_BLOCK))
             .into_par_iter()
             .map(|b| {
                 let vertices = b * LANE_BLOCK..((b + 1) * LANE_BLOCK).min(v);
@@ -80,14 +83,20 @@ impl LanePlan {
                 (tiles, corners, terms, slots)
             })
             .collect();
+        // Sized exactly (a million vertices' lists are some 80 MB), each block's freed as it is
+        // copied in.
+        let total = |len: fn(&BlockLists) -> usize| blocks.iter().map(len).sum::<usize>();
+        let faces = total(|b| b.1.len());
         let mut plan = LanePlan {
-            tiles_start: vec![0],
-            tiles: Vec::new(),
-            faces_start: vec![0],
-            corners: Vec::new(),
-            terms: Vec::new(),
-            slots: Vec::new(),
+            tiles_start: Vec::with_capacity(blocks.len() + 1),
+            tiles: Vec::with_capacity(total(|b| b.0.len())),
+            faces_start: Vec::with_capacity(blocks.len() + 1),
+            corners: Vec::with_capacity(faces),
+            terms: Vec::with_capacity(faces),
+            slots: Vec::with_capacity(total(|b| b.3.len())),
         };
+        plan.tiles_start.push(0);
+        plan.faces_start.push(0);
         for (tiles, corners, terms, slots) in blocks {
             plan.tiles.extend(tiles);
             plan.tiles_start.push(plan.tiles.len());
