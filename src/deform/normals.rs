@@ -99,20 +99,7 @@ impl<'a> Normals<'a> {
         let v = mesh.vertex_count();
         let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..v.div_ceil(CHUNK))
             .into_par_iter()
-            .map(|c| {
-                let vertices = c * CHUNK..((c + 1) * CHUNK).min(v);
-                let mut tris: Vec<u32> = vertices
-                    .clone()
-                    .flat_map(|v| topo.triangles_of(v as u32).iter().copied())
-                    .collect();
-                tris.sort_unstable();
-                tris.dedup();
-                let local = vertices
-                    .flat_map(|v| topo.triangles_of(v as u32))
-                    .map(|t| tris.binary_search(t).unwrap_or(0) as u32)
-                    .collect();
-                (tris, local)
-            })
+            .map(|c| gathered_triangles(topo, c * CHUNK..((c + 1) * CHUNK).min(v)))
             .collect();
         let mut block_start = vec![0usize];
         let (mut corners, mut terms, mut local) = (Vec::new(), Vec::new(), Vec::new());
@@ -130,7 +117,7 @@ impl<'a> Normals<'a> {
         Normals {
             topo,
             #[cfg(target_arch = "x86_64")]
-            lanes: lanes::available()
+            lanes: super::avx512::available()
                 .then(|| lanes::LanePlan::new(&mesh.triangles, &tangent_terms, topo)),
             block_start,
             corners,
@@ -243,6 +230,20 @@ impl<'a> Normals<'a> {
             .enumerate()
             .for_each(|(c, mut job)| self.block(c, &mut job));
     }
+}
+
+/// The distinct triangles `vertices` gather (sorted), and each vertex's gather, in
+/// `Topology::triangles_of`'s order, as indices into them.
+fn gathered_triangles(topo: &Topology, vertices: std::ops::Range<usize>) -> (Vec<u32>, Vec<u32>) {
+    let gathers = || vertices.clone().map(|u| topo.triangles_of(u as u32));
+    let mut tris: Vec<u32> = gathers().flatten().copied().collect();
+    tris.sort_unstable();
+    tris.dedup();
+    let local = gathers()
+        .flatten()
+        .map(|t| tris.binary_search(t).unwrap_or(0) as u32)
+        .collect();
+    (tris, local)
 }
 
 /// Per block of `size` vertices, its slice of every frame (blocks run in parallel, frames in

@@ -8,7 +8,7 @@
 //! multiply-adds), so every lane equals it bit for bit. Written with intrinsics because no
 //! library offers this kernel and the compiler does not find the layout.
 
-use super::FrameOfBlock;
+use super::{gathered_triangles, FrameOfBlock};
 use crate::deform::avx512::{interleave_indices, transpose, Rows, TILE16};
 use crate::deform::cpu::LANES;
 use crate::mesh::topology::Topology;
@@ -43,11 +43,6 @@ pub(super) struct LanePlan {
 /// One lane block's tiles, triangles' corners, their tangent terms and its vertices' slots.
 type BlockLists = (Vec<u32>, Vec<[u32; 3]>, Vec<[f32; 2]>, Vec<u32>);
 
-/// Whether the running processor can take this path.
-pub(super) fn available() -> bool {
-    is_x86_feature_detected!("avx512f")
-}
-
 impl LanePlan {
     /// From the mesh's triangles, each one's tangent terms, and the vertex → triangle gather.
     pub(super) fn new(triangles: &[[u32; 3]], terms: &[[f32; 2]], topo: &Topology) -> LanePlan {
@@ -58,10 +53,7 @@ impl LanePlan {
             .into_par_iter()
             .map(|b| {
                 let vertices = b * LANE_BLOCK..((b + 1) * LANE_BLOCK).min(v);
-                let gathers = || vertices.clone().map(|u| topo.triangles_of(u as u32));
-                let mut faces: Vec<u32> = gathers().flatten().copied().collect();
-                faces.sort_unstable();
-                faces.dedup();
+                let (faces, slots) = gathered_triangles(topo, vertices);
                 let mut tiles: Vec<u32> = faces
                     .iter()
                     .flat_map(|&f| triangles[f as usize])
@@ -76,10 +68,6 @@ impl LanePlan {
                     .map(|&f| triangles[f as usize].map(at))
                     .collect();
                 let terms: Vec<[f32; 2]> = faces.iter().map(|&f| terms[f as usize]).collect();
-                let slots: Vec<u32> = gathers()
-                    .flatten()
-                    .map(|f| faces.binary_search(f).unwrap_or(0) as u32)
-                    .collect();
                 (tiles, corners, terms, slots)
             })
             .collect();
@@ -128,6 +116,7 @@ pub(super) unsafe fn block(
     debug_assert!(positions.len() == out.len() * v && 48 * v < i32::MAX as usize);
     let mut lanes = TILE_LANES.take();
     let picks = deinterleave_indices();
+    let interleave = interleave_indices();
     let count = out.first().map_or(0, |f| f.1.len());
     // Written over for each tile: rows past a short tile or group hold an earlier tile's values,
     // which are computed on and never stored.
@@ -152,7 +141,7 @@ pub(super) unsafe fn block(
             let (first, len) = (b * LANE_BLOCK + t, (count - t).min(TILE16));
             // SAFETY: the plan's corners index the block's tiles' vertices, all in `lanes`.
             unsafe { tile(plan, offsets, b, &lanes, first, len, &mut result) };
-            store(&result, group, t);
+            store(&result, &interleave, group, t);
         }
     }
     TILE_LANES.set(lanes);
@@ -344,7 +333,12 @@ fn finish(n: [__m512; 3], t: [__m512; 3]) -> ([__m512; 3], [__m512; 3]) {
 /// The tile's rows into each live frame's slices from vertex `at` of the block: xyz and xyz1,
 /// full vector stores for a whole tile, float by float for the block's last few vertices.
 #[target_feature(enable = "avx512f")]
-fn store(tile: &Tile, group: &mut [FrameOfBlock], at: usize) {
+fn store(
+    tile: &Tile,
+    (pick_xy, pick_z): &([__m512i; 3], [__m512i; 3]),
+    group: &mut [FrameOfBlock],
+    at: usize,
+) {
     let [nx, ny, nz] = [
         transpose(&tile.n[0]),
         transpose(&tile.n[1]),
@@ -355,12 +349,11 @@ fn store(tile: &Tile, group: &mut [FrameOfBlock], at: usize) {
         transpose(&tile.t[1]),
         transpose(&tile.t[2]),
     ];
-    let (pick_xy, pick_z) = interleave_indices();
     let one = _mm512_set1_ps(1.0);
     for (f, (_, ns, ts)) in group.iter_mut().enumerate() {
         let len = (ns.len() - at).min(TILE16);
         let mut normal = [_mm512_setzero_ps(); 3];
-        for (j, (ixy, iz)) in pick_xy.iter().zip(&pick_z).enumerate() {
+        for (j, (ixy, iz)) in pick_xy.iter().zip(pick_z).enumerate() {
             let xy = _mm512_permutex2var_ps(nx[f], *ixy, ny[f]);
             normal[j] = _mm512_permutex2var_ps(xy, *iz, nz[f]);
         }
