@@ -2,8 +2,10 @@
 //! pass spends about 140 instructions a vertex on three-float vectors; here the tiles of sixteen
 //! vertices a block's triangles touch are read as whole rows and transposed in registers, once
 //! per sixteen frames, so each vertex's x, y and z over the frames sit in three registers; each
-//! triangle is computed with whole-register arithmetic where a vertex gathers it, and a tile's
-//! results leave through the positions kernel's transpose as full vector stores. The arithmetic
+//! of the block's triangles is computed once with whole-register arithmetic (as the one-frame
+//! pass computes a block's faces once: 2.4–3.0 of them a vertex instead of its 6 gathers),
+//! summed where each vertex gathers it, and a tile's results leave through the positions
+//! kernel's transpose as full vector stores. The arithmetic
 //! is the one-frame pass's, operation for operation (glam's cross, dot and division, no fused
 //! multiply-adds), so every lane equals it bit for bit. Written with intrinsics because no
 //! library offers this kernel and the compiler does not find the layout.
@@ -18,6 +20,8 @@ use std::arch::x86_64::*;
 std::thread_local! {
     /// The vertices of a lane block's tiles in lanes, reused by each worker thread.
     static TILE_LANES: std::cell::RefCell<Vec<[__m512; 3]>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// A lane block's faces in lanes (normal, then tangent), reused by each worker thread.
+    static FACE_LANES: std::cell::RefCell<Vec<[__m512; 6]>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// Vertices per lane block (a task), a multiple of 16: a block's tiles in lanes (3 KB a tile,
@@ -128,6 +132,9 @@ pub(super) unsafe fn block(
     };
     let tiles = &plan.tiles[plan.tiles_start[b]..plan.tiles_start[b + 1]];
     lanes.resize(TILE16 * tiles.len(), [_mm512_setzero_ps(); 3]);
+    let mut faces = FACE_LANES.take();
+    let span = plan.faces_start[b]..plan.faces_start[b + 1];
+    faces.resize(span.len(), [_mm512_setzero_ps(); 6]);
     for (g, group) in out.chunks_mut(LANES).enumerate() {
         let frames = &positions[g * LANES * v..(g * LANES + group.len()) * v];
         for (slot, &tile) in tiles.iter().enumerate() {
@@ -137,14 +144,62 @@ pub(super) unsafe fn block(
             let into = &mut lanes[TILE16 * slot..TILE16 * (slot + 1)];
             load_tile(frames, v, tile as usize * TILE16, &picks, &mut split, into);
         }
+        // SAFETY: the plan's corners index the block's tiles' vertices, all in `lanes`.
+        unsafe {
+            block_faces(
+                &plan.corners[span.clone()],
+                &plan.terms[span.clone()],
+                &lanes,
+                &mut faces,
+            )
+        };
         for t in (0..count).step_by(TILE16) {
             let (first, len) = (b * LANE_BLOCK + t, (count - t).min(TILE16));
-            // SAFETY: the plan's corners index the block's tiles' vertices, all in `lanes`.
-            unsafe { tile(plan, offsets, b, &lanes, first, len, &mut result) };
+            // SAFETY: the plan's slots index the block's faces, all in `faces`.
+            unsafe { tile(plan, offsets, &faces, first, len, &mut result) };
             store(&result, &interleave, group, t);
         }
     }
     TILE_LANES.set(lanes);
+    FACE_LANES.set(faces);
+}
+
+/// Each of a block's triangles as `super::face` computes it, in every lane: its area-weighted
+/// normal e1 × e2 and its UV tangent a·e1 + b·e2.
+///
+/// # Safety
+/// `corners` index `lanes`; `faces` is as long as `corners`.
+#[target_feature(enable = "avx512f")]
+unsafe fn block_faces(
+    corners: &[[u32; 3]],
+    terms: &[[f32; 2]],
+    lanes: &[[__m512; 3]],
+    faces: &mut [[__m512; 6]],
+) {
+    let (sub, mul, add) = (_mm512_sub_ps, _mm512_mul_ps, _mm512_add_ps);
+    for ((&[j0, j1, j2], &[a, b]), face) in corners.iter().zip(terms).zip(faces.iter_mut()) {
+        debug_assert!((j0.max(j1).max(j2) as usize) < lanes.len());
+        // SAFETY: the caller's promise, checked in debug builds.
+        let (p0, p1, p2) = unsafe {
+            (
+                lanes.get_unchecked(j0 as usize),
+                lanes.get_unchecked(j1 as usize),
+                lanes.get_unchecked(j2 as usize),
+            )
+        };
+        let (a, b) = (_mm512_set1_ps(a), _mm512_set1_ps(b));
+        let e1 = [sub(p1[0], p0[0]), sub(p1[1], p0[1]), sub(p1[2], p0[2])];
+        let e2 = [sub(p2[0], p0[0]), sub(p2[1], p0[1]), sub(p2[2], p0[2])];
+        // glam's cross: each component a product minus a product, rounded apart.
+        *face = [
+            sub(mul(e1[1], e2[2]), mul(e2[1], e1[2])),
+            sub(mul(e1[2], e2[0]), mul(e2[2], e1[0])),
+            sub(mul(e1[0], e2[1]), mul(e2[0], e1[1])),
+            add(mul(e1[0], a), mul(e2[0], b)),
+            add(mul(e1[1], a), mul(e2[1], b)),
+            add(mul(e1[2], a), mul(e2[2], b)),
+        ];
+    }
 }
 
 /// Tiles loaded ahead of the one being read: the block's tiles beyond its own vertices lie
@@ -239,52 +294,31 @@ struct Tile {
 }
 
 /// Normals and tangents of vertices `v0..v0 + len` (len ≤ 16) over the group's frames into the
-/// first `len` rows of `out`: each
-/// triangle a vertex gathers computed as `super::face` does, summed as the one-frame pass sums,
-/// then `super::finish` lane by lane.
+/// first `len` rows of `out`: each vertex's faces summed as the one-frame pass sums them, then
+/// `super::finish` lane by lane.
 ///
 /// # Safety
-/// The triangles' local corners index `lanes`.
+/// The vertices' slots index `faces`.
 #[target_feature(enable = "avx512f")]
 unsafe fn tile(
     plan: &LanePlan,
     offsets: &[usize],
-    b: usize,
-    lanes: &[[__m512; 3]],
+    faces: &[[__m512; 6]],
     v0: usize,
     len: usize,
     out: &mut Tile,
 ) {
-    let faces = plan.faces_start[b];
-    let (sub, mul, add) = (_mm512_sub_ps, _mm512_mul_ps, _mm512_add_ps);
+    let add = _mm512_add_ps;
     for i in 0..len {
         let v = v0 + i;
         let (mut n, mut t) = ([_mm512_setzero_ps(); 3], [_mm512_setzero_ps(); 3]);
         for &k in &plan.slots[offsets[v]..offsets[v + 1]] {
-            let k = faces + k as usize;
-            let [a, b] = plan.terms[k];
-            let (a, b) = (_mm512_set1_ps(a), _mm512_set1_ps(b));
-            let [j0, j1, j2] = plan.corners[k];
-            debug_assert!((j0.max(j1).max(j2) as usize) < lanes.len());
+            debug_assert!((k as usize) < faces.len());
             // SAFETY: the caller's promise, checked in debug builds.
-            let (p0, p1, p2) = unsafe {
-                (
-                    lanes.get_unchecked(j0 as usize),
-                    lanes.get_unchecked(j1 as usize),
-                    lanes.get_unchecked(j2 as usize),
-                )
-            };
-            let e1 = [sub(p1[0], p0[0]), sub(p1[1], p0[1]), sub(p1[2], p0[2])];
-            let e2 = [sub(p2[0], p0[0]), sub(p2[1], p0[1]), sub(p2[2], p0[2])];
-            // glam's cross: each component a product minus a product, rounded apart.
-            let cross = [
-                sub(mul(e1[1], e2[2]), mul(e2[1], e1[2])),
-                sub(mul(e1[2], e2[0]), mul(e2[2], e1[0])),
-                sub(mul(e1[0], e2[1]), mul(e2[0], e1[1])),
-            ];
+            let f = unsafe { faces.get_unchecked(k as usize) };
             for d in 0..3 {
-                n[d] = add(n[d], cross[d]);
-                t[d] = add(t[d], add(mul(e1[d], a), mul(e2[d], b)));
+                n[d] = add(n[d], f[d]);
+                t[d] = add(t[d], f[3 + d]);
             }
         }
         let (n, t) = finish(n, t);
