@@ -12,6 +12,7 @@ mod clean_label;
 mod clean_merge;
 mod clean_raw_takes;
 mod cli;
+mod cli_animate;
 mod correspondences;
 mod fidelity;
 mod fuzz_corpus;

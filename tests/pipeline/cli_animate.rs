@@ -1,0 +1,252 @@
+//! The CLI's animation commands: `animate`'s outputs and its CPU ≡ GPU check, wrinkles on and
+//! off, the wrinkle map, and saved stages reproducing `animate` (refused on another mesh).
+
+use super::cli::markerskin;
+use std::path::Path;
+
+#[test]
+fn animate_writes_npy_and_an_animated_glb_and_cpu_matches_gpu() {
+    let dir = std::env::temp_dir().join(format!("markerskin-animate-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut arrays = Vec::new();
+    for engine in ["--cpu", "--gpu"] {
+        let npy = dir.join(format!("p{engine}.npy"));
+        let glb = dir.join(format!("a{engine}.glb"));
+        let (code, _, stderr) = markerskin(&[
+            "animate",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            "assets/takes/NoseMoCap.trc",
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--every",
+            "40",
+            "--amplify",
+            "1.5",
+            engine,
+            "--gltf",
+            "morph",
+            "--positions",
+            npy.to_str().unwrap(),
+            "-o",
+            glb.to_str().unwrap(),
+        ]);
+        if engine == "--gpu" && code != 0 && !markerskin::gpu::gpu_required() {
+            eprintln!("no GPU here: {stderr}");
+            continue;
+        }
+        assert_eq!(code, 0, "{engine}: {stderr}");
+        let bytes = std::fs::read(&npy).unwrap();
+        let len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        let header = std::str::from_utf8(&bytes[10..10 + len]).unwrap();
+        // 962 frames, every 40th: 25 keyframes.
+        assert!(header.contains("'shape': (25, 9279, 3)"), "{header}");
+        let data: Vec<f32> = bytemuck::pod_collect_to_vec(&bytes[10 + len..]);
+        arrays.push(data);
+        let mesh = markerskin::mesh::load_mesh(&glb, None).unwrap();
+        assert_eq!(mesh.morph_targets.len(), 25);
+        let moved = mesh.morph_targets[12]
+            .position_deltas
+            .iter()
+            .map(|d| glam::Vec3::from(*d).length())
+            .fold(0.0, f32::max);
+        assert!(moved > 0.01, "the face moves: {moved}");
+    }
+    if arrays.len() == 2 {
+        let worst = arrays[0]
+            .iter()
+            .zip(&arrays[1])
+            .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+            .fold(0.0, f32::max);
+        assert!(worst < 1e-5, "CPU and GPU positions differ by {worst}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn animate_switches_wrinkles_on_and_off() {
+    let dir = std::env::temp_dir().join(format!("markerskin-wrinkles-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut sheets = Vec::new();
+    for (i, on) in [true, false].into_iter().enumerate() {
+        let out = dir.join(format!("w{i}"));
+        let sheet = dir.join(format!("sheet{i}.png"));
+        let glb = dir.join(format!("a{i}.glb"));
+        let mut args = vec![
+            "animate",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            "assets/takes/EyebrowsMoCap.trc",
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--every",
+            "60",
+            "--amplify",
+            "1.5",
+            "--cpu",
+            "--wrinkles",
+            out.to_str().unwrap(),
+            "--wrinkle-resolution",
+            "256",
+            "--contact-sheet",
+            sheet.to_str().unwrap(),
+            "-o",
+            glb.to_str().unwrap(),
+        ];
+        if !on {
+            args.push("--no-wrinkles");
+        }
+        let (code, _, stderr) = markerskin(&args);
+        assert_eq!(code, 0, "{stderr}");
+        assert!(
+            stderr.contains(if on { "wrinkles on" } else { "wrinkles off" }),
+            "{stderr}"
+        );
+        assert_eq!(out.join("compression.csv").exists(), on);
+        assert_eq!(out.join("regions/forehead_L.png").exists(), on);
+        if on {
+            let csv = std::fs::read_to_string(out.join("compression.csv")).unwrap();
+            // Every frame of the take, not only the keyframes, plus the header.
+            let take =
+                markerskin::mocap::read_take(Path::new("assets/takes/EyebrowsMoCap.trc")).unwrap();
+            assert_eq!(csv.lines().count(), take.frames() + 1);
+        }
+        sheets.push(image::open(&sheet).unwrap().to_rgb8());
+    }
+    let differ = sheets[0]
+        .pixels()
+        .zip(sheets[1].pixels())
+        .filter(|(a, b)| a != b)
+        .count();
+    eprintln!("{differ} contact-sheet pixels change with wrinkles");
+    assert!(
+        differ > 2000,
+        "wrinkles show on the contact sheet: {differ}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn wrinkle_map_turns_lines_into_normals() {
+    let dir = std::env::temp_dir().join(format!("markerskin-wrinkle-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let lines = dir.join("lines.png");
+    image::RgbImage::from_fn(96, 48, |x, _| {
+        image::Rgb(if (47..=48).contains(&x) {
+            [0; 3]
+        } else {
+            [255; 3]
+        })
+    })
+    .save(&lines)
+    .unwrap();
+    let normal = dir.join("normal.png");
+    let (code, _, stderr) = markerskin(&[
+        "wrinkle-map",
+        lines.to_str().unwrap(),
+        "--width",
+        "4",
+        "-o",
+        normal.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let map = image::open(&normal).unwrap().to_rgb8();
+    assert_eq!(map.dimensions(), (96, 48));
+    assert_eq!(map.get_pixel(5, 20).0, [128, 128, 255], "paper is flat");
+    assert!(
+        map.get_pixel(45, 20).0[0] > 140,
+        "the left wall leans right"
+    );
+    assert!(
+        map.get_pixel(50, 20).0[0] < 116,
+        "the right wall leans left"
+    );
+    let (code, _, stderr) =
+        markerskin(&["wrinkle-map", "no-such.png", "-o", normal.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("no-such.png"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
+    let dir = std::env::temp_dir().join(format!("markerskin-saved-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    let base = [
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+    ];
+    let (code, _, stderr) =
+        markerskin(&[&["retarget", "-o", &path("R.json")][..], &base[..]].concat());
+    assert_eq!(code, 0, "{stderr}");
+    let (code, _, stderr) = markerskin(&[
+        "bind",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--retarget",
+        &path("R.json"),
+        "-o",
+        &path("B.bin"),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let animate = |extra: &[&str], npy: &str| {
+        let out = path(&format!("{npy}.glb"));
+        let positions = path(npy);
+        let args = [
+            &[
+                "animate",
+                "--every",
+                "240",
+                "--no-wrinkles",
+                "--cpu",
+                "--gltf",
+                "morph",
+            ][..],
+            &base[..],
+            &["-o", &out, "--positions", &positions][..],
+            extra,
+        ]
+        .concat();
+        markerskin(&args)
+    };
+    let (code, _, stderr) = animate(&[], "fresh.npy");
+    assert_eq!(code, 0, "{stderr}");
+    let (code, _, stderr) = animate(
+        &["--retarget", &path("R.json"), "--binding", &path("B.bin")],
+        "saved.npy",
+    );
+    assert_eq!(code, 0, "{stderr}");
+    let read = |n: &str| std::fs::read(dir.join(n)).unwrap();
+    assert_eq!(
+        read("fresh.npy"),
+        read("saved.npy"),
+        "saved stages changed the result"
+    );
+
+    // A binding fixes the method.
+    let (code, _, stderr) = animate(&["--binding", &path("B.bin"), "--method", "gauss"], "x.npy");
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("--method") && stderr.contains("--binding"),
+        "{stderr}"
+    );
+
+    // Made for the head, refused on the head subdivided, by name.
+    for (flag, file) in [("--binding", "B.bin"), ("--retarget", "R.json")] {
+        let (code, _, stderr) = animate(&["--subdivide-to", "20000", flag, &path(file)], "y.npy");
+        assert_eq!(code, 2, "{stderr}");
+        let named = stderr.contains(&format!("{flag} {}", path(file)));
+        let why = stderr.contains("another mesh") || stderr.contains("9279 vertices");
+        assert!(named && why, "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
