@@ -367,6 +367,46 @@ mod tests {
         );
     }
 
+    /// Meshes smaller than a tile and a vertex no triangle uses (zero normal and tangent) run
+    /// through the batch as through the one-frame pass, bit for bit, over 17 frames.
+    #[test]
+    fn tiny_meshes_and_unused_vertices_batch_as_one_frame_at_a_time() {
+        for w in [1u32, 2, 4] {
+            let mut mesh = grid(w, 1.0);
+            mesh.positions.push([0.5, 0.5, 3.0]);
+            mesh.uvs.as_mut().unwrap().push([0.0, 0.0]);
+            let topo = Topology::new(&mesh);
+            let v = mesh.vertex_count();
+            let frames = 17;
+            let all: Vec<[f32; 3]> = (0..frames)
+                .flat_map(|f| {
+                    mesh.positions.iter().map(move |p| {
+                        let a = 0.1 * f as f32;
+                        [p[0], p[1] + a * p[0], p[2] + a * (p[0] * p[1]).sin()]
+                    })
+                })
+                .collect();
+            let mut normals = Normals::new(&mesh, &topo);
+            let (mut n, mut t) = (vec![[0.0; 3]; frames * v], vec![[0.0; 4]; frames * v]);
+            normals.frames(&all, &mut n, &mut t);
+            let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
+            for f in 0..frames {
+                let frame = f * v..(f + 1) * v;
+                normals.frame(&all[frame.clone()], &mut n1, &mut t1);
+                let bits = |x: &[f32]| x.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(n[frame.clone()].as_flattened()),
+                    bits(n1.as_flattened())
+                );
+                assert_eq!(
+                    bits(t[frame.clone()].as_flattened()),
+                    bits(t1.as_flattened())
+                );
+                assert_eq!(n1[v - 1], [0.0; 3], "the unused vertex has no normal");
+            }
+        }
+    }
+
     #[test]
     fn a_flat_sheet_faces_up_with_its_tangent_along_u_and_frames_run_as_one() {
         for u_sign in [1.0f32, -1.0] {
