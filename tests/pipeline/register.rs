@@ -1,7 +1,7 @@
 //! Template registration (issue 18): the whole correspondence from six landmarks, measured
 //! against hand picks in millimetres of the take's face. The embedded head registers onto
-//! itself reshaped by the morph presets (same topology, so the truth is the same vertices) and
-//! with its mouth cut open; facecap and LeePerrySmith register onto each other when
+//! itself reshaped by the morph presets (same topology, so the truth is the same vertices; one
+//! of them turned and in other units) and with its mouth cut open; facecap and LeePerrySmith register onto each other when
 //! ../shared/data is beside the checkout.
 
 use glam::DVec3;
@@ -158,6 +158,22 @@ fn morphed(base: &Head, preset: &str) -> Head {
     }
 }
 
+/// `base` turned (25° about its y axis, then 12° about x), scaled to other units (× 37) and
+/// moved: a head as another tool might save it.
+fn posed(base: Head) -> Head {
+    let turn = glam::Quat::from_rotation_x(12f32.to_radians())
+        * glam::Quat::from_rotation_y(25f32.to_radians());
+    let mut mesh = base.mesh;
+    for p in &mut mesh.positions {
+        *p = (turn * glam::Vec3::from(*p) * 37.0 + glam::Vec3::new(120.0, -40.0, 15.0)).into();
+    }
+    Head {
+        topo: Topology::new(&mesh),
+        mesh,
+        ..base
+    }
+}
+
 /// Lip and lid markers of `c` on the wrong side of the lines the hand picks give `target`.
 fn wrong_sides(target: &Head, c: &Correspondence) -> Vec<String> {
     let set = MarkerSet::preset("animface41").unwrap();
@@ -223,9 +239,12 @@ fn mouth_cut_open(base: &Head) -> Head {
 #[test]
 fn the_plain_head_registers_onto_its_reshaped_copies() {
     let lee = lee();
-    // `round` is the mouth test's head below.
+    // `round` is the mouth test's head below; `alien` is also turned and in other units.
     for preset in ["long", "alien"] {
-        let target = morphed(&lee, preset);
+        let target = match morphed(&lee, preset) {
+            alien if preset == "alien" => posed(alien),
+            target => target,
+        };
         let (p, errors) = register_onto(&lee, &target);
         let (mean, worst) = summary(preset, &p, &errors);
         assert!(
