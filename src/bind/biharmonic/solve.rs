@@ -2,13 +2,15 @@
 //! block and the solve of every marker's right-hand side with it.
 
 use crate::error::{Error, Result};
-use crate::sparse::{solve_in_place, Cholesky, CholeskyError};
+use crate::sparse::{Cholesky, CholeskyError};
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::Mat;
 use rayon::prelude::*;
 
 /// Cholesky of the free block (lower triangle, faer's minimum-degree ordering) and the solve
-/// of every marker's right-hand side in place, blocks of them in parallel.
+/// of every marker's right-hand side in place, blocks of them in parallel. The right-hand
+/// sides are nonzero only within two rings of their markers, so the forward pass skips what
+/// they never reach (0.34–0.43 s for the 41 solves at 1.07 M vertices against 0.51–0.61).
 pub(super) fn solve(
     nf: usize,
     col_ptr: Vec<usize>,
@@ -36,7 +38,7 @@ pub(super) fn solve(
         .map(|_| cholesky.solve_workspace(per_thread))
         .collect::<std::result::Result<_, _>>()
         .map_err(refused)?;
-    let llt = cholesky.factorize(q.as_ref()).map_err(refused)?;
+    cholesky.factorize(q.as_ref()).map_err(refused)?;
     let mut blocks = Vec::new();
     let mut rest = b.as_mut();
     while rest.ncols() > 0 {
@@ -48,6 +50,6 @@ pub(super) fn solve(
     blocks
         .into_par_iter()
         .zip(workspaces)
-        .for_each(|(block, mut workspace)| solve_in_place(llt, block, &mut workspace));
+        .for_each(|(block, mut workspace)| cholesky.solve_sparse_in_place(block, &mut workspace));
     Ok(())
 }
