@@ -258,7 +258,8 @@ mod tests {
         let mut cholesky = Cholesky::analyse(a.symbolic()).unwrap();
         assert!(
             matches!(cholesky.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)),
-            "the test needs a supernodal factor ({} values, n {n})", cholesky.symbolic.len_val()
+            "the test needs a supernodal factor ({} values, n {n})",
+            cholesky.symbolic.len_val()
         );
         let mut workspace = cholesky.solve_workspace(3).unwrap();
         // Three right-hand sides, each nonzero at a few rows only, one of them all zero.
