@@ -15,6 +15,7 @@ use faer::sparse::linalg::cholesky::{
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Accum, Conj, Par, Side};
+use rayon::iter::ParallelExtend;
 
 /// Why a factorisation could not be made; the stage says what it was factorising.
 #[derive(Debug)]
@@ -75,7 +76,9 @@ impl Cholesky {
         factor
             .try_reserve_exact(symbolic.len_val())
             .map_err(|_| CholeskyError::OutOfMemory("factor"))?;
-        factor.resize(symbolic.len_val(), 0.0);
+        // Zeroed on every thread: first touching the pages is most of it (0.15–0.23 s for the
+        // binding's 100 M values at 1.07 M vertices against 0.31–0.40 s on one thread).
+        factor.par_extend(rayon::iter::repeat_n(0.0f64, symbolic.len_val()));
         let workspace = MemBuffer::try_new(
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
         )
