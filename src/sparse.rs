@@ -129,8 +129,8 @@ impl Cholesky {
     /// hence this loop over its supernodes; without supernodes (small systems) faer's own solve
     /// runs. `workspace` is from `solve_workspace` for at least `rhs`'s columns.
     pub fn solve_sparse_in_place(&self, mut rhs: faer::MatMut<'_, f64>, workspace: &mut MemBuffer) {
-        let llt = LltRef::new(&self.symbolic, &self.factor);
         let SymbolicCholeskyRaw::Supernodal(symbolic) = self.symbolic.raw() else {
+            let llt = LltRef::new(&self.symbolic, &self.factor);
             return solve_in_place(llt, rhs, workspace);
         };
         let (n, k) = (rhs.nrows(), rhs.ncols());
@@ -138,10 +138,10 @@ impl Cholesky {
         // The permuted right-hand side, as faer's own solve makes it.
         let (mut x, stack) = temp_mat_zeroed::<f64, _, _>(n, k, stack);
         let mut x = x.as_mat_mut();
-        let perm = self.symbolic.perm();
+        let perm = self.symbolic.perm().map(|p| p.arrays());
         for j in 0..k {
             for i in 0..n {
-                x[(i, j)] = rhs[(perm.map_or(i, |p| p.arrays().0[i]), j)];
+                x[(i, j)] = rhs[(perm.map_or(i, |(fwd, _)| fwd[i]), j)];
             }
         }
         let l = SupernodalLltRef::new(symbolic, &self.factor);
@@ -174,7 +174,7 @@ impl Cholesky {
         l.l_transpose_solve_with_conj(Conj::No, x.rb_mut(), Par::Seq, stack);
         for j in 0..k {
             for i in 0..n {
-                rhs[(i, j)] = x[(perm.map_or(i, |p| p.arrays().1[i]), j)];
+                rhs[(i, j)] = x[(perm.map_or(i, |(_, inv)| inv[i]), j)];
             }
         }
     }

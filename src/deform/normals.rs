@@ -294,6 +294,42 @@ mod tests {
         m
     }
 
+    /// Runs `all` (whole frames of `v` vertices) as one batch and frame by frame, asserts both
+    /// give the same bits (naming the first vertex that differs) and returns the batch's normals.
+    fn batch_equals_one_frame_at_a_time(
+        normals: &mut Normals,
+        all: &[[f32; 3]],
+        v: usize,
+    ) -> Vec<[f32; 3]> {
+        let (mut n, mut t) = (vec![[0.0; 3]; all.len()], vec![[0.0; 4]; all.len()]);
+        normals.frames(all, &mut n, &mut t);
+        let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
+        // The first vertex whose bits differ, if any.
+        let first_off = |a: &[f32], b: &[f32], width: usize| {
+            let bits = |x: &f32| x.to_bits();
+            a.iter()
+                .map(bits)
+                .zip(b.iter().map(bits))
+                .position(|(x, y)| x != y)
+                .map(|i| i / width)
+        };
+        for f in 0..all.len() / v {
+            let frame = f * v..(f + 1) * v;
+            normals.frame(&all[frame.clone()], &mut n1, &mut t1);
+            let off = first_off(n[frame.clone()].as_flattened(), n1.as_flattened(), 3);
+            assert_eq!(
+                off, None,
+                "normals of frame {f} differ from vertex {off:?} on"
+            );
+            let off = first_off(t[frame.clone()].as_flattened(), t1.as_flattened(), 4);
+            assert_eq!(
+                off, None,
+                "tangents of frame {f} differ from vertex {off:?} on"
+            );
+        }
+        n
+    }
+
     /// 37 frames of the embedded head (two groups of sixteen and five more; its 9 279 vertices
     /// end in a short tile), each bent by its own smooth field, one with a patch collapsed to a
     /// point (zero-length normals): the batch equals one frame at a time bit for bit, whichever
@@ -333,34 +369,8 @@ mod tests {
                 "one frame at a time (no AVX-512)"
             }
         );
-        let (mut n, mut t) = (vec![[0.0; 3]; frames * v], vec![[0.0; 4]; frames * v]);
-        normals.frames(&all, &mut n, &mut t);
-        let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
-        // The first vertex whose bits differ, if any.
-        let first_off = |a: &[f32], b: &[f32], width: usize| {
-            let bits = |x: &f32| x.to_bits();
-            a.iter()
-                .map(bits)
-                .zip(b.iter().map(bits))
-                .position(|(x, y)| x != y)
-                .map(|i| i / width)
-        };
-        let mut zero = 0;
-        for f in 0..frames {
-            let frame = f * v..(f + 1) * v;
-            normals.frame(&all[frame.clone()], &mut n1, &mut t1);
-            let off = first_off(n[frame.clone()].as_flattened(), n1.as_flattened(), 3);
-            assert_eq!(
-                off, None,
-                "normals of frame {f} differ from vertex {off:?} on"
-            );
-            let off = first_off(t[frame.clone()].as_flattened(), t1.as_flattened(), 4);
-            assert_eq!(
-                off, None,
-                "tangents of frame {f} differ from vertex {off:?} on"
-            );
-            zero += n1.iter().filter(|n| **n == [0.0; 3]).count();
-        }
+        let batch = batch_equals_one_frame_at_a_time(&mut normals, &all, v);
+        let zero = batch.iter().filter(|n| **n == [0.0; 3]).count();
         assert!(
             zero > 100,
             "the collapsed patch gives zero normals ({zero})"
@@ -387,22 +397,9 @@ mod tests {
                 })
                 .collect();
             let mut normals = Normals::new(&mesh, &topo);
-            let (mut n, mut t) = (vec![[0.0; 3]; frames * v], vec![[0.0; 4]; frames * v]);
-            normals.frames(&all, &mut n, &mut t);
-            let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
-            for f in 0..frames {
-                let frame = f * v..(f + 1) * v;
-                normals.frame(&all[frame.clone()], &mut n1, &mut t1);
-                let bits = |x: &[f32]| x.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(
-                    bits(n[frame.clone()].as_flattened()),
-                    bits(n1.as_flattened())
-                );
-                assert_eq!(
-                    bits(t[frame.clone()].as_flattened()),
-                    bits(t1.as_flattened())
-                );
-                assert_eq!(n1[v - 1], [0.0; 3], "the unused vertex has no normal");
+            let batch = batch_equals_one_frame_at_a_time(&mut normals, &all, v);
+            for frame in batch.chunks(v) {
+                assert_eq!(frame[v - 1], [0.0; 3], "the unused vertex has no normal");
             }
         }
     }
