@@ -11,7 +11,10 @@ use crate::picture::{draw_weight_map, View};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
+// It binds every method itself (`--methods`): the chain's `--method` and `--binding` are
+// refused, so `--help` does not offer them.
 #[derive(clap::Args)]
+#[command(mut_arg("method", |a| a.hide(true)), mut_arg("binding", |a| a.hide(true)))]
 pub struct FidelityArgs {
     /// A mesh with a morph-target animation (its own performance is the truth); default: the
     /// embedded head with a synthetic performance.

@@ -147,11 +147,28 @@ pub fn main() -> i32 {
     match result {
         Ok(()) => 0,
         Err(e) => {
-            // One line: the chain of causes joined, naming the file and field.
-            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            eprintln!("error: {}", one_line(&e));
             exit_code(&e)
         }
     }
+}
+
+/// The chain of causes joined on one line, naming the file and field. A cause whose text its
+/// error already ends with (an I/O error's, which `Error::Io` both shows and keeps as its
+/// source) is not said twice.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string().replace('\n', " ");
+        if line.ends_with(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 /// 3 when the device failed (a script may retry elsewhere or with `--cpu`), 1 when `render

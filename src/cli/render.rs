@@ -11,8 +11,13 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct RenderArgs {
-    /// Meshes × takes × conditions (TOML); see `experiment::spec`.
-    #[arg(long, conflicts_with_all = ["mesh", "take", "correspondence"])]
+    /// Meshes × takes × conditions (TOML); see `experiment::spec`. Its `[chain]`, conditions
+    /// and `[render]` are the experiment's, so the flags that set them for one stimulus are
+    /// refused beside it rather than ignored.
+    #[arg(long, conflicts_with_all = [
+        "mesh", "take", "correspondence", "method", "kernel", "mode", "scaling", "k", "retarget",
+        "binding", "amplify", "no_wrinkles", "no_head_motion", "seconds", "width", "height", "fps",
+    ])]
     experiment: Option<PathBuf>,
     #[arg(long, requires_all = ["take", "correspondence"])]
     mesh: Option<PathBuf>,

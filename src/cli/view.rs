@@ -35,10 +35,12 @@ pub struct ViewArgs {
     /// Mesh (.glb .gltf .obj); default the embedded head with its correspondence.
     #[arg(long, requires = "correspondence")]
     mesh: Option<PathBuf>,
-    #[arg(long)]
+    /// The mesh's correspondence (with `--mesh`).
+    #[arg(long, requires = "mesh")]
     correspondence: Option<PathBuf>,
-    /// A labelled take; default the embedded CheeksMoCap.
-    #[arg(long)]
+    /// A labelled take; default the embedded CheeksMoCap. With `--live`, the reference
+    /// (`--reference` names it too): its labels and rest pose.
+    #[arg(long, visible_alias = "reference")]
     take: Option<PathBuf>,
     #[command(flatten)]
     chain: ChainArgs,
@@ -69,6 +71,11 @@ pub struct ViewArgs {
     /// the take, which stays the reference: its labels, and its rest frame as the rest pose.
     #[arg(long)]
     live: Option<String>,
+    /// With `--live`: the performer's own first complete frame is their rest pose, and their
+    /// motion from it is carried onto the reference's rest (another performer, another
+    /// capture volume), instead of measuring every frame against the reference's rest.
+    #[arg(long, requires = "live")]
+    rest_from_live: bool,
     /// Play the mesh's own blendshape rig: each frame's markers (the take's or `--live` ones)
     /// solved for its weights (as `solve-blendshapes`) and posed by the GPU engine.
     #[arg(long, conflicts_with_all = ["method", "binding"])]
@@ -237,7 +244,13 @@ impl App {
             eprintln!("warning: {note}");
         }
         if let Some(url) = &self.args.live {
-            self.live = Some(super::view_live::Live::new(url, &p, &self.set)?);
+            let rest_from_live = self.args.rest_from_live;
+            self.live = Some(super::view_live::Live::new(
+                url,
+                &p,
+                &self.set,
+                rest_from_live,
+            )?);
         }
         let size = (config.width, config.height);
         let scene = Scene::new(&ctx, p, &self.set, size, format, self.args.rig)?;
@@ -300,8 +313,14 @@ impl App {
         };
         s.engine.run_frame(&w.ctx, deltas, head, opts)?;
         let map = match (&s.wrinkles, self.wrinkles) {
-            (Some((track, blender)), true) => {
-                blender.blend(&w.ctx, &track.weights(f))?;
+            (Some((meter, blender)), true) => {
+                let markers = match &self.live {
+                    Some(live) => live.markers.clone(),
+                    None => super::view_scene::take_frame(&s.p, f),
+                };
+                let mut rates = Vec::new();
+                meter.rates(&markers, f64::from(self.amplify), &mut rates);
+                blender.blend(&w.ctx, &crate::wrinkle::compression::blend_weights(&rates))?;
                 Some(&blender.output)
             }
             _ => None,
@@ -341,8 +360,8 @@ impl App {
             Some(l) => {
                 let st = l.stats();
                 format!(
-                    "live {} (late {}, dropped {}, malformed {})",
-                    l.frames, st.late, st.dropped, st.malformed
+                    "live {} (late {}, dropped {}, malformed {}, restarts {})",
+                    l.frames, st.late, st.dropped, st.malformed, st.restarts
                 )
             }
             None => format!("frame {f}/{n}"),

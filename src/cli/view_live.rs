@@ -1,7 +1,9 @@
 //! `view --live udp://HOST:PORT`: the viewer fed by live marker frames instead of the take.
 //! The take the chain was prepared from is the reference: its labels are the markers expected,
 //! its rest frame the rest pose the live frames are steadied against (`live::LiveSteadier`),
-//! so the live markers land where the retarget expects them.
+//! so the live markers land where the retarget expects them; with `--rest-from-live` the
+//! performer's own first complete frame is their rest, their motion carried onto the
+//! reference's (`LiveSteadier::rebased`).
 
 use crate::deform::frames::{mesh_pose, FrameMapper, HeadPose};
 use crate::experiment::chain::Prepared;
@@ -18,6 +20,8 @@ pub(super) struct Live {
     /// Per retarget marker, its label's index in the live frames (none: never sent).
     columns: Vec<Option<usize>>,
     seen: Vec<DVec3>,
+    /// The last frame's steadied markers, in the live labels' order (the wrinkles' input).
+    pub markers: Vec<DVec3>,
     /// The last frame's displacements (binding order) and head pose.
     pub deltas: Vec<[f32; 3]>,
     pub head: HeadPose,
@@ -26,15 +30,22 @@ pub(super) struct Live {
 }
 
 impl Live {
-    /// Listens on `url` for the markers of `p`'s take.
-    pub fn new(url: &str, p: &Prepared, set: &MarkerSet) -> Result<Live> {
+    /// Listens on `url` for the markers of `p`'s take; `rest_from_live`: the rest pose is
+    /// the first complete live frame, carried onto the take's.
+    pub fn new(url: &str, p: &Prepared, set: &MarkerSet, rest_from_live: bool) -> Result<Live> {
         let labels = p.take.labels.clone();
         let rest = p.retarget.rest_frame();
         let reference: Vec<DVec3> = (0..labels.len())
             .map(|m| DVec3::from(p.take.position(rest, m)))
             .collect();
-        let reference = reference.iter().all(|q| q.is_finite()).then_some(reference);
-        let steady = LiveSteadier::new(&labels, set, reference)?;
+        let complete = reference.iter().all(|q| q.is_finite());
+        let steady = match (rest_from_live, complete) {
+            (true, true) => LiveSteadier::rebased(&labels, set, reference)?,
+            (true, false) => anyhow::bail!(
+                "--rest-from-live: the reference take's rest frame {rest} misses a marker"
+            ),
+            (false, _) => LiveSteadier::new(&labels, set, complete.then_some(reference))?,
+        };
         let columns = p
             .retarget
             .markers
@@ -48,6 +59,7 @@ impl Live {
             steady,
             columns,
             seen: vec![DVec3::NAN; p.retarget.markers.len()],
+            markers: Vec::new(),
             deltas: vec![[0.0; 3]; p.binding.marker_names.len()],
             head: HeadPose::IDENTITY,
             frames: 0,
@@ -85,6 +97,7 @@ impl Live {
             }
         }
         self.head = mesh_pose(&p.retarget, steady.head.rotation, steady.head.translation);
+        self.markers = steady.markers;
         self.frames += 1;
         Ok(true)
     }

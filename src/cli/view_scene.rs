@@ -9,7 +9,7 @@ use crate::gpu::GpuContext;
 use crate::markerset::MarkerSet;
 use crate::render::camera::Framing;
 use crate::render::gpu::StimulusRenderer;
-use crate::wrinkle::compression::{compression_track, CompressionOptions, CompressionTrack};
+use crate::wrinkle::compression::{CompressionMeter, CompressionOptions};
 use crate::wrinkle::gpu::WrinkleBlender;
 use crate::wrinkle::layout::default_region_maps;
 use crate::wrinkle::normal_map::{LineOptions, NormalMap};
@@ -23,7 +23,9 @@ pub(super) struct Scene {
     pub batch: FrameBatch,
     pub engine: DeformEngine,
     pub renderer: StimulusRenderer,
-    pub wrinkles: Option<(CompressionTrack, WrinkleBlender)>,
+    /// Eq. 8.33 measured on each frame shown (the take's or the live one) at the amplification
+    /// shown, and the blend it drives.
+    pub wrinkles: Option<(CompressionMeter, WrinkleBlender)>,
     /// `--rig`: the rig's solve and drive (the engine runs its virtual markers).
     pub rig: Option<super::view_rig::RigPlay>,
 }
@@ -59,9 +61,10 @@ impl Scene {
                     reference_frame: p.retarget.rest_frame(),
                     ..CompressionOptions::default()
                 };
-                let track = compression_track(&p.take, set, &opts)?;
+                let reference = take_frame(&p, opts.reference_frame);
+                let meter = CompressionMeter::new(&p.take.labels, &reference, set, &opts)?;
                 let blender = WrinkleBlender::new(ctx, &NormalMap::flat(512, 512), &regions.maps)?;
-                Some((track, blender))
+                Some((meter, blender))
             }
             None => None,
         };
@@ -75,6 +78,13 @@ impl Scene {
             rig,
         })
     }
+}
+
+/// Frame `f` of the prepared take's markers, in its labels' order.
+pub(super) fn take_frame(p: &Prepared, f: usize) -> Vec<DVec3> {
+    (0..p.take.markers())
+        .map(|m| DVec3::from(p.take.position(f, m)))
+        .collect()
 }
 
 /// The stimulus framing of the face at this picture size.

@@ -317,6 +317,34 @@ impl Experiment {
                     ),
                 ));
             }
+            // A saved stage is used as it was made: `[chain]` settings it would ignore are
+            // refused, as the command line refuses them beside `--retarget` / `--binding`.
+            let ch = &self.chain;
+            let ignored = [
+                (
+                    "kernel",
+                    ch.kernel.is_some(),
+                    "retarget",
+                    m.retarget.is_some(),
+                ),
+                ("mode", ch.mode.is_some(), "retarget", m.retarget.is_some()),
+                (
+                    "scaling",
+                    ch.scaling.is_some(),
+                    "retarget",
+                    m.retarget.is_some(),
+                ),
+                ("k", ch.k.is_some(), "binding", m.binding.is_some()),
+            ];
+            if let Some((knob, _, stage, _)) =
+                ignored.iter().find(|(_, set, _, saved)| *set && *saved)
+            {
+                return Err(Error::format(
+                    file,
+                    format!("chain.{knob}"),
+                    format!("meshes[{i}] names a saved {stage}, which chain.{knob} cannot change"),
+                ));
+            }
         }
         for (i, t) in self.takes.iter().enumerate() {
             checked_name(&format!("takes[{i}].name"), &t.name, file)?;

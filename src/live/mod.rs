@@ -9,7 +9,7 @@
 //! | bytes | field |
 //! | --- | --- |
 //! | 4 | magic `MSK1` |
-//! | 4 | frame number, u32 (increasing; a gap is frames dropped) |
+//! | 4 | frame number, u32 (increasing; a gap is frames dropped; frame 0 again, or a jump back of more than `RESTART_JUMP`, starts a new stream) |
 //! | 8 | timestamp, f64 seconds |
 //! | 2 | marker count n, u16 |
 //! | n × (1 + len + 12) | label length u8, label UTF-8, x y z f32 in metres (NaN: missing) |
@@ -131,6 +131,22 @@ pub struct LiveStats {
     pub dropped: u64,
     /// Datagrams that were not a frame.
     pub malformed: u64,
+    /// Times the sender started numbering again (a replay or a capture bridge restarted).
+    pub restarts: u64,
+}
+
+/// A frame numbered this much below the last one handed over is a new stream, not a late
+/// datagram: no network holds a datagram back for that many frames (at 120 Hz, over half a
+/// minute).
+pub const RESTART_JUMP: u32 = 4096;
+
+/// Frame 0 after this frame number is a new stream (a sender numbering from 0 again); before
+/// it, frame 0 may still be a datagram of the first frames arriving late.
+pub const RESTART_AFTER: u32 = 16;
+
+/// Whether `frame`, arriving after `last`, begins a new stream.
+fn restarts(last: u32, frame: u32) -> bool {
+    frame < last && ((frame == 0 && last >= RESTART_AFTER) || last - frame > RESTART_JUMP)
 }
 
 /// One frame as a `LiveSource` hands it over: positions in the order of its labels.
@@ -192,7 +208,8 @@ impl LiveSource {
     }
 
     /// The next frame newer than the last handed over, waiting at most `timeout`; `None` when
-    /// none came in time. Late, repeated and malformed datagrams are counted and skipped.
+    /// none came in time. Late, repeated and malformed datagrams are counted and skipped; a
+    /// sender that starts numbering again is counted as a restart and followed.
     pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<LiveFrame>> {
         let deadline = Instant::now() + timeout;
         loop {
@@ -219,6 +236,10 @@ impl LiveSource {
                 self.stats.malformed += 1;
                 continue;
             };
+            if self.last.is_some_and(|l| restarts(l, packet.frame)) {
+                self.stats.restarts += 1;
+                self.last = None;
+            }
             if self.last.is_some_and(|l| packet.frame <= l) {
                 self.stats.late += 1;
                 continue;

@@ -4,6 +4,12 @@
 //! (Arun's method, eq. 7.3–7.10, as `clean::rigid` fits whole takes), and a marker not seen
 //! moves from where it was last with the rigid motion of its nearest seen neighbours since
 //! then, or stays there when fewer than three of them are seen.
+//!
+//! A performer live is seldom the reference take's, nor in its capture volume: `rebased` takes
+//! the performer's own first complete frame as their rest and carries their motion from it
+//! onto the reference's rest pose, turned into the reference's frame by the rigid fit of the
+//! two rests' rigid markers, so the retarget made from the reference sees the motion and not
+//! the difference between two faces.
 
 use crate::clean::rigid::{kabsch, RigidTransform};
 use crate::error::{Error, Result};
@@ -35,6 +41,9 @@ pub struct LiveSteadier {
     neighbours: Vec<Vec<usize>>,
     last: Vec<DVec3>,
     head: RigidTransform,
+    /// `rebased`: the reference the motion is carried onto, and once the live rest is known,
+    /// the rigid map of it onto the reference.
+    onto: Option<(Vec<DVec3>, Option<RigidTransform>)>,
 }
 
 impl LiveSteadier {
@@ -59,16 +68,7 @@ impl LiveSteadier {
             ));
         }
         if let Some(r) = &reference {
-            if r.len() != labels.len() || r.iter().any(|p| !p.is_finite()) {
-                return Err(Error::invalid(
-                    "live",
-                    format!(
-                        "a reference of {} positions for {} labels, each seen",
-                        r.len(),
-                        labels.len()
-                    ),
-                ));
-            }
+            check_reference(r, labels)?;
         }
         let mut s = LiveSteadier {
             labels: labels.len(),
@@ -77,6 +77,7 @@ impl LiveSteadier {
             neighbours: Vec::new(),
             last: Vec::new(),
             head: RigidTransform::IDENTITY,
+            onto: None,
         };
         if let Some(r) = reference {
             s.set_rest(r);
@@ -84,7 +85,22 @@ impl LiveSteadier {
         Ok(s)
     }
 
-    /// The rest pose, once known.
+    /// For frames of `labels` whose rest is their own first complete frame, carried onto
+    /// `reference` (per label, metres; a reference take's rest): each frame's markers come out
+    /// as the reference plus the performer's motion from their rest, turned into the
+    /// reference's frame, and the head pose in that frame (module notes).
+    pub fn rebased(
+        labels: &[String],
+        set: &MarkerSet,
+        reference: Vec<DVec3>,
+    ) -> Result<LiveSteadier> {
+        check_reference(&reference, labels)?;
+        let mut s = LiveSteadier::new(labels, set, None)?;
+        s.onto = Some((reference, None));
+        Ok(s)
+    }
+
+    /// The rest pose, once known (the live one for `rebased`).
     pub fn rest(&self) -> Option<&[DVec3]> {
         self.rest.as_deref()
     }
@@ -125,6 +141,17 @@ impl LiveSteadier {
                 return Ok(None);
             }
             self.set_rest(seen.to_vec());
+            if let Some((reference, align)) = &mut self.onto {
+                let (from, to): (Vec<DVec3>, Vec<DVec3>) =
+                    self.rigid.iter().map(|&i| (seen[i], reference[i])).unzip();
+                *align = kabsch(&from, &to);
+                if align.is_none() {
+                    return Err(Error::invalid(
+                        "live",
+                        "the first complete frame's rigid markers cannot be fitted to the reference's",
+                    ));
+                }
+            }
         }
         let Some(rest) = self.rest.as_ref() else {
             return Ok(None);
@@ -172,11 +199,35 @@ impl LiveSteadier {
             };
         }
         self.last.clone_from(&markers);
+        let mut head = self.head;
+        if let Some((reference, Some(align))) = &self.onto {
+            // Motion from the live rest, turned by T onto the reference; the head's
+            // p ↦ R p + t conjugated by T (q = T p): T ∘ H ∘ T⁻¹.
+            for ((m, r), &p) in markers.iter_mut().zip(reference).zip(rest) {
+                *m = *r + align.rotation * (*m - p);
+            }
+            head = align.compose(&head).compose(&align.inverse());
+        }
         Ok(Some(SteadyFrame {
             markers,
-            head: self.head,
+            head,
             carried,
             held,
         }))
     }
+}
+
+/// A reference rest pose: one finite position per label.
+fn check_reference(reference: &[DVec3], labels: &[String]) -> Result<()> {
+    if reference.len() != labels.len() || reference.iter().any(|p| !p.is_finite()) {
+        return Err(Error::invalid(
+            "live",
+            format!(
+                "a reference of {} positions for {} labels, each seen",
+                reference.len(),
+                labels.len()
+            ),
+        ));
+    }
+    Ok(())
 }

@@ -63,10 +63,7 @@ impl CompressionTrack {
     /// One frame's p, missing samples as 0 (no wrinkle): the blend weights of that frame.
     pub fn weights(&self, frame: usize) -> Vec<f32> {
         let n = self.pairs.len();
-        self.p[frame * n..(frame + 1) * n]
-            .iter()
-            .map(|&p| if p.is_finite() { p as f32 } else { 0.0 })
-            .collect()
+        blend_weights(&self.p[frame * n..(frame + 1) * n])
     }
 
     /// CSV: `frame,time_s,<pair>...`, one row per frame; a missing value is an empty field.
@@ -92,12 +89,112 @@ impl CompressionTrack {
     }
 }
 
-/// The compression track of every wrinkle pair of `set` over `take`.
-pub fn compression_track(
-    take: &Take,
-    set: &MarkerSet,
-    opts: &CompressionOptions,
-) -> Result<CompressionTrack> {
+/// Eq. 8.33 for the wrinkle pairs of a marker set, one frame of markers at a time: each pair's
+/// markers (by index into a frame) and their positions at the reference frame. The track of a
+/// whole take and a live viewer's frames both measure through it.
+#[derive(Clone, Debug)]
+pub struct CompressionMeter {
+    ends: Vec<[usize; 2]>,
+    rest: Vec<[DVec3; 2]>,
+    /// d_0 per pair, metres.
+    pub reference_distance: Vec<f64>,
+    scale: f64,
+}
+
+impl CompressionMeter {
+    /// For frames of markers named `labels`, measured against `reference` (per label, metres:
+    /// the frame `opts.reference_frame` names, which the messages cite) with `opts.scale`.
+    pub fn new(
+        labels: &[String],
+        reference: &[DVec3],
+        set: &MarkerSet,
+        opts: &CompressionOptions,
+    ) -> Result<CompressionMeter> {
+        check_options(opts)?;
+        let r = opts.reference_frame;
+        let index = |name: &str, pair: &str| {
+            labels.iter().position(|l| l == name).ok_or_else(|| {
+                Error::invalid_field(
+                    "compression",
+                    format!("pairs[{pair}]"),
+                    format!("wrinkle pair '{pair}': marker '{name}' is not in the take"),
+                )
+            })
+        };
+        let mut meter = CompressionMeter {
+            ends: Vec::new(),
+            rest: Vec::new(),
+            reference_distance: Vec::new(),
+            scale: opts.scale,
+        };
+        for pair in &set.wrinkle_pairs {
+            let ab = [
+                index(&pair.markers[0], &pair.name)?,
+                index(&pair.markers[1], &pair.name)?,
+            ];
+            let rest = ab.map(|m| reference.get(m).copied().unwrap_or(DVec3::NAN));
+            let d0 = rest[0].distance(rest[1]);
+            if !d0.is_finite() {
+                return Err(Error::invalid_field(
+                    "compression",
+                    format!("pairs[{}]", pair.name),
+                    format!(
+                        "wrinkle pair '{}': a marker is missing at reference frame {r}",
+                        pair.name
+                    ),
+                ));
+            }
+            if d0 <= 0.0 {
+                return Err(Error::invalid_field(
+                    "compression",
+                    format!("pairs[{}]", pair.name),
+                    format!(
+                        "wrinkle pair '{}': its markers coincide at reference frame {r}",
+                        pair.name
+                    ),
+                ));
+            }
+            meter.ends.push(ab);
+            meter.rest.push(rest);
+            meter.reference_distance.push(d0);
+        }
+        Ok(meter)
+    }
+
+    /// p of each pair for one frame of `markers` (the labels' order), its motion from the
+    /// reference amplified by `amplify`, into `out` (cleared first); NaN where a marker of the
+    /// pair is missing.
+    pub fn rates(&self, markers: &[DVec3], amplify: f64, out: &mut Vec<f64>) {
+        out.clear();
+        for ((ab, rest), &d0) in self
+            .ends
+            .iter()
+            .zip(&self.rest)
+            .zip(&self.reference_distance)
+        {
+            let at = |k: usize| {
+                let now = markers.get(ab[k]).copied().unwrap_or(DVec3::NAN);
+                rest[k] + amplify * (now - rest[k])
+            };
+            let df = at(0).distance(at(1));
+            out.push(if df.is_finite() {
+                crate::deform::compression_rate(d0, df, self.scale)
+            } else {
+                f64::NAN
+            });
+        }
+    }
+}
+
+/// p as blend weights: a missing value is 0 (no wrinkle).
+pub fn blend_weights(p: &[f64]) -> Vec<f32> {
+    p.iter()
+        .map(|&p| if p.is_finite() { p as f32 } else { 0.0 })
+        .collect()
+}
+
+/// The scale and amplification as numbers eq. 8.33 can take.
+fn check_options(opts: &CompressionOptions) -> Result<()> {
     if !(opts.scale.is_finite() && opts.scale >= 0.0) {
         return Err(Error::invalid_field(
             "compression",
@@ -115,6 +212,16 @@ pub fn compression_track(
             ),
         ));
     }
+    Ok(())
+}
+
+/// The compression track of every wrinkle pair of `set` over `take`.
+pub fn compression_track(
+    take: &Take,
+    set: &MarkerSet,
+    opts: &CompressionOptions,
+) -> Result<CompressionTrack> {
+    check_options(opts)?;
     let r = opts.reference_frame;
     if r >= take.frames() {
         return Err(Error::invalid_field(
@@ -126,70 +233,24 @@ pub fn compression_track(
             ),
         ));
     }
-    let index = |name: &str, pair: &str| {
-        take.marker_index(name).ok_or_else(|| {
-            Error::invalid_field(
-                "compression",
-                format!("pairs[{pair}]"),
-                format!("wrinkle pair '{pair}': marker '{name}' is not in the take"),
-            )
-        })
+    let frame = |f: usize| -> Vec<DVec3> {
+        (0..take.markers())
+            .map(|m| DVec3::from(take.position(f, m)))
+            .collect()
     };
-    let mut ends = Vec::new();
-    let mut reference_distance = Vec::new();
-    for pair in &set.wrinkle_pairs {
-        let (a, b) = (
-            index(&pair.markers[0], &pair.name)?,
-            index(&pair.markers[1], &pair.name)?,
-        );
-        let (pa, pb) = (
-            DVec3::from(take.position(r, a)),
-            DVec3::from(take.position(r, b)),
-        );
-        let d0 = pa.distance(pb);
-        if !d0.is_finite() {
-            return Err(Error::invalid_field(
-                "compression",
-                format!("pairs[{}]", pair.name),
-                format!(
-                    "wrinkle pair '{}': a marker is missing at reference frame {r}",
-                    pair.name
-                ),
-            ));
-        }
-        if d0 <= 0.0 {
-            return Err(Error::invalid_field(
-                "compression",
-                format!("pairs[{}]", pair.name),
-                format!(
-                    "wrinkle pair '{}': its markers coincide at reference frame {r}",
-                    pair.name
-                ),
-            ));
-        }
-        ends.push((a, b, pa, pb));
-        reference_distance.push(d0);
-    }
-    let mut p = Vec::with_capacity(take.frames() * ends.len());
+    let meter = CompressionMeter::new(&take.labels, &frame(r), set, opts)?;
+    let mut p = Vec::with_capacity(take.frames() * meter.ends.len());
+    let mut rates = Vec::new();
     for f in 0..take.frames() {
-        for (&(a, b, ra, rb), &d0) in ends.iter().zip(&reference_distance) {
-            let at = |m: usize, rest: DVec3| {
-                rest + opts.amplify * (DVec3::from(take.position(f, m)) - rest)
-            };
-            let df = at(a, ra).distance(at(b, rb));
-            p.push(if df.is_finite() {
-                crate::deform::compression_rate(d0, df, opts.scale)
-            } else {
-                f64::NAN
-            });
-        }
+        meter.rates(&frame(f), opts.amplify, &mut rates);
+        p.extend_from_slice(&rates);
     }
     Ok(CompressionTrack {
         pairs: set.wrinkle_pairs.iter().map(|w| w.name.clone()).collect(),
         areas: set.wrinkle_pairs.iter().map(|w| w.area.clone()).collect(),
         rate_hz: take.rate_hz,
         options: opts.clone(),
-        reference_distance,
+        reference_distance: meter.reference_distance,
         p,
     })
 }

@@ -10,6 +10,6 @@ pub mod layout;
 pub mod normal_map;
 pub mod picture;
 
-pub use compression::{compression_track, CompressionOptions, CompressionTrack};
+pub use compression::{compression_track, CompressionMeter, CompressionOptions, CompressionTrack};
 pub use layout::{default_region_maps, RegionMaps};
 pub use normal_map::{LineOptions, NormalMap};

@@ -402,6 +402,36 @@ fn an_experiment_carries_the_chain_knobs_and_saved_stages() {
     assert!(err.to_string().contains("sigma"), "{err}");
     let err = Experiment::from_toml(&spec("retarget = \"R.json\"", 2, ""), &path).unwrap_err();
     assert!(err.to_string().contains("meshes[0].retarget"), "{err}");
+    // `[chain]` knobs a saved stage would ignore are refused by field, as on the command line.
+    let knob = |mesh: &str, chain: &str| {
+        Experiment::from_toml(&spec(mesh, 1, chain), &path)
+            .unwrap_err()
+            .to_string()
+    };
+    let err = knob("retarget = \"R.json\"", "[chain]\nkernel = \"gaussian\"");
+    assert!(
+        err.contains("chain.kernel") && err.contains("meshes[0]"),
+        "{err}"
+    );
+    let err = knob("binding = \"B.bin\"", "[chain]\nk = 4");
+    assert!(
+        err.contains("chain.k") && err.contains("saved binding"),
+        "{err}"
+    );
+    let o = markerskin(
+        &[
+            "render",
+            "--experiment",
+            path.to_str().unwrap(),
+            "--method",
+            "gauss",
+            "-o",
+            "x",
+        ],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--method"), "{}", stderr(&o));
 
     // A saved natural-neighbour binding: refused for the default method, used when asked for.
     let bin = dir.join("B.bin");

@@ -291,3 +291,22 @@ fn a_marker_the_mesh_does_not_reach_is_left_out_with_a_warning() {
     assert!(out.is_file());
     std::fs::remove_dir_all(&case.dir).ok();
 }
+
+#[test]
+fn a_missing_file_is_named_once_with_the_reason_once() {
+    let case = Case::new("missing");
+    let gone = case.dir.join("gone.trc");
+    let (code, err) = case.run(&["inspect", gone.to_str().unwrap()], "gone.trc", &[]);
+    assert_eq!(code, 2, "{err}");
+    // The operating system's reason, once: `Error::Io` shows it and keeps it as its source.
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    // The viewer's correspondence needs its mesh, and says so before loading anything.
+    // (clap's own message, with its usage lines).
+    let o = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        .args(["view", "--correspondence", "x.toml"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--mesh"), "{err}");
+}

@@ -1,5 +1,6 @@
 //! Live marker input over loopback: a streamed take arrives frame by frame, in order, as sent;
-//! late, repeated, skipped and malformed datagrams are counted, never fatal.
+//! late, repeated, skipped and malformed datagrams are counted, never fatal; a sender that
+//! numbers from 0 again is followed.
 
 use markerskin::live::{send_take, LivePacket, LiveSource};
 use std::net::UdpSocket;
@@ -89,6 +90,20 @@ fn a_streamed_take_arrives_in_order_and_bad_datagrams_are_counted() {
         .is_none());
     let stats = source.stats();
     assert_eq!((stats.delivered, stats.late, stats.dropped), (121, 2, 5));
+
+    // The sender numbers from 0 again (a second replay, a restarted bridge): a new stream,
+    // followed from its first frame instead of waiting out the old numbers as late.
+    assert_eq!(send_take(&take, &url, 0..3, Some(0.0)).unwrap(), 3);
+    for k in 0..3 {
+        let f = source.next_frame(Duration::from_secs(10)).unwrap().unwrap();
+        assert_eq!(f.frame, k);
+        assert_frame(&take, &f, k as usize);
+    }
+    let stats = source.stats();
+    assert_eq!(
+        (stats.delivered, stats.late, stats.dropped, stats.restarts),
+        (124, 2, 5, 1)
+    );
 }
 
 #[test]
@@ -224,4 +239,78 @@ fn a_live_take_is_steadied_frame_by_frame_as_the_whole_take_is() {
         "the neighbours' motion beats holding still"
     );
     assert!(steady.frame(&at(0)[1..]).is_err());
+}
+
+#[test]
+fn a_performer_in_another_volume_is_rebased_onto_the_reference_rest() {
+    use glam::{DQuat, DVec3};
+    use markerskin::clean::rigid::RigidTransform;
+    use markerskin::live::LiveSteadier;
+    let take = cheeks();
+    let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
+    let at = |f: usize| -> Vec<DVec3> {
+        (0..take.markers())
+            .map(|m| DVec3::from(take.position(f, m)))
+            .collect()
+    };
+    // Another capture volume: the same performance turned 40° and moved 2 m.
+    let volume = RigidTransform {
+        rotation: DQuat::from_euler(glam::EulerRot::YXZ, 0.7, -0.2, 0.1),
+        translation: DVec3::new(2.0, -0.5, 1.0),
+    };
+    let moved = |f: usize| {
+        at(f)
+            .into_iter()
+            .map(|p| volume.apply(p))
+            .collect::<Vec<_>>()
+    };
+    let reference = at(0);
+    // With the take's own rest and volume, the rest is the reference itself.
+    let mut same = LiveSteadier::new(&take.labels, &set, Some(reference.clone())).unwrap();
+    let mut rebased = LiveSteadier::rebased(&take.labels, &set, reference.clone()).unwrap();
+    let mut worst = (0.0f64, 0.0f64);
+    for f in (0..take.frames()).step_by(7) {
+        let want = same.frame(&at(f)).unwrap().unwrap();
+        let got = rebased.frame(&moved(f)).unwrap().unwrap();
+        for (a, b) in want.markers.iter().zip(&got.markers) {
+            worst.0 = worst.0.max((*a - *b).length());
+        }
+        for p in &reference {
+            worst.1 = worst
+                .1
+                .max((want.head.apply(*p) - got.head.apply(*p)).length());
+        }
+    }
+    assert!(worst.0 < 1e-9 && worst.1 < 1e-9, "{worst:?} m");
+    // A performer whose first frame is not the reference's rest: that frame is their rest,
+    // so it comes out as the reference, with no head motion.
+    let mut later = LiveSteadier::rebased(&take.labels, &set, reference.clone()).unwrap();
+    let first = later.frame(&moved(600)).unwrap().unwrap();
+    let off = first
+        .markers
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max);
+    assert!(off < 1e-9 && first.head.angle() < 1e-9, "{off} m");
+    // After it, the performer's motion from frame 600 (steadied against frame 600 in the
+    // take's own volume), turned onto the reference by the fit of 600's rigid markers to it.
+    let rigid = markerskin::clean::rigid_indices(&take, &set).unwrap();
+    let (from, to): (Vec<DVec3>, Vec<DVec3>) =
+        rigid.iter().map(|&i| (at(600)[i], reference[i])).unzip();
+    let onto = markerskin::clean::rigid::kabsch(&from, &to).unwrap();
+    let mut own = LiveSteadier::new(&take.labels, &set, Some(at(600))).unwrap();
+    let want = own.frame(&at(700)).unwrap().unwrap();
+    let got = later.frame(&moved(700)).unwrap().unwrap();
+    let (mut off, mut motion) = (0.0f64, 0.0f64);
+    for m in 0..take.markers() {
+        let carried = reference[m] + onto.rotation * (want.markers[m] - at(600)[m]);
+        off = off.max((got.markers[m] - carried).length());
+        motion = motion.max((want.markers[m] - at(600)[m]).length());
+    }
+    assert!(
+        off < 1e-9 && motion > 1e-3,
+        "{off} m off, the motion {motion} m"
+    );
+    assert!(LiveSteadier::rebased(&take.labels, &set, reference[1..].to_vec()).is_err());
 }
