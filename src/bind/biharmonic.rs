@@ -52,6 +52,16 @@ impl Reach {
     }
 }
 
+/// A triangle whose area is below this share of its longest edge squared (a height of two
+/// millionths of that edge) is degenerate: skipped by the Laplacian.
+const DEGENERATE_AREA: f64 = 1e-6;
+
+/// The largest half-cotangent an edge takes from one corner (an angle of 0.03°): a sliver
+/// just above `DEGENERATE_AREA` would otherwise weigh its edges a million times the rest and
+/// leave the bi-Laplacian too ill-conditioned to factorise. No angle of the meshes measured
+/// comes near it (the fidelity scores are the same to three digits at 100).
+const MAX_HALF_COT: f64 = 1e3;
+
 /// An undershoot worth counting in the binding's notes.
 pub const UNDERSHOOT: f64 = 0.05;
 
@@ -122,6 +132,15 @@ fn graph(mesh: &Mesh, topo: &Topology, cut: &[(u32, u32)]) -> Graph {
         }
         let p = c.map(pos);
         let area = 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length();
+        // A triangle of (nearly) no area has cotangents without bound (its angles are 0 and
+        // 180°): it carries no surface, so it weighs nothing, and a vertex only it reaches is
+        // left to the projection as a part no marker reaches.
+        let longest = (0..3)
+            .map(|k| p[k].distance_squared(p[(k + 1) % 3]))
+            .fold(0.0, f64::max);
+        if !(area > DEGENERATE_AREA * longest) {
+            continue;
+        }
         for k in 0..3 {
             mass[c[k] as usize] += area / 3.0;
             // Half the cotangent of the angle at corner k weighs the opposite edge.
@@ -130,7 +149,7 @@ fn graph(mesh: &Mesh, topo: &Topology, cut: &[(u32, u32)]) -> Graph {
             if cross <= 0.0 {
                 continue;
             }
-            let cot = 0.5 * a.dot(b) / cross;
+            let cot = (0.5 * a.dot(b) / cross).min(MAX_HALF_COT);
             let (i, j) = (c[(k + 1) % 3], c[(k + 2) % 3]);
             for (x, y) in [(i, j), (j, i)] {
                 if let Some(s) = slot(x, y) {

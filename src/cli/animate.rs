@@ -60,8 +60,8 @@ pub struct AnimateArgs {
     compression_scale: f64,
     #[command(flatten)]
     engine: super::EngineFlags,
-    /// Every Nth frame of the take becomes a keyframe of the glTF.
-    #[arg(long, default_value_t = 1)]
+    /// Every Nth frame of the take becomes a keyframe of the glTF (1 or more).
+    #[arg(long, default_value_t = 1, value_parser = clap::builder::TypedValueParser::map(clap::value_parser!(u64).range(1..), |n| n as usize))]
     every: usize,
     /// Marker set (preset or TOML); default: the one the correspondence names.
     #[arg(long)]
@@ -98,9 +98,15 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     if !(args.amplify.is_finite() && args.amplify >= 0.0) {
         bail!("--amplify {} must be a non-negative number", args.amplify);
     }
+    super::outputs_ready(&[
+        ("-o", Some(&args.output), "glb"),
+        ("--positions", args.positions.as_deref(), "npy"),
+        ("--contact-sheet", args.contact_sheet.as_deref(), ""),
+        ("--skin-positions", args.skin_positions.as_deref(), "npy"),
+    ])?;
     let (p, set) = prepared(&args)?;
     let wrinkles = wrinkle_stage(&args, &p.mesh, &p.take, &set, &p.retarget)?;
-    let keys: Vec<usize> = (0..p.take.frames()).step_by(args.every.max(1)).collect();
+    let keys: Vec<usize> = (0..p.take.frames()).step_by(args.every).collect();
     let batch = frame_batch(
         &p.take,
         &p.retarget,

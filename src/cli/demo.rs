@@ -23,9 +23,11 @@ pub struct DemoArgs {
     /// Seconds of the take to render (from 4 s in, where the cheeks work).
     #[arg(long, default_value_t = 2.0)]
     seconds: f64,
-    #[arg(long, default_value_t = 1280)]
+    /// Frame width, pixels (1…8192).
+    #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=8192))]
     width: u32,
-    #[arg(long, default_value_t = 720)]
+    /// Frame height, pixels (1…8192).
+    #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=8192))]
     height: u32,
     #[command(flatten)]
     engine: super::EngineFlags,

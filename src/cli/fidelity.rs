@@ -63,6 +63,10 @@ pub struct FidelityArgs {
 }
 
 pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
+    super::outputs_ready(&[
+        ("--picture", args.picture.as_deref(), ""),
+        ("--vertex-errors", args.vertex_errors.as_deref(), "npy"),
+    ])?;
     if args.chain.binding.is_some() || args.chain.method.is_some() {
         bail!("fidelity binds every method itself: use --methods, not --method or --binding");
     }
@@ -105,6 +109,15 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
         }
         None if args.teeth => bail!("--teeth goes with a synthetic performance"),
         None => {
+            // Only glTF carries the morph-weight animation that is the truth.
+            let ext = mesh_path.extension().and_then(|e| e.to_str()).unwrap_or("");
+            if !["glb", "gltf"].iter().any(|g| ext.eq_ignore_ascii_case(g)) {
+                bail!(
+                    "--mesh {}: a performance to score comes from a glTF's morph-weight \
+                     animation; give a .glb/.gltf, or --synthetic for a synthetic one",
+                    mesh_path.display()
+                );
+            }
             let anim = load_morph_animation(&mesh_path, corr.mesh_node.as_deref())?;
             Performance::from_morph_animation(mesh, &anim)
                 .with_context(|| mesh_path.display().to_string())?

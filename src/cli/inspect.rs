@@ -39,8 +39,8 @@ pub struct InspectArgs {
     /// Draw only the part of a mesh inside this world-space box: x0,x1,y0,y1,z0,z1.
     #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1", allow_hyphen_values = true)]
     window: Option<String>,
-    /// Picture size in pixels.
-    #[arg(long, default_value_t = 900)]
+    /// Picture size in pixels (16…8192).
+    #[arg(long, default_value_t = 900, value_parser = clap::value_parser!(u32).range(16..=8192))]
     size: u32,
     /// Draw a mesh with a grid of vertex indices to read landmarks from (with --window to zoom).
     #[arg(long, value_name = "OUT.png")]
@@ -62,8 +62,8 @@ fn numbers(text: &str, n: usize, flag: &str) -> Result<Vec<f32>> {
         .map(|s| s.trim().parse::<f32>())
         .collect::<std::result::Result<_, _>>()
         .with_context(|| format!("{flag} '{text}'"))?;
-    if v.len() != n {
-        bail!("{flag} needs {n} comma-separated numbers, got '{text}'");
+    if v.len() != n || !v.iter().all(|x| x.is_finite()) {
+        bail!("{flag} needs {n} comma-separated finite numbers, got '{text}'");
     }
     Ok(v)
 }

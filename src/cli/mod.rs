@@ -153,6 +153,33 @@ pub fn main() -> i32 {
     }
 }
 
+/// Checks each output (`flag`, path, the extension it must have, or "" for any) before any
+/// work: a name that says another format than the one written, or a folder no file can be
+/// made in, is refused then, so a failed run leaves no finished outputs beside the failure.
+pub(crate) fn outputs_ready(
+    outputs: &[(&str, Option<&std::path::Path>, &str)],
+) -> anyhow::Result<()> {
+    for &(flag, path, ext) in outputs {
+        let Some(path) = path else { continue };
+        let has = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if !ext.is_empty() && !has.eq_ignore_ascii_case(ext) {
+            anyhow::bail!(
+                "{flag} {}: this output is written as .{ext}; name it so",
+                path.display()
+            );
+        }
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => std::path::Path::new("."),
+        };
+        let probe = dir.join(format!(".markerskin-probe-{}", std::process::id()));
+        std::fs::File::create(&probe)
+            .map_err(|e| anyhow::anyhow!("{flag} {}: cannot write there ({e})", path.display()))?;
+        let _ = std::fs::remove_file(&probe);
+    }
+    Ok(())
+}
+
 /// The chain of causes joined on one line, naming the file and field. A cause whose text its
 /// error already ends with (an I/O error's, which `Error::Io` both shows and keeps as its
 /// source) is not said twice.

@@ -3,7 +3,7 @@
 use crate::markerset::Correspondence;
 use crate::mesh::morph::{mesh_face_frame, morph, MorphParams};
 use crate::mesh::{load_mesh, topology::Topology};
-use anyhow::Result;
+use anyhow::{bail, Result};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -22,6 +22,7 @@ pub struct MorphArgs {
 }
 
 pub fn run_morph(args: MorphArgs) -> Result<()> {
+    super::outputs_ready(&[("-o", Some(&args.output), "glb")])?;
     let params = MorphParams::resolve(&args.age_regression)?;
     let corr = args
         .correspondence
@@ -44,6 +45,20 @@ pub fn run_morph(args: MorphArgs) -> Result<()> {
         }
     };
     let mut out = morph(&mesh, &frame, &params);
+    // No age or shape moves a head by a thousand times its own size: such parameters (or
+    // infinite ones) are refused, not written.
+    let (lo, hi) = mesh.bounds();
+    let size = glam::Vec3::from(hi).distance(glam::Vec3::from(lo));
+    if let Some(v) = (0..out.vertex_count()).find(|&v| {
+        let d = glam::Vec3::from(out.positions[v]).distance(glam::Vec3::from(mesh.positions[v]));
+        !(d <= 1e3 * size)
+    }) {
+        bail!(
+            "--age-regression {}: the morph sends vertex {v} to {:?}; its parameters are out of range",
+            args.age_regression,
+            out.positions[v]
+        );
+    }
     if out.normals.is_none() {
         let v = out.vertex_count();
         let (mut n, mut t) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);

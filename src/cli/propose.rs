@@ -54,10 +54,19 @@ pub struct ProposeArgs {
 }
 
 pub fn run(args: ProposeArgs) -> Result<()> {
-    let (proposal, mesh, set, ringed) = match args.method {
+    super::outputs_ready(&[
+        ("-o", Some(&args.output), ""),
+        ("--picture", args.picture.as_deref(), ""),
+        ("--report", args.report.as_deref(), ""),
+    ])?;
+    let (mut proposal, mesh, set, ringed) = match args.method {
         ProposeMethod::Template => by_template(&args)?,
         ProposeMethod::Rbf => by_network(&args)?,
     };
+    // The landmarks may not say which mesh they are on; the proposal does.
+    if proposal.mesh.is_empty() {
+        proposal.mesh = args.mesh.display().to_string();
+    }
     crate::io::write_atomic(&args.output, proposal.to_toml().as_bytes())?;
     if let Some(path) = &args.picture {
         let names: Vec<String> = proposal.vertices.keys().cloned().collect();

@@ -36,9 +36,11 @@ pub struct RenderArgs {
     /// A part of the take: START,END in seconds.
     #[arg(long, value_delimiter = ',')]
     seconds: Option<Vec<f64>>,
-    #[arg(long, default_value_t = 1280)]
+    /// Frame width, pixels (1…8192).
+    #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=8192))]
     width: u32,
-    #[arg(long, default_value_t = 720)]
+    /// Frame height, pixels (1…8192).
+    #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=8192))]
     height: u32,
     #[arg(long, default_value_t = 30.0)]
     fps: f64,

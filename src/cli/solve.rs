@@ -66,6 +66,12 @@ pub(crate) fn rest_pose(name: &str) -> RestPose {
 }
 
 pub fn run_solve(args: SolveArgs) -> Result<()> {
+    super::outputs_ready(&[
+        ("-o", Some(&args.output), "glb"),
+        ("--curves", args.curves.as_deref(), ""),
+        ("--report", args.report.as_deref(), ""),
+        ("--contact-sheet", args.contact_sheet.as_deref(), ""),
+    ])?;
     let corr = Correspondence::load(&args.correspondence)?;
     let mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;
     if mesh.morph_targets.is_empty() {

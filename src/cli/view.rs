@@ -50,9 +50,11 @@ pub struct ViewArgs {
     no_head_motion: bool,
     #[arg(long)]
     no_wrinkles: bool,
-    #[arg(long, default_value_t = 1280)]
+    /// Frame width, pixels (1…8192).
+    #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=8192))]
     width: u32,
-    #[arg(long, default_value_t = 720)]
+    /// Frame height, pixels (1…8192).
+    #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=8192))]
     height: u32,
     /// Save the picture presented as frame `--screenshot-after` here, then exit 0.
     #[arg(long, requires = "screenshot_after")]

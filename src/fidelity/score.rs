@@ -111,6 +111,9 @@ pub(super) struct Groups {
     region: Vec<String>,
     /// Whether each vertex lies on a part of the mesh that a marker sits on.
     skin: Vec<bool>,
+    /// Whether each vertex is a corner of some triangle: the others are not drawn, and are
+    /// not scored.
+    used: Vec<bool>,
     marker_vertices: Vec<usize>,
     upper_lip: Vec<usize>,
     lower_lip_markers: Vec<usize>,
@@ -159,10 +162,15 @@ pub(super) fn groups(perf: &Performance, corr: &Correspondence, set: &MarkerSet)
     let part = parts(mesh);
     let marked: std::collections::HashSet<usize> = markers.iter().map(|m| part[m.1]).collect();
     let skin: Vec<bool> = part.iter().map(|p| marked.contains(p)).collect();
+    let mut used = vec![false; mesh.vertex_count()];
+    for &v in mesh.triangles.iter().flatten() {
+        used[v as usize] = true;
+    }
     let upper_lip = (0..mesh.vertex_count())
-        .filter(|&v| skin[v] && upper.contains(&nearest[v]))
+        .filter(|&v| used[v] && skin[v] && upper.contains(&nearest[v]))
         .collect();
     Ok(Groups {
+        used,
         upper_lip,
         region: nearest
             .iter()
@@ -344,7 +352,7 @@ pub(super) fn score_positions(
     let (t0, p0) = (&perf.frames[0], &out[..v]);
     for f in 0..frames {
         let (tf, pf) = (&perf.frames[f], &out[f * v..(f + 1) * v]);
-        for i in 0..v {
+        for i in (0..v).filter(|&i| g.used[i]) {
             let dt = d(tf[i], t0[i]);
             let dp = d(pf[i], p0[i]);
             err[i] += (dp - dt).length_squared();
@@ -359,7 +367,7 @@ pub(super) fn score_positions(
     );
     let ratio = |e: f64, t: f64| (e / t.max(1e-30)).sqrt();
     let mut regions: BTreeMap<String, (usize, f64, f64)> = BTreeMap::new();
-    for i in 0..v {
+    for i in (0..v).filter(|&i| g.used[i]) {
         let r = regions.entry(g.region[i].clone()).or_default();
         r.0 += 1;
         r.1 += err[i];
@@ -369,7 +377,7 @@ pub(super) fn score_positions(
     let on_skin = |skin: bool| {
         let over = |x: &[f64]| {
             (0..v)
-                .filter(|&i| g.skin[i] == skin)
+                .filter(|&i| g.used[i] && g.skin[i] == skin)
                 .map(|i| x[i])
                 .sum::<f64>()
         };
@@ -378,7 +386,8 @@ pub(super) fn score_positions(
     let mv = &g.marker_vertices;
     let lips = lips_open(perf, out, g);
     let n = frames as f64;
-    let rms_true = (t_all / (n * v as f64)).sqrt().max(1e-30);
+    let drawn = g.used.iter().filter(|&&u| u).count().max(1);
+    let rms_true = (t_all / (n * drawn as f64)).sqrt().max(1e-30);
     let map = err
         .iter()
         .map(|e| ((e / n).sqrt() / rms_true) as f32)
@@ -387,7 +396,9 @@ pub(super) fn score_positions(
         Score {
             overall: ratio(e_all, t_all),
             skin: on_skin(true),
-            apart: g.skin.contains(&false).then(|| on_skin(false)),
+            apart: (0..v)
+                .any(|i| g.used[i] && !g.skin[i])
+                .then(|| on_skin(false)),
             at_markers: ratio(
                 sum(&err, &mut mv.iter().copied()),
                 sum(&truth, &mut mv.iter().copied()),

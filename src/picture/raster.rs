@@ -175,8 +175,8 @@ impl MeshPicture {
         let centre = right * mid.x + up * mid.y + view.forward * mid.z;
         MeshPicture {
             canvas: Canvas::new(width, height, [255, 255, 255]),
-            triangle_ids: vec![u32::MAX; (width * height) as usize],
-            depth: vec![f32::NEG_INFINITY; (width * height) as usize],
+            triangle_ids: vec![u32::MAX; width as usize * height as usize],
+            depth: vec![f32::NEG_INFINITY; width as usize * height as usize],
             view,
             centre,
             pixels_per_unit,
@@ -223,7 +223,7 @@ impl MeshPicture {
             h,
             |x, y, l| {
                 let z = l[0] * s[0].2 + l[1] * s[1].2 + l[2] * s[2].2;
-                let i = (y * w + x) as usize;
+                let i = y as usize * w as usize + x as usize;
                 if z > self.depth[i] {
                     self.depth[i] = z;
                     self.triangle_ids[i] = id;

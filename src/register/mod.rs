@@ -143,6 +143,13 @@ fn landmark_pairs(
                 ),
             ));
         }
+        if let Some((other, _, _)) = pairs.iter().find(|p: &&(String, u32, u32)| p.2 == v) {
+            return Err(Error::format(
+                landmarks_path,
+                format!("vertices.{name}"),
+                format!("vertex {v} is also landmark {other}'s: each landmark needs its own"),
+            ));
+        }
         pairs.push((name.clone(), t, v));
     }
     if pairs.len() < MIN_LANDMARKS {
@@ -229,6 +236,39 @@ fn median_spacing(points: &[DVec3]) -> f64 {
         .max(f64::MIN_POSITIVE)
 }
 
+/// Refuses landmarks whose left and right are swapped against the template's (or a mesh
+/// mirrored with its labels kept): the landmarks' mirror image then fits the template far
+/// better than they do, and a fit from them would carry every marker to the other side.
+fn check_handedness(
+    from: &[DVec3],
+    to: &[DVec3],
+    fit: &Similarity,
+    landmarks_path: &Path,
+) -> Result<()> {
+    let residual = |s: &Similarity, to: &[DVec3]| {
+        from.iter()
+            .zip(to)
+            .map(|(a, b)| s.apply(*a).distance_squared(*b))
+            .sum::<f64>()
+    };
+    let mirrored: Vec<DVec3> = to.iter().map(|p| DVec3::new(-p.x, p.y, p.z)).collect();
+    let Some(mirror_fit) = Similarity::fit(from, &mirrored) else {
+        return Ok(());
+    };
+    // A quarter: six landmarks a few millimetres off each still fit either way within a
+    // factor of two; mirrored ones miss by the face's width.
+    if residual(&mirror_fit, &mirrored) < 0.25 * residual(fit, to) {
+        return Err(Error::format(
+            landmarks_path,
+            "vertices",
+            "the landmarks are mirrored against the template's: their left and right markers \
+             (Leye/Reye, Mouth_Lend/Rend, ...) are swapped, or the mesh is a mirror image with \
+             its labels kept",
+        ));
+    }
+    Ok(())
+}
+
 /// Fits `template` onto `target` from `landmarks` (target vertices by marker name) and carries
 /// every marker of the template's correspondence that `set` names onto the target. Landmarks
 /// keep their vertices.
@@ -252,6 +292,7 @@ pub fn register(
             "the landmarks are collinear or coincide: no similarity fits them",
         )
     })?;
+    check_handedness(&from, &to, &similarity, landmarks_path)?;
     // Normalised space: the target's landmarks centred, RMS radius 1.
     let centre = to.iter().copied().sum::<DVec3>() / to.len() as f64;
     let radius = (to.iter().map(|p| p.distance_squared(centre)).sum::<f64>() / to.len() as f64)
@@ -343,6 +384,23 @@ fn carry(
                 vertex[i] = hit.vertex;
                 corrected[i] = true;
             }
+        }
+    }
+    // Each marker on a vertex of its own (the binding needs one each): where two landed on one,
+    // a landmark keeps it, else the first in name order, and the other moves to the nearest
+    // vertex no marker holds.
+    let mut order: Vec<usize> = (0..names.len()).collect();
+    order.sort_by_key(|&i| !landmarks.vertices.contains_key(&names[i]));
+    let mut taken = std::collections::HashSet::new();
+    for i in order {
+        if taken.insert(vertex[i]) {
+            continue;
+        }
+        let here = at(target, vertex[i]);
+        if let Some(hit) = surface.nearest_accepted(here, 20_000, |v| !taken.contains(&v)) {
+            vertex[i] = hit.vertex;
+            corrected[i] = true;
+            taken.insert(hit.vertex);
         }
     }
     let marker_points: Vec<DVec3> = vertex.iter().map(|&v| at(target, v)).collect();

@@ -202,14 +202,68 @@ fn lee_obj(extra: &str, duplicate_vertex: bool) -> String {
     s + extra
 }
 
+/// A vertex at the midpoint of an edge at `marker`'s vertex of the embedded head, moved `lift`
+/// of the way towards the triangle's third corner, and a triangle from the edge's ends through
+/// it (OBJ lines after the head's): of no area at `lift` 0.
+fn collinear_beside(marker: &str, lift: f32) -> String {
+    let mesh = markerskin::mesh::load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let corr = markerskin::markerset::Correspondence::load(
+        &root().join("assets/correspondences/LeePerrySmith.toml"),
+    )
+    .unwrap();
+    let v = corr.vertices[marker];
+    let t = mesh
+        .triangles
+        .iter()
+        .filter(|t| t.contains(&v))
+        .nth(0)
+        .unwrap();
+    let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+    let mid: Vec<f32> = (0..3)
+        .map(|k| 0.5 * (a[k] + b[k]))
+        .enumerate()
+        .map(|(k, m)| m + lift * (c[k] - m))
+        .collect();
+    let n = mesh.vertex_count();
+    format!(
+        "v {} {} {}\nf {} {} {}\n",
+        mid[0],
+        mid[1],
+        mid[2],
+        t[0] + 1,
+        n + 1,
+        t[1] + 1
+    )
+}
+
 #[test]
 fn degenerate_meshes_animate_or_say_why() {
     let case = Case::new("meshes");
     let take = "assets/takes/NoseMoCap.trc";
     let cases = [
         ("no_uvs", lee_obj("", false)),
-        // A zero-area triangle (a repeated corner) and a collinear one.
+        // Zero-area triangles with a repeated corner.
         ("zero_area", lee_obj("f 1 1 2\nf 10 11 10\n", false)),
+        // A collinear one on the face (corners at an edge's ends and its midpoint, a vertex of
+        // its own): its cotangents have no bound, and the biharmonic binding skips it.
+        (
+            "collinear",
+            lee_obj(&collinear_beside("Reye_Down", 0.0), false),
+        ),
+        // A sliver just off that line (its smallest angles 0.001°), as decimation leaves.
+        (
+            "sliver",
+            lee_obj(&collinear_beside("Reye_Down", 1e-5), false),
+        ),
+        // The held-out sweep's sliver (2026-12-20): across the edge 4840–4858 beside the right
+        // eye, through its midpoint as a text file rounds it (area 3.2e-6 of the edge squared).
+        (
+            "sliver_beside_the_eye",
+            lee_obj(
+                "v -0.5880189 1.439792 1.395877\nf 4841 9280 4859\n",
+                false,
+            ),
+        ),
         // A duplicated vertex used by a new triangle.
         ("duplicate_vertex", lee_obj("f 101 9280 102\n", true)),
         // A third triangle on an existing edge: non-manifold.

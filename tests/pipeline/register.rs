@@ -298,3 +298,68 @@ fn facecap_and_lee_register_onto_each_other() {
         assert!(mean < 6.5 && worst < 18.0, "{mean:.1} / {worst:.1} mm");
     }
 }
+
+/// Left and right landmarks swapped, and two landmarks on one vertex: refused by field, not
+/// fitted into a mirrored correspondence.
+#[test]
+fn swapped_or_shared_landmarks_are_refused() {
+    let lee = lee();
+    let round = morphed(&lee, "round");
+    let set = MarkerSet::preset("animface41").unwrap();
+    let t = Template {
+        mesh: &lee.mesh,
+        topo: &lee.topo,
+        correspondence: &lee.corr,
+        correspondence_path: &lee.corr_path,
+    };
+    let landmarks = |swap: &[(&str, &str)]| Correspondence {
+        jaw_hinge: None,
+        vertices: SIX
+            .iter()
+            .map(|n| {
+                let from = swap
+                    .iter()
+                    .find_map(|(a, b)| (a == n).then_some(*b).or((b == n).then_some(*a)))
+                    .unwrap_or(n);
+                (n.to_string(), round.corr.vertices[from])
+            })
+            .collect(),
+        ..round.corr.clone()
+    };
+    let fit = |c: &Correspondence| {
+        register(
+            &t,
+            &round.mesh,
+            &round.topo,
+            c,
+            Path::new("six.toml"),
+            &set,
+            &RegisterOptions::default(),
+        )
+    };
+    let swapped = [
+        ("Leye_Outside", "Reye_Outside"),
+        ("Mouth_Lend", "Mouth_Rend"),
+    ];
+    let Err(err) = fit(&landmarks(&swapped)) else {
+        panic!("swapped landmarks were fitted")
+    };
+    let err = err.to_string();
+    assert!(
+        err.contains("six.toml") && err.contains("mirrored"),
+        "{err}"
+    );
+    let mut shared = landmarks(&[]);
+    let chin = shared.vertices["Chin"];
+    shared.vertices.insert("NoseHead".into(), chin);
+    let Err(err) = fit(&shared) else {
+        panic!("shared landmarks were fitted")
+    };
+    let err = err.to_string();
+    assert!(
+        err.contains("vertices.") && err.contains("its own"),
+        "{err}"
+    );
+    // As given, the same landmarks fit.
+    assert!(fit(&landmarks(&[])).is_ok());
+}
