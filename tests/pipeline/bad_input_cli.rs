@@ -259,10 +259,7 @@ fn degenerate_meshes_animate_or_say_why() {
         // eye, through its midpoint as a text file rounds it (area 3.2e-6 of the edge squared).
         (
             "sliver_beside_the_eye",
-            lee_obj(
-                "v -0.5880189 1.439792 1.395877\nf 4841 9280 4859\n",
-                false,
-            ),
+            lee_obj("v -0.5880189 1.439792 1.395877\nf 4841 9280 4859\n", false),
         ),
         // A duplicated vertex used by a new triangle.
         ("duplicate_vertex", lee_obj("f 101 9280 102\n", true)),
