@@ -21,6 +21,23 @@ pub fn read_trc_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
     parse_trc_with(&crate::io::read_text(path)?, path, opts)
 }
 
+/// Most frames a TRC may skip between two rows (by Frame#) before the jump is refused as
+/// damage: ten minutes at 120 Hz, or four times the rows read so far if more.
+const MAX_SKIPPED_FRAMES: usize = 72_000;
+
+/// The Time of the first data row (seconds), 0 when it has none: later rows are checked
+/// against it, their Frame# and the rate.
+fn t_of_first(lines: &[&str]) -> f64 {
+    lines
+        .iter()
+        .skip(5)
+        .find(|r| !r.trim().is_empty())
+        .and_then(|r| r.split('\t').nth(1))
+        .and_then(|t| t.trim().parse::<f64>().ok())
+        .filter(|t| t.is_finite())
+        .unwrap_or(0.0)
+}
+
 /// Parses TRC text; `path` names the file in errors.
 pub fn parse_trc(text: &str, path: &Path) -> Result<Take> {
     parse_trc_with(text, path, &ReadOptions::default())
@@ -105,12 +122,67 @@ pub fn parse_trc_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
     let mut positions = Vec::new();
     let mut damage = Damage::default();
     let mut rows = 0usize;
+    // Rows are placed by their Frame# (the first row's number is frame 0 of the take): frames a
+    // file skips are read as missing samples, a number that does not rise is refused.
+    let mut numbered: Option<(u64, u64)> = None;
+    let t0 = t_of_first(&lines);
     for (i, row) in lines.iter().enumerate().skip(5) {
         if row.trim().is_empty() {
             continue;
         }
         rows += 1;
         let fields: Vec<&str> = row.split('\t').collect();
+        match fields[0].trim().parse::<u64>() {
+            Ok(n) => {
+                let (first, last) = *numbered.get_or_insert((n, n.wrapping_sub(1)));
+                if n <= last && rows > 1 {
+                    return Err(Error::format(
+                        path,
+                        format!("line {}: Frame#", i + 1),
+                        format!("frame {n} after frame {last}: rows out of order or repeated"),
+                    ));
+                }
+                let skipped = n.saturating_sub(last.wrapping_add(1)) as usize;
+                if skipped > 0 {
+                    // A jump far past what the file holds is damage, not a gap to fill.
+                    if skipped > MAX_SKIPPED_FRAMES.max(4 * rows) {
+                        return Err(Error::format(
+                            path,
+                            format!("line {}: Frame#", i + 1),
+                            format!("frame {n} after frame {last}: {skipped} frames skipped"),
+                        ));
+                    }
+                    damage.note("frames skipped by Frame#, read as missing samples", || {
+                        format!("line {}: frames {}–{} absent", i + 1, last + 1, n - 1)
+                    });
+                    positions.extend(std::iter::repeat_n([f64::NAN; 3], skipped * labels.len()));
+                }
+                numbered = Some((first, n));
+                if let Ok(t) = fields.get(1).map_or("", |f| f.trim()).parse::<f64>() {
+                    let expected = (n - first) as f64 / rate_hz + t0;
+                    if !((t - expected).abs() <= 0.5 / rate_hz) {
+                        damage.note(
+                            "Time disagrees with Frame# and DataRate (rows placed by Frame#)",
+                            || {
+                                format!(
+                                    "line {}: Time {t} s, frame {n} is at {expected:.6} s",
+                                    i + 1
+                                )
+                            },
+                        );
+                    }
+                }
+            }
+            Err(_) => {
+                damage.note("rows without a Frame#, placed in file order", || {
+                    format!("line {}: Frame# '{}'", i + 1, fields[0].trim())
+                });
+                // The next frame: a numbered row after it counts from here.
+                if let Some((first, last)) = numbered {
+                    numbered = Some((first, last + 1));
+                }
+            }
+        }
         if fields.len() > width && fields[width..].iter().any(|f| !f.trim().is_empty()) {
             return Err(Error::format(
                 path,

@@ -1,4 +1,5 @@
-//! The take readers on the embedded AnimFace takes (real data, figures from shared/data/SOURCES.md).
+//! The take readers on the embedded AnimFace takes (real data, assets/ATTRIBUTION.md): the
+//! frame counts, rates, units and labels their conversion from Maya ASCII recorded.
 
 use markerskin::markerset::MarkerSet;
 use markerskin::mocap::{read_take, trc, Units};
@@ -59,4 +60,82 @@ fn cheeks_take_survives_a_trc_roundtrip() {
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
     assert!(worst < 1e-11, "worst {worst} m");
+}
+
+/// Rows are placed by their Frame#: frames a file skips come back as missing samples with a
+/// warning, a number that does not rise is refused by line, and a Time that disagrees with the
+/// rate is said.
+#[test]
+fn trc_rows_are_placed_by_their_frame_numbers() {
+    let path = asset("CheeksMoCap.trc");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    // Header lines 0-4, a blank line, frame 1 on line 6.
+    let data = |f: usize| 6 + f;
+    let whole = trc::parse_trc(&text, &path).unwrap();
+    let edited = |keep: &dyn Fn(usize, &str) -> Option<String>| -> String {
+        lines
+            .iter()
+            .enumerate()
+            .filter_map(|(i, l)| keep(i, l))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    // Frames 501-800 (lines of frames 500..800) cut out.
+    let gap = edited(&|i, l| (!(data(500)..data(800)).contains(&i)).then(|| l.to_string()));
+    let take = trc::parse_trc(&gap, &path).unwrap();
+    assert_eq!(take.frames(), whole.frames());
+    assert!(take.position(650, 0).iter().all(|c| c.is_nan()));
+    assert_eq!(take.position(900, 3), whole.position(900, 3));
+    assert!(
+        take.warnings
+            .iter()
+            .any(|w| w.contains("frames skipped by Frame#")),
+        "{:?}",
+        take.warnings
+    );
+    // Two rows swapped, and a row repeated: refused by line.
+    let swapped = edited(&|i, l| {
+        Some(match i {
+            i if i == data(10) => lines[data(11)].to_string(),
+            i if i == data(11) => lines[data(10)].to_string(),
+            _ => l.to_string(),
+        })
+    });
+    let err = trc::parse_trc(&swapped, &path).unwrap_err().to_string();
+    assert!(
+        err.contains(&format!("line {}: Frame#", data(11) + 1)),
+        "{err}"
+    );
+    let repeated =
+        edited(&|i, l| Some(if i == data(11) { lines[data(10)] } else { l }.to_string()));
+    assert!(trc::parse_trc(&repeated, &path).is_err());
+    // A Time a second off on one row: read, and said.
+    let late = edited(&|i, l| {
+        Some(if i == data(20) {
+            let mut f: Vec<String> = l.split('\t').map(String::from).collect();
+            f[1] = format!("{:.6}", 20.0 / 60.0 + 1.0);
+            f.join("\t")
+        } else {
+            l.to_string()
+        })
+    });
+    let take = trc::parse_trc(&late, &path).unwrap();
+    assert!(
+        take.warnings.iter().any(|w| w.contains("Time disagrees")),
+        "{:?}",
+        take.warnings
+    );
+    // A jump past anything the file could hold is damage.
+    let far = edited(&|i, l| {
+        Some(if i == data(20) {
+            l.replacen("21\t", "99999999\t", 1)
+        } else {
+            l.to_string()
+        })
+    });
+    let err = trc::parse_trc(&far, &path).unwrap_err().to_string();
+    assert!(err.contains("frames skipped"), "{err}");
+    // The file as shipped reads without a word.
+    assert!(whole.warnings.is_empty(), "{:?}", whole.warnings);
 }
