@@ -181,7 +181,6 @@ fn retarget(
         let mut r =
             markerskin::retarget::retarget(t, &m.inner, &corr, &correspondence, &set, &opts)?;
         r.mesh = m.path.display().to_string();
-        r.mesh_hash = Some(markerskin::mesh::content_hash(&m.inner));
         Ok(r)
     })?;
     Ok(Retarget { inner })
@@ -207,12 +206,10 @@ fn bind(
     };
     let (m, r) = (mesh, &retarget.inner);
     let inner = run(py, || {
-        let hash = markerskin::mesh::content_hash(&m.inner);
-        r.check_mesh(&m.inner, &hash)?;
+        r.check_mesh(&m.inner, &markerskin::mesh::content_hash(&m.inner))?;
         let topo = Topology::new(&m.inner);
         let mut b = markerskin::bind::bind(&m.inner, &topo, r, &set, &opts)?;
         b.mesh = m.path.display().to_string();
-        b.mesh_hash = Some(hash);
         Ok(b)
     })?;
     Ok(Binding { inner })

@@ -94,8 +94,8 @@ pub struct Binding {
     pub influences: Influences,
     /// What the binding did.
     pub report: BindReport,
-    /// `mesh::content_hash` of the mesh it was made for, so a saved binding is never applied
-    /// to another mesh.
+    /// `mesh::content_hash` of the mesh it was made for (`bind` records it), so a saved
+    /// binding is never applied to another mesh.
     pub mesh_hash: Option<String>,
 }
 
@@ -265,6 +265,8 @@ pub fn bind(
     if opts.k == 0 {
         return Err(Error::invalid_field("bind", "k", "k must be at least 1"));
     }
+    // The binding records the mesh it is for (a saved one is refused on any other).
+    let mesh_hash = crate::mesh::content_hash(mesh);
     if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
         return Err(Error::invalid_field(
             "bind",
@@ -494,7 +496,7 @@ pub fn bind(
             cell_sigma_rad: cell_sigma,
             notes,
         },
-        mesh_hash: None,
+        mesh_hash: Some(mesh_hash),
     })
 }
 

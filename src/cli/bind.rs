@@ -64,15 +64,13 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
         restrict: !args.no_restrict,
         jaw: !args.no_jaw,
     };
-    let hash = crate::mesh::content_hash(&mesh);
     retarget
-        .check_mesh(&mesh, &hash)
+        .check_mesh(&mesh, &crate::mesh::content_hash(&mesh))
         .with_context(|| format!("--retarget {}", args.retarget.display()))?;
     let topo = Topology::new(&mesh);
     let mut binding = bind(&mesh, &topo, &retarget, &set, &opts)
         .with_context(|| format!("{} with {}", args.mesh.display(), args.retarget.display()))?;
     binding.mesh = args.mesh.display().to_string();
-    binding.mesh_hash = Some(hash);
     binding.save(&args.output)?;
     if let Some(path) = &args.report {
         crate::io::write_atomic(

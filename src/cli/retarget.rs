@@ -120,7 +120,6 @@ pub fn run_retarget(args: RetargetArgs) -> Result<()> {
     )
     .with_context(context)?;
     result.mesh = args.mesh.display().to_string();
-    result.mesh_hash = Some(crate::mesh::content_hash(&inputs.mesh));
     result.take = args.take.display().to_string();
     if let Some(fraction) = args.evaluate_holdout {
         let report = evaluate_holdout(

@@ -119,10 +119,9 @@ pub fn prepare_markers(
         (stabilise(raw, &head), head)
     };
     let notes = follow_neighbours(&mut take);
-    let mesh_hash = crate::mesh::content_hash(mesh);
     let retarget = match &opts.saved_retarget {
         Some(r) => {
-            r.check_mesh(mesh, &mesh_hash)?;
+            r.check_mesh(mesh, &crate::mesh::content_hash(mesh))?;
             r.clone()
         }
         None => {
@@ -132,16 +131,14 @@ pub fn prepare_markers(
                 rest_frame: Some(rest),
                 ..opts.retarget.clone()
             };
-            let mut r = retarget(
+            retarget(
                 &take,
                 mesh,
                 correspondence,
                 correspondence_path,
                 set,
                 &at_rest,
-            )?;
-            r.mesh_hash = Some(mesh_hash);
-            r
+            )?
         }
     };
     Ok(PreparedMarkers {
@@ -167,14 +164,10 @@ pub fn prepare(
         retarget,
         notes,
     } = prepare_markers(&mesh, raw, correspondence, correspondence_path, set, opts)?;
-    let mesh_hash = retarget
-        .mesh_hash
-        .clone()
-        .unwrap_or_else(|| crate::mesh::content_hash(&mesh));
     let topo = Topology::new(&mesh);
     let binding = match &opts.saved_binding {
         Some(b) => {
-            b.check_mesh(&mesh, &mesh_hash)?;
+            b.check_mesh(&mesh, &crate::mesh::content_hash(&mesh))?;
             if let Some(missing) = b
                 .marker_names
                 .iter()
@@ -188,11 +181,7 @@ pub fn prepare(
             }
             b.clone()
         }
-        None => {
-            let mut b = bind(&mesh, &topo, &retarget, set, &opts.bind)?;
-            b.mesh_hash = Some(mesh_hash);
-            b
-        }
+        None => bind(&mesh, &topo, &retarget, set, &opts.bind)?,
     };
     let rig = head_rig(&mesh, &retarget, set);
     Ok(Prepared {

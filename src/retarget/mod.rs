@@ -145,8 +145,8 @@ pub struct Retarget {
     /// The jaw hinge and its virtual markers (none when the marker set lacks chin or mouth).
     #[serde(default)]
     pub jaw: Option<jaw::Jaw>,
-    /// `mesh::content_hash` of the mesh it was made for, so a saved retarget is never applied
-    /// to another mesh.
+    /// `mesh::content_hash` of the mesh it was made for (`retarget` records it), so a saved
+    /// retarget is never applied to another mesh.
     #[serde(default)]
     pub mesh_hash: Option<String>,
 }
@@ -443,7 +443,7 @@ pub fn retarget(
             corr.jaw_hinge.map(DVec3::from),
         ),
         markers,
-        mesh_hash: None,
+        mesh_hash: Some(crate::mesh::content_hash(mesh)),
     })
 }
 

@@ -174,10 +174,15 @@ fn a_rig_fitted_binding_saves_and_loads_with_its_negative_weights() {
     b.save(&path).unwrap();
     assert_eq!(Binding::load(&path).unwrap().influences, b.influences);
     // A mesh with no targets is refused by name.
-    let plain = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
-    let err =
-        markerskin::bind::bind(&plain, &topo, &markers.retarget, &case.set, &opts).unwrap_err();
+    let plain = markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap();
+    let plain_topo = markerskin::mesh::topology::Topology::new(&plain.mesh);
+    let err = markerskin::bind::bind(&plain.mesh, &plain_topo, &plain.retarget, &case.set, &opts)
+        .unwrap_err();
     assert!(err.to_string().contains("morph targets"), "{err}");
+    // What the library records: each stage the mesh it was made for.
+    let hash = markerskin::mesh::content_hash(mesh);
+    assert_eq!(markers.retarget.mesh_hash.as_deref(), Some(hash.as_str()));
+    assert_eq!(b.mesh_hash.as_deref(), Some(hash.as_str()));
 }
 
 #[test]
