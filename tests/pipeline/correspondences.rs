@@ -77,11 +77,9 @@ fn lee_perry_smith_correspondence() {
 /// checkout (as in CI); a clone without it skips this one test.
 #[test]
 fn facecap_head_correspondence() {
-    let path = repo("../shared/data/meshes/facecap/facecap_decoded.glb");
-    if !path.exists() {
-        eprintln!("skipping: {} is not here", path.display());
+    let Some(path) = crate::shared::shared_data("meshes/facecap/facecap_decoded.glb") else {
         return;
-    }
+    };
     let corr = Correspondence::load(&repo("assets/correspondences/facecap_head.toml")).unwrap();
     let mesh = load_mesh(&path, corr.mesh_node.as_deref()).unwrap();
     assert_eq!(mesh.vertex_count(), 2694);

@@ -49,14 +49,7 @@ fn lee_with(motion: &Motion, teeth: bool) -> Case {
 }
 
 pub(crate) fn facecap() -> Option<Case> {
-    let mesh_path = root().join("../shared/data/meshes/facecap/facecap_decoded.glb");
-    if !mesh_path.exists() {
-        eprintln!(
-            "skipped: {} is not there (the facecap case needs ../shared/data)",
-            mesh_path.display()
-        );
-        return None;
-    }
+    let mesh_path = crate::shared::shared_data("meshes/facecap/facecap_decoded.glb")?;
     let corr_path = root().join("assets/correspondences/facecap_head.toml");
     let corr = Correspondence::load(&corr_path).unwrap();
     let set = MarkerSet::resolve("animface41").unwrap();

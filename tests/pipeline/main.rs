@@ -1,6 +1,9 @@
 //! The pipeline's integration tests, one binary (each test binary links the whole crate and
 //! wgpu): readers and bad input, cleaning, retargeting, binding, fidelity, registration, the CLI.
 
+#[path = "../common/shared.rs"]
+mod shared;
+
 mod bad_input;
 mod bad_input_cli;
 mod bind;

@@ -5,20 +5,14 @@ use markerskin::mesh::subdivide::{edge_count, subdivide_to, subdivided_vertex_co
 use markerskin::mesh::topology::Topology;
 use markerskin::mesh::{load_mesh, Mesh};
 use markerskin::Error;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 fn asset(name: &str) -> PathBuf {
     markerskin::defaults::asset(&format!("assets/{name}"))
 }
 
 fn shared(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/meshes")
-        .join(rel);
-    if !p.exists() {
-        eprintln!("skipping: {} is not here", p.display());
-    }
-    p.exists().then_some(p)
+    crate::shared::shared_data(&format!("meshes/{rel}"))
 }
 
 fn lee() -> Mesh {

@@ -55,14 +55,7 @@ fn lee() -> Head {
 }
 
 fn facecap() -> Option<Head> {
-    let path = repo("../shared/data/meshes/facecap/facecap_decoded.glb");
-    if !path.exists() {
-        eprintln!(
-            "skipped: {} is not there (needs ../shared/data)",
-            path.display()
-        );
-        return None;
-    }
+    let path = crate::shared::shared_data("meshes/facecap/facecap_decoded.glb")?;
     let corr_path = repo("assets/correspondences/facecap_head.toml");
     let node = Correspondence::load(&corr_path).unwrap().mesh_node;
     Some(head(load_mesh(&path, node.as_deref()).unwrap(), corr_path))
