@@ -3,11 +3,17 @@
 //!
 //! Stages, in the order data flows: [`mocap`] (takes in and out), [`markerset`] (layouts and
 //! correspondences), [`clean`] (raw takes to clean ones), [`mesh`] (meshes in, topology),
-//! [`retarget`] (markers onto the mesh), [`deform`] (per-frame work, CPU and GPU).
-//! [`gpu`] owns the wgpu device; `cli` is the command-line edge.
+//! [`register`] (a whole correspondence from six landmarks), [`retarget`] (markers onto the
+//! mesh), [`bind`] (skinning weights), [`deform`] (per-frame work, CPU and GPU), [`wrinkle`]
+//! (compression-driven normal maps), [`render`] and [`experiment`] (stimuli in batches),
+//! [`export`] (glTF, C3D), [`fidelity`] (the chain against a known truth), [`rig`]
+//! (blendshape rigs), [`live`] (marker frames over UDP). [`gpu`] owns the wgpu device,
+//! [`sparse`] the sparse Cholesky, [`picture`] what each stage draws; `cli` is the
+//! command-line edge.
 //!
-//! Features: `cli` (default) builds the `markerskin` command and brings clap, indicatif and
-//! anyhow; the library needs none of them (`default-features = false`). `test-support` compiles
+//! Features: `cli` (default) builds the `markerskin` command and brings clap, indicatif,
+//! anyhow and winit (the viewer's window); the library needs none of them
+//! (`default-features = false`). `test-support` compiles
 //! in fault injection (`MARKERSKIN_INJECT_FAULT`) for the fault tests, which turn it on
 //! themselves.
 

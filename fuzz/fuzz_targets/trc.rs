@@ -1,4 +1,5 @@
-//! Fuzz target: the trc reader on arbitrary bytes; it may refuse them, never panic.
+//! Fuzz target: the trc reader on arbitrary bytes; it may refuse them, never panic, and a take
+//! that reads comes back the same through the trc writer (`fuzzing::reader` asserts it).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 

@@ -35,7 +35,8 @@ pub struct AnimateArgs {
     correspondence: PathBuf,
     #[command(flatten)]
     chain: super::chain_args::ChainArgs,
-    /// Scales the expression (thesis §8.7: normalised skinning damps it; 1.0-2.0 is typical).
+    /// Scales the expression (thesis §8.7 needed 1.2-1.7 for its normalised weights; with the
+    /// biharmonic default 1.0 measures best, README "Fidelity").
     #[arg(long, default_value_t = 1.0)]
     amplify: f32,
     /// Subdivide the mesh uniformly (UVs carried) until it has at least this many vertices

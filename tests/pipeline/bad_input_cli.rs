@@ -212,12 +212,7 @@ fn collinear_beside(marker: &str, lift: f32) -> String {
     )
     .unwrap();
     let v = corr.vertices[marker];
-    let t = mesh
-        .triangles
-        .iter()
-        .filter(|t| t.contains(&v))
-        .nth(0)
-        .unwrap();
+    let t = mesh.triangles.iter().find(|t| t.contains(&v)).unwrap();
     let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
     let mid: Vec<f32> = (0..3)
         .map(|k| 0.5 * (a[k] + b[k]))

@@ -1,5 +1,5 @@
-//! The C3D reader on real files: figures from shared/data/SOURCES.md section 2 (measured with
-//! ezc3d 1.7.2 / py-c3d 0.6), all copied into tests/data/c3d so a fresh clone checks every one.
+//! The C3D reader on real files (tests/data/c3d, origins and licences in its LICENSES.md): the
+//! figures the files' sources give, measured with ezc3d 1.7.2 / py-c3d 0.6, each checked here.
 
 use markerskin::mocap::c3d::{encode_c3d, parse_c3d, read_c3d};
 use markerskin::mocap::{Take, Units};
