@@ -144,6 +144,30 @@ pub struct Labelling {
     pub unresolved: Vec<String>,
 }
 
+/// Farthest a labelled marker may lie from its reference site in most frames, in median
+/// reference spacings: expressions move facial markers a spacing or so; a marker two spacings
+/// off is another marker.
+const MAX_SPACINGS: f64 = 2.0;
+
+/// The median over points of each one's distance to its nearest other point (infinite for
+/// fewer than two).
+fn median_nearest(points: &[DVec3]) -> f64 {
+    let mut d: Vec<f64> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            points
+                .iter()
+                .enumerate()
+                .filter(|&(k, _)| k != i)
+                .map(|(_, q)| p.distance(*q))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    d.get(d.len() / 2).copied().unwrap_or(f64::INFINITY)
+}
+
 /// Names every trajectory of `take` after the reference cell it hits most often.
 pub fn label_take(
     take: &Take,
@@ -198,9 +222,10 @@ pub fn label_take(
         .or_else(|_| pca_face_frame(&ref_pts))?;
     let mask = Mask::new(&ref_pts, &frame)?;
 
-    // Hit counts per (take marker, reference label).
+    // Hit counts per (take marker, reference label), and where each marker lay once aligned.
     let mut counts = vec![vec![0u32; m]; n];
     let mut sampled = 0u32;
+    let mut aligned: Vec<Vec<Option<DVec3>>> = vec![Vec::new(); n];
     for f in (0..take.frames()).step_by(opts.every_nth_frame.max(1)) {
         let present = |pairs: &[(usize, usize)]| -> Vec<(usize, usize)> {
             pairs
@@ -225,9 +250,11 @@ pub fn label_take(
         sampled += 1;
         for (i, row) in counts.iter_mut().enumerate() {
             if take.is_missing(f, i) {
+                aligned[i].push(None);
                 continue;
             }
             let p = r * DVec3::from(take.position(f, i)) + t;
+            aligned[i].push(Some(p));
             if let Some(j) = mask.cell(frame.project_2d(p)) {
                 row[j] += 1;
             }
@@ -236,6 +263,20 @@ pub fn label_take(
 
     // (3) One-to-one names by hit frequency (Hungarian on −count).
     let assigned = assign(n, m, |i, j| -(counts[i][j] as f64));
+    // A cell at the edge of the mask reaches far past its site: a marker that lies there in
+    // most frames, farther than `MAX_SPACINGS` reference spacings from the site, is not that
+    // marker (a body marker aligned onto a face, say), however often it hits the cell.
+    let spacing = median_nearest(&ref_pts);
+    let near_its_site = |i: usize, j: usize| {
+        let mut d: Vec<f64> = aligned[i]
+            .iter()
+            .flatten()
+            .map(|p| p.distance(ref_pts[j]))
+            .collect();
+        d.sort_by(f64::total_cmp);
+        d.get(d.len() / 2)
+            .is_some_and(|&median| median <= MAX_SPACINGS * spacing)
+    };
     let mut names = vec![None; n];
     let mut hits = Vec::new();
     let mut unresolved = Vec::new();
@@ -247,7 +288,7 @@ pub fn label_take(
             let majority = 2 * c > sampled;
             let tie =
                 (0..n).any(|k| k != i && counts[k][j] == c && counts[k].iter().all(|&o| o <= c));
-            majority && !tie
+            majority && !tie && near_its_site(i, j)
         });
         match label {
             Some(j) => {

@@ -16,5 +16,6 @@ mod pattern;
 mod pipeline;
 mod register;
 pub mod rigid;
+pub mod spikes;
 
 pub use pipeline::{clean_take, rigid_indices, CleanOptions, CleanReport, CleanResult};

@@ -1,6 +1,6 @@
 //! The cleaning pipeline (thesis §7.3) from a raw take to a clean, labelled, head-stabilised one:
-//! merge re-registered trajectories → fill gaps → label against the neutral reference →
-//! low-pass → estimate and remove the rigid head motion.
+//! merge re-registered trajectories → take out spikes → fill gaps → label against the neutral
+//! reference → low-pass → estimate and remove the rigid head motion.
 //!
 //! Labelling comes before the head motion here (the thesis does it after): the rigid markers
 //! are only known by name once the trajectories are labelled, and the labeller aligns each frame
@@ -12,6 +12,7 @@ use super::head::head_motion;
 use super::label::{apply_labels, label_take, LabelOptions, Labelling, Reference};
 use super::merge::{merge_trajectories, MergeOptions, MergeReport};
 use super::rigid::{stabilise, HeadTrack};
+use super::spikes::{remove_spikes, SpikeOptions, SpikeReport};
 use crate::error::{Error, Result};
 use crate::markerset::MarkerSet;
 use crate::mocap::Take;
@@ -22,6 +23,9 @@ use serde::{Deserialize, Serialize};
 pub struct CleanOptions {
     /// Merging of re-registered trajectories.
     pub merge: MergeOptions,
+    /// Spikes taken out before gap filling; None keeps every sample.
+    #[serde(default = "default_spikes")]
+    pub spikes: Option<SpikeOptions>,
     /// Gap filling.
     pub fill: FillOptions,
     /// Labelling against the neutral reference.
@@ -34,10 +38,15 @@ pub struct CleanOptions {
     pub reference_search_every: usize,
 }
 
+fn default_spikes() -> Option<SpikeOptions> {
+    Some(SpikeOptions::default())
+}
+
 impl Default for CleanOptions {
     fn default() -> Self {
         CleanOptions {
             merge: MergeOptions::default(),
+            spikes: default_spikes(),
             fill: FillOptions::default(),
             label: LabelOptions::default(),
             lowpass: Some((2, 0.08)),
@@ -58,6 +67,8 @@ pub struct CleanReport {
     pub frames: usize,
     /// What merging did.
     pub merge: MergeReport,
+    /// The spikes taken out (marker names after labelling).
+    pub spikes: SpikeReport,
     /// What gap filling did (marker names after labelling).
     pub fill: FillReport,
     /// What labelling did; `None` without a reference.
@@ -101,6 +112,11 @@ pub fn clean_take(
         merge_opts.expected_markers = reference.map_or(set.markers.len(), |r| r.labels.len());
     }
     let (mut take, merge) = merge_trajectories(raw, &merge_opts);
+    let mut spikes = opts
+        .spikes
+        .as_ref()
+        .map(|o| remove_spikes(&mut take, o))
+        .unwrap_or_default();
     let mut fill = fill_gaps(&mut take, &opts.fill);
     let mut unresolved: Vec<String> = merge.unresolved.clone();
     unresolved.extend(fill.unresolved.iter().map(|g| {
@@ -113,7 +129,33 @@ pub fn clean_take(
     let labels = match reference {
         Some(r) => {
             let labelling = label_take(&take, r, set, &opts.label)?;
+            // A take of another marker set (a body take against a face reference) still names
+            // a few trajectories that happen to sit where face markers would; fewer than half
+            // of the reference's markers found is not this set's take.
+            if 2 * labelling.hits.len() < r.labels.len() {
+                return Err(Error::invalid_field(
+                    "clean",
+                    "reference",
+                    format!(
+                        "only {} of the reference's {} markers were found in the take ({}): it \
+                         does not look like a take of this marker set",
+                        labelling.hits.len(),
+                        r.labels.len(),
+                        labelling
+                            .hits
+                            .iter()
+                            .map(|h| format!("{} as {}", h.marker, h.label))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
             rename_fills(&mut fill, &take.labels, &labelling);
+            for s in &mut spikes.spikes {
+                if let Some(new) = renamed(&take.labels, &labelling, &s.marker) {
+                    s.marker = new;
+                }
+            }
             take = apply_labels(&take, &labelling, r);
             unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
             Some(labelling)
@@ -163,6 +205,7 @@ pub fn clean_take(
         markers_out: take.markers(),
         frames: take.frames(),
         merge,
+        spikes,
         fill,
         labels,
         filter,
@@ -178,12 +221,15 @@ pub fn clean_take(
     })
 }
 
+/// The label given to the raw trajectory `old`, if any.
+fn renamed(old_labels: &[String], labelling: &Labelling, old: &str) -> Option<String> {
+    let i = old_labels.iter().position(|l| l == old)?;
+    labelling.names.get(i).cloned().flatten()
+}
+
 /// Fills were recorded under the raw names; report them under the labels given since.
 fn rename_fills(fill: &mut FillReport, old_labels: &[String], labelling: &Labelling) {
-    let renamed = |old: &str| -> Option<String> {
-        let i = old_labels.iter().position(|l| l == old)?;
-        labelling.names.get(i).cloned().flatten()
-    };
+    let renamed = |old: &str| renamed(old_labels, labelling, old);
     for f in &mut fill.fills {
         if let Some(new) = renamed(&f.marker) {
             f.marker = new;

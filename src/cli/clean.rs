@@ -103,14 +103,31 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
     }
     let r = &result.report;
     eprintln!(
-        "{}: {} markers in, {} out, {} merges, {} fills, {} unresolved",
+        "{}: {} markers in, {} out, {} merges, {} spikes taken out, {} fills, {} unresolved",
         args.output.display(),
         r.markers_in,
         r.markers_out,
         r.merge.merges.len(),
+        r.spikes.spikes.len(),
         r.fill.fills.len(),
         r.unresolved.len()
     );
+    if let Some(worst) = r
+        .spikes
+        .spikes
+        .iter()
+        .max_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
+    {
+        eprintln!(
+            "warning: {} samples lay more than {:.1} mm from their marker's neighbouring frames \
+             and were refilled (worst {} at frame {}, {:.1} mm; --report lists them)",
+            r.spikes.spikes.len(),
+            r.spikes.floor_m * 1e3,
+            worst.marker,
+            worst.frame,
+            worst.distance_m * 1e3
+        );
+    }
     let long: Vec<&crate::clean::gaps::Fill> = r.fill.fills.iter().filter(|f| f.long).collect();
     if !long.is_empty() {
         let samples: usize = long.iter().map(|f| f.last_frame + 1 - f.first_frame).sum();

@@ -6,6 +6,7 @@ use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
 use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
 use crate::clean::rigid_indices;
+use crate::clean::spikes::{remove_spikes, Spike, SpikeOptions, SpikeReport};
 use crate::deform::engine::MeshSetup;
 use crate::deform::frames::{frame_batch, head_rig, FrameBatch, HeadRig};
 use crate::error::{Error, Result};
@@ -105,6 +106,7 @@ pub fn prepare_markers(
         Some(r) => r.rest_frame(),
         None => rest_frame(raw, opts.retarget.rest_frame)?,
     };
+    let mut spike_notes = Vec::new();
     let (mut take, head) = if opts.keep_take_as_is {
         let still = HeadTrack {
             rate_hz: raw.rate_hz,
@@ -114,11 +116,16 @@ pub fn prepare_markers(
         };
         (raw.clone(), still)
     } else {
-        let rigid = rigid_indices(raw, set)?;
-        let head = estimate_head_motion(raw, &rigid, rest)?;
-        (stabilise(raw, &head), head)
+        // Spikes out first: a rigid marker's would turn the whole head.
+        let mut despiked = raw.clone();
+        let spikes = remove_spikes(&mut despiked, &SpikeOptions::default());
+        spike_notes = spike_report_notes(&spikes);
+        let rigid = rigid_indices(&despiked, set)?;
+        let head = estimate_head_motion(&despiked, &rigid, rest)?;
+        (stabilise(&despiked, &head), head)
     };
-    let notes = follow_neighbours(&mut take);
+    let mut notes = spike_notes;
+    notes.extend(follow_neighbours(&mut take));
     let retarget = match &opts.saved_retarget {
         Some(r) => {
             r.check_mesh(mesh, &crate::mesh::content_hash(mesh))?;
@@ -198,6 +205,29 @@ pub fn prepare(
 
 /// A marker missing in some frames moves there with its neighbours' rigid motion (the gap fill
 /// of cleaning, with no length limit); one note per marker names it and the frames.
+/// One note per marker with spikes taken out (they are then followed like any gap).
+fn spike_report_notes(report: &SpikeReport) -> Vec<String> {
+    let mut notes: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < report.spikes.len() {
+        let marker = &report.spikes[i].marker;
+        let mine: Vec<&Spike> = report.spikes[i..]
+            .iter()
+            .take_while(|s| &s.marker == marker)
+            .collect();
+        let worst = mine.iter().map(|s| s.distance_m).fold(0.0, f64::max);
+        notes.push(format!(
+            "marker '{marker}': {} samples lay up to {:.1} mm from its neighbouring frames (from \
+             frame {}); taken out as spikes",
+            mine.len(),
+            worst * 1e3,
+            mine[0].frame
+        ));
+        i += mine.len();
+    }
+    notes
+}
+
 fn follow_neighbours(take: &mut Take) -> Vec<String> {
     let opts = FillOptions {
         max_gap_s: f64::INFINITY,

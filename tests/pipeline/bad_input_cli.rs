@@ -356,3 +356,50 @@ fn a_missing_file_is_named_once_with_the_reason_once() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("--mesh"), "{err}");
 }
+
+/// One marker of CheeksMoCap thrown 30 cm off for three frames: cleaning takes the three
+/// samples out as spikes and fills them near the truth; and a body take cleaned against the face
+/// reference is refused rather than named after face markers.
+#[test]
+fn spikes_are_taken_out_and_a_take_of_another_set_is_refused() {
+    use markerskin::clean::{clean_take, label::Reference, CleanOptions};
+    use markerskin::mocap::{read_take, Provenance};
+    let truth = read_take(&root().join("assets/takes/CheeksMoCap.trc")).unwrap();
+    let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
+    let m = truth.marker_index("Mouth_Up").unwrap();
+    let mut raw = truth.clone();
+    for f in 600..603 {
+        let mut p = raw.position(f, m);
+        p[1] += 0.3;
+        raw.set(f, m, Some(p), Provenance::Measured);
+    }
+    let opts = CleanOptions {
+        lowpass: None,
+        remove_head_motion: false,
+        ..CleanOptions::default()
+    };
+    let clean = clean_take(&raw, &set, None, &opts).unwrap();
+    let spikes: Vec<usize> = clean.report.spikes.spikes.iter().map(|s| s.frame).collect();
+    assert_eq!(spikes, vec![600, 601, 602]);
+    let worst = (600..603)
+        .map(|f| {
+            let (a, b) = (clean.take.position(f, m), truth.position(f, m));
+            (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>().sqrt()
+        })
+        .fold(0.0, f64::max);
+    assert!(worst < 2e-3, "filled {worst} m from the truth");
+    // As shipped, nothing is taken out.
+    let clean = clean_take(&truth, &set, None, &opts).unwrap();
+    assert!(clean.report.spikes.spikes.is_empty());
+
+    let reference = Reference::from_take_frame(&truth, 0).unwrap();
+    let body = read_take(&root().join("tests/data/c3d/Vicon.c3d")).unwrap();
+    let err = clean_take(&body, &set, Some(&reference), &CleanOptions::default())
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("reference") && err.contains("marker set"),
+        "{err}"
+    );
+}
