@@ -15,7 +15,9 @@ common=(animate --mesh assets/LeePerrySmith.glb --take "$take"
 "$bin" "${common[@]}" -o "$out/skinned4.glb" --skin-positions "$out/skinned4.npy" --max-influences 4
 "$bin" "${common[@]}" -o "$out/morph.glb" --gltf morph
 
-(cd scripts/gltf-check && npm ci --no-audit --no-fund --silent)
+# The validator and three.js from the lock file, unless installed already (.ci/run does it with
+# the other packages).
+[ -d scripts/gltf-check/node_modules ] || (cd scripts/gltf-check && npm ci --no-audit --no-fund --silent)
 node scripts/gltf-check/validate.mjs "$out/skinned8.glb" "$out/skinned4.glb" "$out/morph.glb"
 # Blender reads both influence sets (JOINTS_1/WEIGHTS_1); three.js only the first.
 blender -b --factory-startup --python scripts/blender_check.py -- "$out/skinned8.glb" "$out/skinned8.npy" \

@@ -196,11 +196,8 @@ impl App {
                 format!("view: no surface for the window ({e})"),
             )
         })?;
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            compatible_surface: Some(&surface),
-            ..Default::default()
-        }))
-        .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("view: no GPU adapter ({e})")))?;
+        // WGPU_ADAPTER_NAME picks it, as for every other command.
+        let adapter = pollster::block_on(crate::gpu::adapter_for(&instance, Some(&surface)))?;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             required_limits: adapter.limits(),
             ..Default::default()
@@ -382,7 +379,8 @@ impl App {
         ));
         if let (Some(path), Some(after)) = (&self.args.screenshot, self.args.screenshot_after) {
             if self.presented >= after.max(1) {
-                s.renderer.read(&w.ctx)?.save(path)?;
+                let shot = image::DynamicImage::ImageRgba8(s.renderer.read(&w.ctx)?);
+                crate::io::write_png(path, &shot)?;
                 println!(
                     "saved presented frame {} ({}) to {}; {:.1} ms per frame",
                     self.presented,

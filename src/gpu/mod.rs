@@ -116,12 +116,22 @@ pub fn list_adapters() -> Vec<AdapterReport> {
 }
 
 async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
+    adapter_for(instance, None).await
+}
+
+/// The adapter `WGPU_ADAPTER_NAME` names (by part of its name), else the preferred one; with
+/// `surface`, one that can present to it (a viewer's window).
+pub async fn adapter_for(
+    instance: &wgpu::Instance,
+    surface: Option<&wgpu::Surface<'_>>,
+) -> Result<wgpu::Adapter> {
     if let Ok(wanted) = std::env::var("WGPU_ADAPTER_NAME") {
         let wanted_lc = wanted.to_lowercase();
         let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
         let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
         return adapters
             .into_iter()
+            .filter(|a| surface.is_none_or(|s| a.is_surface_supported(s)))
             .find(|a| a.get_info().name.to_lowercase().contains(&wanted_lc))
             .ok_or_else(|| {
                 Error::gpu(
@@ -138,7 +148,7 @@ async fn pick_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
             power_preference: wgpu::PowerPreference::from_env()
                 .unwrap_or(wgpu::PowerPreference::HighPerformance),
             force_fallback_adapter: false,
-            compatible_surface: None,
+            compatible_surface: surface,
             apply_limit_buckets: false,
         })
         .await

@@ -1,7 +1,7 @@
 //! An RGB canvas with dots, lines and 8×8 bitmap text (font8x8: public-domain glyphs, so
 //! pictures need no font file).
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use font8x8::UnicodeFonts;
 use std::path::Path;
 
@@ -92,13 +92,6 @@ impl Canvas {
 
     /// Writes the canvas as PNG, atomically.
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        let mut bytes = Vec::new();
-        self.image
-            .write_to(
-                &mut std::io::Cursor::new(&mut bytes),
-                image::ImageFormat::Png,
-            )
-            .map_err(|e| Error::format(path, "png", e.to_string()))?;
-        crate::io::write_atomic(path, &bytes)
+        crate::io::write_png(path, &image::DynamicImage::ImageRgb8(self.image.clone()))
     }
 }
