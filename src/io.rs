@@ -106,10 +106,30 @@ pub fn read(path: &Path) -> Result<Vec<u8>> {
 
 /// Reads a whole text file; a byte that is not UTF-8 is an error naming its offset.
 pub fn read_text(path: &Path) -> Result<String> {
-    String::from_utf8(read(path)?).map_err(|e| {
+    let text = String::from_utf8(read(path)?).map_err(|e| {
         let at = e.utf8_error().valid_up_to();
         Error::format(path, format!("byte {at}"), "not UTF-8 text")
+    })?;
+    // A byte-order mark (as Windows editors write one) says the text is UTF-8; it is not part
+    // of the first line.
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_string(),
+        None => text,
     })
+}
+
+/// The refusal of `path` by its extension, for a reader of `expected` formats: a folder, or a
+/// name without an extension, said as such.
+pub fn unknown_format(path: &Path, what: &str, expected: &str) -> Error {
+    let message = if path.is_dir() {
+        format!("a folder, not a {what} file ({expected})")
+    } else {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some(ext) => format!("unknown {what} format '.{ext}' ({expected})"),
+            None => format!("no extension to tell the {what} format by ({expected})"),
+        }
+    };
+    Error::format(path, "extension", message)
 }
 
 #[cfg(test)]

@@ -221,12 +221,16 @@ pub(crate) fn marker_set_for(
     explicit: Option<&str>,
     correspondence: &crate::markerset::Correspondence,
 ) -> anyhow::Result<crate::markerset::MarkerSet> {
-    let name = match explicit {
-        Some(s) => s,
-        None if !correspondence.markerset.is_empty() => &correspondence.markerset,
-        None => "animface41",
+    let (name, from) = match explicit {
+        Some(s) => (s, "--markerset"),
+        None if !correspondence.markerset.is_empty() => (
+            correspondence.markerset.as_str(),
+            "the correspondence's `markerset`",
+        ),
+        None => ("animface41", "the default"),
     };
-    Ok(crate::markerset::MarkerSet::resolve(name)?)
+    use anyhow::Context;
+    crate::markerset::MarkerSet::resolve(name).with_context(|| format!("{from} '{name}'"))
 }
 
 /// Reads a take and says on stderr, one line each, what the reader read past.

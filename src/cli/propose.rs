@@ -115,6 +115,13 @@ fn by_template(args: &ProposeArgs) -> Result<Proposed> {
         .clone()
         .unwrap_or_else(|| asset("assets/LeePerrySmith.glb"));
     let template_mesh = load_mesh(&template_path, template_corr.mesh_node.as_deref())?;
+    if mesh.faces_inward() {
+        eprintln!(
+            "warning: {}: its triangles face inward (their normals point into the head), so the \
+             fit's normal agreement fails: flip the winding",
+            args.mesh.display()
+        );
+    }
     let (topo, template_topo) = (Topology::new(&mesh), Topology::new(&template_mesh));
     let template = Template {
         mesh: &template_mesh,

@@ -31,10 +31,52 @@ pub fn gltf_from_bytes(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<
     let chosen = chosen.node;
     let chain = ancestry(path, parents, chosen)?;
     let nodes: Vec<Node> = doc.nodes().collect();
+    for &n in &chain {
+        check_transform(path, &nodes[n])?;
+    }
     let world = chain.iter().rev().fold(Mat4::IDENTITY, |m, &n| {
         m * Mat4::from_cols_array_2d(&nodes[n].transform().matrix())
     });
     reader.mesh(&nodes[chosen], world, display_name(&nodes, &chain))
+}
+
+/// Refuses a node transform that is not one: a rotation that is not a unit quaternion (glTF
+/// requires one; a zero one would silently read as no rotation), or a scale or matrix that
+/// flattens the mesh.
+fn check_transform(path: &Path, node: &Node) -> Result<()> {
+    let at = |field: &str| format!("nodes[{}].{field}", node.index());
+    match node.transform() {
+        gltf::scene::Transform::Decomposed {
+            rotation, scale, ..
+        } => {
+            let norm = rotation.iter().map(|c| c * c).sum::<f32>().sqrt();
+            if !((norm - 1.0).abs() <= 1e-2) {
+                return Err(Error::format(
+                    path,
+                    at("rotation"),
+                    format!("{rotation:?} is not a unit quaternion (length {norm})"),
+                ));
+            }
+            if !scale.iter().all(|s| s.is_finite() && *s != 0.0) {
+                return Err(Error::format(
+                    path,
+                    at("scale"),
+                    format!("{scale:?} flattens the mesh"),
+                ));
+            }
+        }
+        gltf::scene::Transform::Matrix { matrix } => {
+            let m = Mat4::from_cols_array_2d(&matrix);
+            if !(m.determinant().is_finite() && m.determinant() != 0.0) {
+                return Err(Error::format(
+                    path,
+                    at("matrix"),
+                    "the matrix is singular or not finite: it flattens the mesh",
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A parsed file with its buffers and the mesh instance `load_gltf` picks.
@@ -510,6 +552,25 @@ mod tests {
         assert!(m.normals.is_none() && m.uvs.is_none());
         let e = load_gltf(&p, Some("nope")).unwrap_err().to_string();
         assert!(e.contains("'tri'"), "{e}");
+    }
+
+    #[test]
+    fn transforms_that_are_not_ones_are_refused_by_field() {
+        for (xform, field) in [
+            (r#","rotation":[0,0,0,0]"#, "rotation"),
+            (r#","scale":[1,0,1]"#, "scale"),
+            (
+                r#","matrix":[1,0,0,0, 0,0,0,0, 0,0,1,0, 0,0,0,1]"#,
+                "matrix",
+            ),
+        ] {
+            let p = write_temp("bad_xform.glb", &triangle_glb([0, 1, 2], xform, ""));
+            let e = load_gltf(&p, None).unwrap_err().to_string();
+            assert!(e.contains(&format!("nodes[0].{field}")), "{xform}: {e}");
+        }
+        let turned = r#","rotation":[0,0,0.7071068,0.7071068]"#;
+        let p = write_temp("turned.glb", &triangle_glb([0, 1, 2], turned, ""));
+        assert!(load_gltf(&p, None).is_ok());
     }
 
     #[test]

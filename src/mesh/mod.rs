@@ -56,10 +56,10 @@ pub fn load_mesh(path: &Path, node: Option<&str>) -> Result<Mesh> {
     match crate::mocap::extension(path).as_str() {
         "glb" | "gltf" => gltf::load_gltf(path, node),
         "obj" => obj::load_obj(path),
-        other => Err(Error::format(
+        _ => Err(crate::io::unknown_format(
             path,
-            "extension",
-            format!("unknown mesh format '.{other}' (expected .glb, .gltf or .obj)"),
+            "mesh",
+            "expected .glb, .gltf or .obj",
         )),
     }
 }

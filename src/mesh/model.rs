@@ -70,4 +70,22 @@ impl Mesh {
         }
         (lo, hi)
     }
+
+    /// Whether the triangles face inward: their area-weighted normals point, on the whole,
+    /// towards the middle of the mesh rather than away from it (a head exported with its
+    /// winding flipped; an open face scan's middle lies behind the face, so it counts too).
+    pub fn faces_inward(&self) -> bool {
+        let (lo, hi) = self.bounds();
+        let mid = (glam::Vec3::from(lo) + glam::Vec3::from(hi)).as_dvec3() * 0.5;
+        let at = |v: u32| glam::Vec3::from(self.positions[v as usize]).as_dvec3();
+        let outward: f64 = self
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(at);
+                (b - a).cross(c - a).dot((a + b + c) / 3.0 - mid)
+            })
+            .sum();
+        outward < 0.0
+    }
 }

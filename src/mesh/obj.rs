@@ -30,6 +30,9 @@ struct Face {
 /// Parses OBJ text; `path` names the file in errors and gives the mesh its name when
 /// there is no `o` line.
 pub fn parse_obj(path: &Path, text: &str) -> Result<Mesh> {
+    // A byte-order mark (Windows editors write one) is not part of the first line, whose
+    // keyword it would otherwise hide.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut positions: Vec<[f32; 3]> = Vec::new();
     let mut texcoords: Vec<[f32; 2]> = Vec::new();
     let mut normals_in: Vec<[f32; 3]> = Vec::new();
@@ -251,6 +254,12 @@ mod tests {
         assert!(e.contains("line 4"), "{e}");
         assert!(parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n").is_err());
         assert!(parse("v 0 0 0\n").is_err());
+    }
+
+    #[test]
+    fn a_byte_order_mark_does_not_hide_the_first_vertex() {
+        let m = parse("\u{feff}v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        assert_eq!(m.positions.len(), 3);
     }
 
     #[test]

@@ -31,10 +31,10 @@ pub fn read_take_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
         "c3d" => c3d::read_c3d(path),
         "trc" => trc::read_trc_with(path, opts),
         "csv" => csv::read_csv_with(path, opts),
-        other => Err(Error::format(
+        _ => Err(crate::io::unknown_format(
             path,
-            "extension",
-            format!("unknown take format '.{other}' (expected .c3d, .trc or .csv)"),
+            "take",
+            "expected .c3d, .trc or .csv",
         )),
     }
 }

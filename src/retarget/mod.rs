@@ -208,6 +208,9 @@ impl Mapping {
 
 /// The rest frame: `requested`, or the first frame where every marker of `take` is present.
 pub fn rest_frame(take: &Take, requested: Option<usize>) -> Result<usize> {
+    if take.frames() == 0 {
+        return Err(Error::invalid("retarget", "the take has no frames"));
+    }
     if let Some(f) = requested {
         return Ok(f);
     }
@@ -286,6 +289,17 @@ pub fn correspondence_pairs(
             corr_path,
             "vertices",
             format!("markers not in the take: {}", absent.join(", ")),
+        ));
+    }
+    // The network's alignment is a similarity: three markers at least, not in a line.
+    if corr.vertices.len() < 3 {
+        return Err(Error::format(
+            corr_path,
+            "vertices",
+            format!(
+                "{} markers placed; the retarget needs at least 3",
+                corr.vertices.len()
+            ),
         ));
     }
     // A vertex no triangle uses is not on the surface: a marker there would drive nothing.

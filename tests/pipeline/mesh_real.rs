@@ -195,3 +195,19 @@ fn facecap_decoded_head() {
     assert!(e.contains("'head'"), "{e}");
     println!("{e}");
 }
+
+/// The shipped heads face outward; the embedded one with its winding flipped faces inward (what
+/// `propose-correspondence` warns about).
+#[test]
+fn heads_face_outward_and_a_flipped_one_inward() {
+    let m = lee();
+    assert!(!m.faces_inward());
+    let mut flipped = m.clone();
+    for t in &mut flipped.triangles {
+        t.swap(1, 2);
+    }
+    assert!(flipped.faces_inward());
+    if let Some(p) = shared("facecap/facecap_decoded.glb") {
+        assert!(!load_mesh(&p, None).unwrap().faces_inward());
+    }
+}
