@@ -153,6 +153,22 @@ impl<'a> Normals<'a> {
             .for_each(|(c, (ns, ts))| self.block(c, &mut [(positions, ns, ts)]));
     }
 
+    /// `frame` through the portable loops whatever the processor has, so a test compares each
+    /// kernel with them.
+    #[cfg(test)]
+    fn frame_portable(
+        &mut self,
+        positions: &[[f32; 3]],
+        normals: &mut [[f32; 3]],
+        tangents: &mut [[f32; 4]],
+    ) {
+        normals
+            .chunks_mut(CHUNK)
+            .zip(tangents.chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (ns, ts))| self.block_portable(c, &mut [(positions, ns, ts)]));
+    }
+
     /// Block `c`'s vertices in each of `frames` (a frame's positions, the block's normals and
     /// tangents in it), one frame after another while the block's lists are in cache.
     fn block(&self, c: usize, frames: &mut [FrameOfBlock]) {
@@ -375,6 +391,85 @@ mod tests {
             zero > 100,
             "the collapsed patch gives zero normals ({zero})"
         );
+    }
+
+    /// Every kernel this processor can run (the portable loops always; AVX2 and FMA for one
+    /// frame; sixteen frames in AVX-512 lanes), each against the normals computed here from
+    /// their definition in f64 (each vertex's area-weighted face normals summed over its welded
+    /// triangles, made unit), with unit tangents orthogonal to them; it says which ran.
+    #[test]
+    fn each_kernel_agrees_with_the_normals_definition() {
+        let mesh =
+            crate::mesh::load_mesh(&crate::defaults::asset("assets/LeePerrySmith.glb"), None)
+                .expect("the embedded head");
+        let topo = Topology::new(&mesh);
+        let v = mesh.vertex_count();
+        let frames = 17;
+        let all: Vec<[f32; 3]> = (0..frames)
+            .flat_map(|f| {
+                let a = 0.03 * f as f32;
+                mesh.positions
+                    .iter()
+                    .map(move |p| [p[0], p[1] + a * (p[0] * 5.0).sin(), p[2] + a * p[1]])
+            })
+            .collect();
+        let want = |frame: &[[f32; 3]]| -> Vec<glam::DVec3> {
+            let at = |i: u32| Vec3::from(frame[i as usize]).as_dvec3();
+            (0..v as u32)
+                .map(|u| {
+                    topo.triangles_of(u)
+                        .iter()
+                        .map(|&t| {
+                            let [a, b, c] = mesh.triangles[t as usize].map(at);
+                            (b - a).cross(c - a)
+                        })
+                        .sum::<glam::DVec3>()
+                        .normalize_or_zero()
+                })
+                .collect()
+        };
+        let check = |kernel: &str, n: &[[f32; 3]], t: &[[f32; 4]], frame: &[[f32; 3]]| {
+            let truth = want(frame);
+            let mut worst = 0.0f64;
+            for ((n, t), w) in n.iter().zip(t).zip(&truth) {
+                let n = Vec3::from(*n).as_dvec3();
+                worst = worst.max((n - *w).length());
+                let t = glam::DVec3::new(t[0] as f64, t[1] as f64, t[2] as f64);
+                if t != glam::DVec3::ZERO {
+                    assert!(
+                        (t.length() - 1.0).abs() < 1e-5 && t.dot(n).abs() < 1e-5,
+                        "{kernel}"
+                    );
+                }
+            }
+            assert!(
+                worst < 1e-5,
+                "{kernel}: a normal {worst} off its definition"
+            );
+        };
+        let mut normals = Normals::new(&mesh, &topo);
+        let (mut n, mut t) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
+        let last = &all[(frames - 1) * v..];
+        normals.frame_portable(last, &mut n, &mut t);
+        check("portable", &n, &t, last);
+        let mut ran = vec!["portable"];
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            normals.frame(last, &mut n, &mut t);
+            check("AVX2 and FMA", &n, &t, last);
+            ran.push("AVX2 and FMA");
+        }
+        let (mut nb, mut tb) = (vec![[0.0; 3]; all.len()], vec![[0.0; 4]; all.len()]);
+        normals.frames(&all, &mut nb, &mut tb);
+        for f in 0..frames {
+            let r = f * v..(f + 1) * v;
+            check("the batch", &nb[r.clone()], &tb[r.clone()], &all[r]);
+        }
+        #[cfg(target_arch = "x86_64")]
+        if normals.lanes.is_some() {
+            ran.push("AVX-512 lanes");
+        }
+        eprintln!("normals kernels checked: {}", ran.join(", "));
     }
 
     /// Meshes smaller than a tile and a vertex no triangle uses (zero normal and tangent) run
