@@ -149,25 +149,6 @@ pub struct Labelling {
 /// off is another marker.
 const MAX_SPACINGS: f64 = 2.0;
 
-/// The median over points of each one's distance to its nearest other point (infinite for
-/// fewer than two).
-fn median_nearest(points: &[DVec3]) -> f64 {
-    let mut d: Vec<f64> = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            points
-                .iter()
-                .enumerate()
-                .filter(|&(k, _)| k != i)
-                .map(|(_, q)| p.distance(*q))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .collect();
-    d.sort_by(f64::total_cmp);
-    d.get(d.len() / 2).copied().unwrap_or(f64::INFINITY)
-}
-
 /// Names every trajectory of `take` after the reference cell it hits most often.
 pub fn label_take(
     take: &Take,
@@ -266,7 +247,7 @@ pub fn label_take(
     // A cell at the edge of the mask reaches far past its site: a marker that lies there in
     // most frames, farther than `MAX_SPACINGS` reference spacings from the site, is not that
     // marker (a body marker aligned onto a face, say), however often it hits the cell.
-    let spacing = median_nearest(&ref_pts);
+    let spacing = crate::markerset::median_spacing(&ref_pts).unwrap_or(f64::INFINITY);
     let near_its_site = |i: usize, j: usize| {
         let mut d: Vec<f64> = aligned[i]
             .iter()

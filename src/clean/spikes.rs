@@ -136,27 +136,7 @@ fn median_spacing(take: &Take) -> f64 {
         .map(|m| DVec3::from(take.position(best, m)))
         .filter(|p| p.is_finite())
         .collect();
-    if points.len() < 2 {
-        return f64::INFINITY;
-    }
-    let nearest: Vec<f64> = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            points
-                .iter()
-                .enumerate()
-                .filter(|&(j, _)| j != i)
-                .map(|(_, q)| p.distance(*q))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .collect();
-    let spacing = median(nearest);
-    if spacing > 0.0 {
-        spacing
-    } else {
-        f64::INFINITY
-    }
+    crate::markerset::median_spacing(&points).unwrap_or(f64::INFINITY)
 }
 
 #[cfg(test)]

@@ -255,6 +255,27 @@ pub(crate) fn toml_error(path: &Path, e: &toml::de::Error) -> Error {
     Error::format(path, at, e.message().to_string())
 }
 
+/// The median over `points` of each one's distance to its nearest other point: the marker
+/// spacing that distances in the stages are measured in. `None` for fewer than two points (or
+/// none apart).
+pub fn median_spacing(points: &[glam::DVec3]) -> Option<f64> {
+    let mut d: Vec<f64> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            points
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| j != i)
+                .map(|(_, q)| p.distance(*q))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .filter(|d| d.is_finite())
+        .collect();
+    d.sort_by(f64::total_cmp);
+    d.get(d.len() / 2).copied().filter(|&s| s > 0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -214,26 +214,9 @@ fn template_graph(
     )
 }
 
-/// Median distance from each point to its nearest other point.
+/// Median distance from each point to its nearest other point (1 where there is none).
 fn median_spacing(points: &[DVec3]) -> f64 {
-    let mut d: Vec<f64> = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            points
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, q)| p.distance(*q))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .filter(|d| d.is_finite())
-        .collect();
-    d.sort_by(f64::total_cmp);
-    d.get(d.len() / 2)
-        .copied()
-        .unwrap_or(1.0)
-        .max(f64::MIN_POSITIVE)
+    crate::markerset::median_spacing(points).unwrap_or(1.0)
 }
 
 /// Refuses landmarks whose left and right are swapped against the template's (or a mesh
