@@ -4,14 +4,22 @@
 //! (CI sets it) turns a skip into a failure, so a green run never hides a missing case.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+/// `p` in the repository (relative to its root).
+pub fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+/// One of the embedded takes, by file name.
+pub fn take_asset(name: &str) -> PathBuf {
+    repo(&format!("assets/takes/{name}"))
+}
 
 /// `../shared/data/<rel>` when it is there; `None` (said on stderr) or a panic under
 /// `MARKERSKIN_REQUIRE_SHARED=1` when not.
 pub fn shared_data(rel: &str) -> Option<PathBuf> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(rel);
+    let path = repo("../shared/data").join(rel);
     if path.exists() {
         return Some(path);
     }

@@ -15,9 +15,7 @@ use std::path::{Path, PathBuf};
 
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 
-fn asset(name: &str) -> PathBuf {
-    markerskin::defaults::asset(&format!("assets/takes/{name}"))
-}
+use crate::shared::take_asset as asset;
 
 fn dir() -> PathBuf {
     let d = std::env::temp_dir().join(format!("markerskin-raw-takes-{}", std::process::id()));

@@ -7,11 +7,9 @@ use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::{load_mesh, Mesh};
 use markerskin::picture::{MeshPicture, View};
 use std::collections::HashSet;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use crate::shared::repo;
 
 fn check(mesh: &Mesh, corr_path: &Path) {
     let set = MarkerSet::preset("animface41").unwrap();

@@ -17,9 +17,7 @@ use markerskin::retarget::align::Similarity;
 use markerskin::retarget::rest_positions;
 use std::path::{Path, PathBuf};
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use crate::shared::repo;
 
 const SIX: [&str; 6] = [
     "Leye_Outside",

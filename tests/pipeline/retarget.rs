@@ -13,9 +13,7 @@ use markerskin::retarget::rbf::Kernel;
 use markerskin::retarget::{rest_positions, retarget, Mapping, Mode, Placement, RetargetOptions};
 use std::path::{Path, PathBuf};
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+use crate::shared::repo;
 
 fn lee() -> (Mesh, Correspondence, PathBuf) {
     let path = repo("assets/correspondences/LeePerrySmith.toml");

@@ -3,11 +3,8 @@
 
 use markerskin::markerset::MarkerSet;
 use markerskin::mocap::{read_take, trc, Units};
-use std::path::PathBuf;
 
-fn asset(name: &str) -> PathBuf {
-    markerskin::defaults::asset(&format!("assets/takes/{name}"))
-}
+use crate::shared::take_asset as asset;
 
 #[test]
 fn animface_takes_read_with_their_figures() {
