@@ -39,6 +39,11 @@ pub struct ProposeArgs {
     /// For --method rbf: a take with the marker set's names (its rest frame gives the layout).
     #[arg(long)]
     take: Option<PathBuf>,
+    /// Subdivide the new head uniformly until it has at least this many vertices before
+    /// registering (its own vertices keep their indices, so the landmarks hold): the
+    /// correspondence is then for `animate --subdivide-to` with the same number.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=50_000_000))]
+    subdivide_to: Option<u64>,
     #[command(flatten)]
     network: NetworkArgs,
     /// A picture of the proposal on the mesh (ringed: doubtful for the template method,
@@ -103,7 +108,10 @@ fn by_template(args: &ProposeArgs) -> Result<Proposed> {
         bail!("--take is for --method rbf; the template method needs no take");
     }
     let landmarks = Correspondence::load(&args.landmarks)?;
-    let mesh = load_mesh(&args.mesh, landmarks.mesh_node.as_deref())?;
+    let mut mesh = load_mesh(&args.mesh, landmarks.mesh_node.as_deref())?;
+    if let Some(n) = args.subdivide_to {
+        mesh = crate::mesh::subdivide::subdivide_to(&mesh, n as usize);
+    }
     let set = super::marker_set_for(args.network.markerset.as_deref(), &landmarks)?;
     let corr_path = args
         .template_correspondence
@@ -167,8 +175,8 @@ fn by_network(args: &ProposeArgs) -> Result<Proposed> {
     let Some(take) = &args.take else {
         bail!("--method rbf needs --take (its rest frame gives the marker layout)");
     };
-    if args.template.is_some() || args.report.is_some() {
-        bail!("--template and --report are for --method template");
+    if args.template.is_some() || args.report.is_some() || args.subdivide_to.is_some() {
+        bail!("--template, --report and --subdivide-to are for --method template");
     }
     let n = &args.network;
     let inputs = load_inputs(take, &args.mesh, &args.landmarks, n.markerset.as_deref())?;
