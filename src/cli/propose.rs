@@ -157,12 +157,13 @@ fn by_template(args: &ProposeArgs) -> Result<Proposed> {
         doubtful.insert(m.name.clone());
     }
     eprintln!(
-        "{} markers: {} landmarks, {} carried from {} ({} ICP rounds, {:.0} % of the template \
-         matched, {:.1} s); {} doubtful",
+        "{} markers: {} landmarks, {} carried from {} onto {} vertices ({} ICP rounds, {:.0} % \
+         of the template matched, {:.1} s); {} doubtful",
         proposal.markers.len(),
         proposal.markers.iter().filter(|m| m.landmark).count(),
         proposal.markers.iter().filter(|m| !m.landmark).count(),
         template_path.display(),
+        mesh.vertex_count(),
         proposal.icp_rounds,
         100.0 * proposal.matched,
         proposal.seconds,

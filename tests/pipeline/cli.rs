@@ -303,6 +303,23 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     ]);
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("--method rbf"), "{stderr}");
+    // Onto the head subdivided: the same picks (its own vertices keep their indices), for
+    // `animate --subdivide-to` with the same number.
+    let (code, _, stderr) = markerskin(&[
+        "propose-correspondence",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--landmarks",
+        landmarks.to_str().unwrap(),
+        "--subdivide-to",
+        "20000",
+        "-o",
+        proposed.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("onto 36234 vertices"), "{stderr}");
+    let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
+    assert_eq!(c.vertices, hand.vertices);
     std::fs::remove_dir_all(&dir).ok();
 }
 
