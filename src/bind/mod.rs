@@ -7,6 +7,7 @@ pub mod biharmonic;
 mod file;
 pub mod restrict;
 pub mod rig_fit;
+mod vertex;
 pub mod voronoi;
 pub mod weights;
 
@@ -262,21 +263,9 @@ pub fn bind(
     set: &MarkerSet,
     opts: &BindOptions,
 ) -> Result<Binding> {
-    if opts.k == 0 {
-        return Err(Error::invalid_field("bind", "k", "k must be at least 1"));
-    }
+    check_options(opts)?;
     // The binding records the mesh it is for (a saved one is refused on any other).
     let mesh_hash = crate::mesh::content_hash(mesh);
-    if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
-        return Err(Error::invalid_field(
-            "bind",
-            "sigma_rad",
-            format!(
-                "sigma {} must be a positive angle in radians",
-                opts.sigma_rad
-            ),
-        ));
-    }
     if opts.method == Method::Rig {
         return rig_fit::bind_to_rig(mesh, topo, retarget, set, opts);
     }
@@ -287,19 +276,7 @@ pub fn bind(
         .iter()
         .map(|m| project(frame, DVec3::from(m.position)))
         .collect();
-    let marker_vertex: Vec<u32> = kept
-        .iter()
-        .map(|m| match m.vertex {
-            Some(v) if (v as usize) < mesh.vertex_count() => Ok(v),
-            _ => nearest_vertex(mesh, DVec3::from(m.position)).ok_or_else(|| {
-                Error::invalid_field(
-                    "bind",
-                    format!("markers[{}]", m.name),
-                    format!("no vertex for marker '{}'", m.name),
-                )
-            }),
-        })
-        .collect::<Result<_>>()?;
+    let marker_vertex = marker_vertices(mesh, &kept)?;
     let diagram = MarkerDiagram::new(&names, &marker_2d)?;
     let cell_sigma = weights::cell_sigmas(&diagram);
     let surface = opts.method == Method::Biharmonic;
@@ -346,14 +323,17 @@ pub fn bind(
             (DVec3::from(m.position), mouth)
         })
         .collect();
-    let inside_mouth = |at: DVec3| {
-        mouth_marker
-            .iter()
-            .min_by(|a, b| {
-                a.0.distance_squared(at)
-                    .total_cmp(&b.0.distance_squared(at))
-            })
-            .is_some_and(|m| m.1)
+    let weigher = vertex::Weigher {
+        mesh,
+        frame,
+        field: field.as_ref(),
+        jaw,
+        jaw_base,
+        mouth_marker: &mouth_marker,
+        restriction: restriction.as_ref(),
+        weighting: &weighting,
+        diagram: &diagram,
+        k: opts.k,
     };
     let n = mesh.vertex_count();
     let k = opts.k;
@@ -365,70 +345,17 @@ pub fn bind(
         .zip(weights.par_chunks_mut(CHUNK * k))
         .enumerate()
         .map(|(c, (ms, ws))| {
-            let (mut cands, mut scratch) = (Vec::new(), Vec::new());
+            let mut scratch = vertex::Scratch::default();
             let mut s = [0.0f64; 7];
             for i in 0..ms.len() / k {
-                let v = c * CHUNK + i;
-                let at = glam::Vec3::from(mesh.positions[v]).as_dvec3();
-                let p = project(frame, at);
-                let on_field = field.as_ref().filter(|f| !f.is_detached(v));
-                let on_jaw = match (jaw, &field) {
-                    (Some(j), Some(f)) if f.is_detached(v) && inside_mouth(at) => Some(j),
-                    _ => None,
-                };
-                if let Some(f) = on_field {
-                    f.candidates(v, &mut cands);
-                    if cands.is_empty() {
-                        s[1] += 1.0;
-                    }
-                    // What reaches a lip from the other lip around the mouth corners is taken
-                    // off too, and the rest keeps the whole sum (the field does not damp).
-                    if let Some(r) = &restriction {
-                        let sum: f64 = cands.iter().map(|c| c.1).sum();
-                        if r.filter(v, &mut cands) {
-                            s[2] += 1.0;
-                            let kept: f64 = cands.iter().map(|c| c.1).sum();
-                            if kept > 0.0 {
-                                cands.iter_mut().for_each(|c| c.1 *= sum / kept);
-                            }
-                        }
-                    }
-                } else if let Some(j) = on_jaw {
-                    // The jaw's share by the hinge's barycentric weights, the rest the head's.
-                    let share = j.share(at);
-                    cands.clear();
-                    for (m, w) in (jaw_base..).zip(j.barycentric(at)) {
-                        if share * w > 0.0 {
-                            cands.push((m, share * w));
-                        }
-                    }
-                    s[6] += 1.0;
-                } else if !diagram.inside_ring(p) {
-                    s[1] += 1.0;
-                    ms[i * k..(i + 1) * k].fill(0);
-                    ws[i * k..(i + 1) * k].fill(0.0);
-                    continue;
-                } else {
-                    weighting.candidates(p, &mut cands, &mut scratch);
-                }
-                let projected = on_field.is_none() && on_jaw.is_none();
-                if let Some(r) = restriction.as_ref().filter(|_| projected) {
-                    let e = r.apply(v, p, &mut cands);
-                    s[2] += f64::from(u8::from(e.restricted));
-                    s[3] += f64::from(u8::from(e.reweighted));
-                }
-                let raw: f64 = cands.iter().map(|c| c.1).sum();
-                let sum = weights::top_k(
-                    &mut cands,
-                    k,
-                    &mut ms[i * k..(i + 1) * k],
-                    &mut ws[i * k..(i + 1) * k],
+                let slots = i * k..(i + 1) * k;
+                weigher.weigh(
+                    c * CHUNK + i,
+                    &mut scratch,
+                    &mut ms[slots.clone()],
+                    &mut ws[slots],
+                    &mut s,
                 );
-                if sum > 0.0 {
-                    s[0] += 1.0;
-                    s[5] += 1.0 - sum;
-                }
-                s[4] += f64::from(u8::from(raw > 1.0 + 1e-9));
             }
             s
         })
@@ -436,41 +363,11 @@ pub fn bind(
     let total = stats
         .iter()
         .fold([0.0; 7], |a, s| std::array::from_fn(|i| a[i] + s[i]));
-    let mut notes = restriction.map(|r| r.notes).unwrap_or_else(|| {
-        vec!["surface restriction off: lips and eyelids may pull across the mouth and eyes".into()]
-    });
-    if let Some(f) = &field {
-        notes.push(format!(
-            "biharmonic: {} surface vertices beyond {} marker spacings ({} above the top markers) held \
-             to the rigid head motion; {} on parts no marker reaches along the surface weighed in the projection; \
-             {} vertices' fields undershoot below −{} before clipping (to {:.3} at worst)",
-            f.anchored,
-            biharmonic::ANCHOR_SPACINGS,
-            biharmonic::CRANIUM_SPACINGS,
-            f.detached,
-            f.undershooting,
-            biharmonic::UNDERSHOOT,
-            f.min_weight
-        ));
-    }
+    let on_jaw = jaw.filter(|_| total[6] > 0.0);
+    let notes = binding_notes(restriction, field.as_ref(), on_jaw, total[6], opts.method);
     let mut names = names;
-    if let Some(j) = jaw.filter(|_| total[6] > 0.0) {
+    if on_jaw.is_some() {
         names.extend(crate::retarget::jaw::JAW_MARKERS.map(String::from));
-        notes.push(format!(
-            "jaw: {} vertices inside the mouth on parts no marker reaches follow the hinge \
-             (axis {:.3?}, through {:.3?}) opened by {}, or the head",
-            total[6] as usize,
-            j.axis,
-            j.centre,
-            j.drivers.join(", ")
-        ));
-    }
-    if opts.method == Method::NaturalNeighbour {
-        notes.push(
-            "natural-neighbour: outside the markers' hull, the share of the bounding ring's \
-             sites is left to the rigid head motion"
-                .into(),
-        );
     }
     Ok(Binding {
         options: opts.clone(),
@@ -498,6 +395,86 @@ pub fn bind(
         },
         mesh_hash: Some(mesh_hash),
     })
+}
+
+/// What a binding says it did: the restriction's notes (or that it was off), the field's
+/// reach and undershoot, the jaw's share of the mouth's inside, natural-neighbour's ring.
+fn binding_notes(
+    restriction: Option<Restriction>,
+    field: Option<&biharmonic::BiharmonicField>,
+    jaw: Option<&crate::retarget::jaw::Jaw>,
+    jaw_vertices: f64,
+    method: Method,
+) -> Vec<String> {
+    let mut notes = restriction.map(|r| r.notes).unwrap_or_else(|| {
+        vec!["surface restriction off: lips and eyelids may pull across the mouth and eyes".into()]
+    });
+    if let Some(f) = field {
+        notes.push(format!(
+            "biharmonic: {} surface vertices beyond {} marker spacings ({} above the top markers) held \
+             to the rigid head motion; {} on parts no marker reaches along the surface weighed in the projection; \
+             {} vertices' fields undershoot below −{} before clipping (to {:.3} at worst)",
+            f.anchored,
+            biharmonic::ANCHOR_SPACINGS,
+            biharmonic::CRANIUM_SPACINGS,
+            f.detached,
+            f.undershooting,
+            biharmonic::UNDERSHOOT,
+            f.min_weight
+        ));
+    }
+    if let Some(j) = jaw {
+        notes.push(format!(
+            "jaw: {} vertices inside the mouth on parts no marker reaches follow the hinge \
+             (axis {:.3?}, through {:.3?}) opened by {}, or the head",
+            jaw_vertices as usize,
+            j.axis,
+            j.centre,
+            j.drivers.join(", ")
+        ));
+    }
+    if method == Method::NaturalNeighbour {
+        notes.push(
+            "natural-neighbour: outside the markers' hull, the share of the bounding ring's \
+             sites is left to the rigid head motion"
+                .into(),
+        );
+    }
+    notes
+}
+
+/// k at least 1 and σ a positive angle.
+fn check_options(opts: &BindOptions) -> Result<()> {
+    if opts.k == 0 {
+        return Err(Error::invalid_field("bind", "k", "k must be at least 1"));
+    }
+    if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
+        return Err(Error::invalid_field(
+            "bind",
+            "sigma_rad",
+            format!(
+                "sigma {} must be a positive angle in radians",
+                opts.sigma_rad
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Each kept marker's vertex: its own where it has one on this mesh, else the nearest.
+fn marker_vertices(mesh: &Mesh, kept: &[&crate::retarget::RetargetedMarker]) -> Result<Vec<u32>> {
+    kept.iter()
+        .map(|m| match m.vertex {
+            Some(v) if (v as usize) < mesh.vertex_count() => Ok(v),
+            _ => nearest_vertex(mesh, DVec3::from(m.position)).ok_or_else(|| {
+                Error::invalid_field(
+                    "bind",
+                    format!("markers[{}]", m.name),
+                    format!("no vertex for marker '{}'", m.name),
+                )
+            }),
+        })
+        .collect()
 }
 
 fn nearest_vertex(mesh: &Mesh, p: DVec3) -> Option<u32> {
