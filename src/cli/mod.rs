@@ -168,10 +168,12 @@ pub(crate) fn outputs_ready(
                 path.display()
             );
         }
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => std::path::Path::new("."),
-        };
+        // The writers make missing folders: probe the nearest one that is there already.
+        let dir = path
+            .ancestors()
+            .skip(1)
+            .find(|d| !d.as_os_str().is_empty() && d.exists())
+            .unwrap_or(std::path::Path::new("."));
         let probe = dir.join(format!(".markerskin-probe-{}", std::process::id()));
         std::fs::File::create(&probe)
             .map_err(|e| anyhow::anyhow!("{flag} {}: cannot write there ({e})", path.display()))?;

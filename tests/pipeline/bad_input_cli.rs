@@ -346,6 +346,26 @@ fn a_missing_file_is_named_once_with_the_reason_once() {
     assert_eq!(code, 2, "{err}");
     // The operating system's reason, once: `Error::Io` shows it and keeps it as its source.
     assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    // An output in folders not made yet is written (the writers make them); one where no file
+    // can be made is refused before any work, leaving nothing.
+    let fresh = case.dir.join("new/sub/child.glb");
+    let morph = |out: &Path| {
+        let args = [
+            "morph",
+            "assets/LeePerrySmith.glb",
+            "--age-regression",
+            "child",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        case.run(&args, "-o", &[])
+    };
+    let (code, err) = morph(&fresh);
+    assert!(code == 0 && fresh.exists(), "{err}");
+    let (code, err) = morph(Path::new("/proc/markerskin/child.glb"));
+    assert_eq!(code, 2, "{err}");
+    let (code, err) = morph(&case.dir.join("child.obj"));
+    assert!(code == 2 && err.contains(".glb"), "{err}");
     // The viewer's correspondence needs its mesh, and says so before loading anything.
     // (clap's own message, with its usage lines).
     let o = Command::new(env!("CARGO_BIN_EXE_markerskin"))
