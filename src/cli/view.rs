@@ -70,7 +70,8 @@ pub struct ViewArgs {
     #[arg(long)]
     every_frame: bool,
     /// Live marker frames from udp://HOST:PORT (`markerskin stream` sends a take) instead of
-    /// the take, which stays the reference: its labels, and its rest frame as the rest pose.
+    /// the take, which stays the reference: its labels, and its rest frame as the rest pose
+    /// (the performer's own first complete frame with `--rest-from-live`).
     #[arg(long)]
     live: Option<String>,
     /// With `--live`: the performer's own first complete frame is their rest pose, and their
