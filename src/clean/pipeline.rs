@@ -150,12 +150,7 @@ pub fn clean_take(
                     ),
                 ));
             }
-            rename_fills(&mut fill, &take.labels, &labelling);
-            for s in &mut spikes.spikes {
-                if let Some(new) = renamed(&take.labels, &labelling, &s.marker) {
-                    s.marker = new;
-                }
-            }
+            rename_reports(&mut fill, &mut spikes, &take.labels, &labelling);
             take = apply_labels(&take, &labelling, r);
             unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
             Some(labelling)
@@ -221,15 +216,23 @@ pub fn clean_take(
     })
 }
 
-/// The label given to the raw trajectory `old`, if any.
-fn renamed(old_labels: &[String], labelling: &Labelling, old: &str) -> Option<String> {
-    let i = old_labels.iter().position(|l| l == old)?;
-    labelling.names.get(i).cloned().flatten()
-}
-
-/// Fills were recorded under the raw names; report them under the labels given since.
-fn rename_fills(fill: &mut FillReport, old_labels: &[String], labelling: &Labelling) {
-    let renamed = |old: &str| renamed(old_labels, labelling, old);
+/// Fills and spikes were recorded under the raw names; report them under the labels given
+/// since.
+fn rename_reports(
+    fill: &mut FillReport,
+    spikes: &mut SpikeReport,
+    old_labels: &[String],
+    labelling: &Labelling,
+) {
+    let renamed = |old: &str| -> Option<String> {
+        let i = old_labels.iter().position(|l| l == old)?;
+        labelling.names.get(i).cloned().flatten()
+    };
+    for s in &mut spikes.spikes {
+        if let Some(new) = renamed(&s.marker) {
+            s.marker = new;
+        }
+    }
     for f in &mut fill.fills {
         if let Some(new) = renamed(&f.marker) {
             f.marker = new;

@@ -314,12 +314,16 @@ impl App {
         s.engine.run_frame(&w.ctx, deltas, head, opts)?;
         let map = match (&s.wrinkles, self.wrinkles) {
             (Some((meter, blender)), true) => {
-                let markers = match &self.live {
-                    Some(live) => live.markers.clone(),
-                    None => super::view_scene::take_frame(&s.p, f),
+                let from_take;
+                let markers: &[glam::DVec3] = match &self.live {
+                    Some(live) => &live.markers,
+                    None => {
+                        from_take = super::view_scene::take_frame(&s.p, f);
+                        &from_take
+                    }
                 };
                 let mut rates = Vec::new();
-                meter.rates(&markers, f64::from(self.amplify), &mut rates);
+                meter.rates(markers, f64::from(self.amplify), &mut rates);
                 blender.blend(&w.ctx, &crate::wrinkle::compression::blend_weights(&rates))?;
                 Some(&blender.output)
             }

@@ -6,7 +6,7 @@ use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
 use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
 use crate::clean::rigid_indices;
-use crate::clean::spikes::{remove_spikes, Spike, SpikeOptions, SpikeReport};
+use crate::clean::spikes::{remove_spikes, SpikeOptions, SpikeReport};
 use crate::deform::engine::MeshSetup;
 use crate::deform::frames::{frame_batch, head_rig, FrameBatch, HeadRig};
 use crate::error::{Error, Result};
@@ -207,25 +207,22 @@ pub fn prepare(
 /// of cleaning, with no length limit); one note per marker names it and the frames.
 /// One note per marker with spikes taken out (they are then followed like any gap).
 fn spike_report_notes(report: &SpikeReport) -> Vec<String> {
-    let mut notes: Vec<String> = Vec::new();
-    let mut i = 0;
-    while i < report.spikes.len() {
-        let marker = &report.spikes[i].marker;
-        let mine: Vec<&Spike> = report.spikes[i..]
-            .iter()
-            .take_while(|s| &s.marker == marker)
-            .collect();
-        let worst = mine.iter().map(|s| s.distance_m).fold(0.0, f64::max);
-        notes.push(format!(
-            "marker '{marker}': {} samples lay up to {:.1} mm from its neighbouring frames (from \
-             frame {}); taken out as spikes",
-            mine.len(),
-            worst * 1e3,
-            mine[0].frame
-        ));
-        i += mine.len();
-    }
-    notes
+    // The report lists spikes by marker then frame.
+    report
+        .spikes
+        .chunk_by(|a, b| a.marker == b.marker)
+        .map(|mine| {
+            let worst = mine.iter().map(|s| s.distance_m).fold(0.0, f64::max);
+            format!(
+                "marker '{}': {} samples lay up to {:.1} mm from its neighbouring frames (from \
+                 frame {}); taken out as spikes",
+                mine[0].marker,
+                mine.len(),
+                worst * 1e3,
+                mine[0].frame
+            )
+        })
+        .collect()
 }
 
 fn follow_neighbours(take: &mut Take) -> Vec<String> {

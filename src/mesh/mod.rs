@@ -4,6 +4,7 @@ pub mod geodesic;
 pub mod gltf;
 mod gltf_accessor;
 pub mod gltf_animation;
+mod gltf_nodes;
 mod model;
 pub mod morph;
 pub mod obj;
