@@ -24,9 +24,15 @@ pub struct FidelityArgs {
     correspondence: Option<PathBuf>,
     /// A synthetic performance (jaw-brows-smile or asymmetric) instead of the mesh's animation;
     /// `rig`: the synthetic motion's parts as six morph targets of the mesh, played by random
-    /// weight curves (for the rig paths, `--methods rig --blendshapes`).
+    /// weight curves (for the rig paths, `--methods rig --blendshapes`). With a `--mesh` that
+    /// has morph targets: `targets` plays each of them alone in turn (1 s each), and
+    /// `random-targets` all of them at once by random weight curves (300 frames, `--seed`), a
+    /// performance other than the file's own.
     #[arg(long)]
     synthetic: Option<String>,
+    /// Seed of the random weight curves of `--synthetic random-targets` and `rig`.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
     /// With a synthetic performance: add a lower-teeth part inside the mouth (apart from the
     /// skin, no marker on it) that the synthetic jaw carries rigidly.
     #[arg(long)]
@@ -91,6 +97,22 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
         (None, Some(_)) => None,
     };
     let perf = match synthetic {
+        Some(name) if name == "targets" || name == "random-targets" => {
+            if args.teeth {
+                bail!("--teeth goes with a synthetic field, not with the mesh's own targets");
+            }
+            if mesh.morph_targets.is_empty() {
+                bail!(
+                    "--synthetic {name}: {} has no morph targets to play",
+                    mesh_path.display()
+                );
+            }
+            if name == "targets" {
+                crate::fidelity::synthetic::targets_in_turn(&mesh, 30.0, 1.0)?
+            } else {
+                crate::fidelity::synthetic::rig_performance(&mesh, 300, 30.0, args.seed)?
+            }
+        }
         Some(name) => {
             let mesh = if args.teeth {
                 with_lower_teeth(&mesh, &corr, &set)?
@@ -99,10 +121,13 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
             };
             if name == "rig" {
                 let rigged = crate::fidelity::synthetic::rig(&mesh, &corr, &set)?;
-                crate::fidelity::synthetic::rig_performance(&rigged, 150, 30.0, 1)?
+                crate::fidelity::synthetic::rig_performance(&rigged, 150, 30.0, args.seed)?
             } else {
                 let motion = Motion::named(&name).with_context(|| {
-                    format!("--synthetic '{name}': expected jaw-brows-smile, asymmetric or rig")
+                    format!(
+                        "--synthetic '{name}': expected jaw-brows-smile, asymmetric, rig, \
+                         targets or random-targets"
+                    )
                 })?;
                 performance(&mesh, &corr, &set, &motion)?
             }
@@ -230,6 +255,29 @@ fn print_table(r: &FidelityReport) {
     }
     for (m, a) in &r.best_amplify {
         println!("lowest error for {m}: amplify {a}");
+    }
+    // The named spans of the first run (each target alone), worst first, those that move the
+    // face at all.
+    if let Some(run) = r.runs.first().filter(|run| !run.score.segments.is_empty()) {
+        let mut spans: Vec<_> = run.score.segments.iter().collect();
+        let error = |s: &crate::fidelity::score::SegmentScore| s.error.unwrap_or(f64::NAN);
+        spans.sort_by(|a, b| error(b).total_cmp(&error(a)));
+        println!(
+            "{} alone, {} (worst first: overall, skin, share of the motion; '-': moves \
+             nothing there):",
+            spans.len(),
+            run.method
+        );
+        let shown = |e: Option<f64>| e.map_or("-".into(), |e| format!("{e:.3}"));
+        for s in spans {
+            println!(
+                "  {:<24} {:>7} {:>7}  {:>5.1} %",
+                s.name,
+                shown(s.error),
+                shown(s.skin),
+                100.0 * s.share_of_motion
+            );
+        }
     }
     if let Some(b) = &r.blendshapes {
         let seen = b.shapes.iter().filter(|s| s.seen).count();

@@ -28,6 +28,9 @@ pub struct Performance {
     /// The rig's true weights per frame, `weights[f * targets + s]`, when the performance is
     /// the mesh's own morph animation.
     pub weights: Option<Vec<f32>>,
+    /// Named spans of frames scored on their own as well (each target of
+    /// `synthetic::targets_in_turn`); empty for a recorded performance.
+    pub segments: Vec<(String, std::ops::Range<usize>)>,
 }
 
 impl Performance {
@@ -53,6 +56,7 @@ impl Performance {
             mesh,
             frames,
             weights: Some(anim.weights.clone()),
+            segments: Vec::new(),
         })
     }
 

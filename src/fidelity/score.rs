@@ -64,6 +64,24 @@ pub struct Score {
     pub lips_open: Option<f64>,
     /// The frame `lips_open` is measured at (None without lip markers).
     pub lips_open_frame: Option<usize>,
+    /// Relative RMS error over each of the performance's named spans of frames (each target
+    /// played alone), with the span's share of the whole true motion.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub segments: Vec<SegmentScore>,
+}
+
+/// One named span of a performance's frames, scored on its own.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct SegmentScore {
+    /// The span's name (the target played in it).
+    pub name: String,
+    /// Relative RMS error over the span's frames and every scored vertex (None where the
+    /// span moves nothing: a target that changes no vertex).
+    pub error: Option<f64>,
+    /// The same over the skin's vertices alone (None where the skin does not move).
+    pub skin: Option<f64>,
+    /// The span's share of the whole true motion (sums of squares, 0…1).
+    pub share_of_motion: f64,
 }
 
 /// One pass of the chain: a method at one amplification, with or without head motion.
@@ -349,15 +367,26 @@ pub(super) fn score_positions(
     let mut err = vec![0.0f64; v];
     let mut truth = vec![0.0f64; v];
     let mut pred = vec![0.0f64; v];
+    // Per frame: Σ|error|² and Σ|true|² over the vertices, then over the skin's, for the
+    // named spans.
+    let mut frame_sums = vec![[0.0f64; 4]; frames];
     let (t0, p0) = (&perf.frames[0], &out[..v]);
     for f in 0..frames {
         let (tf, pf) = (&perf.frames[f], &out[f * v..(f + 1) * v]);
         for i in (0..v).filter(|&i| g.used[i]) {
             let dt = d(tf[i], t0[i]);
             let dp = d(pf[i], p0[i]);
-            err[i] += (dp - dt).length_squared();
-            truth[i] += dt.length_squared();
+            let (e, t) = ((dp - dt).length_squared(), dt.length_squared());
+            err[i] += e;
+            truth[i] += t;
             pred[i] += dp.length_squared();
+            let sums = &mut frame_sums[f];
+            sums[0] += e;
+            sums[1] += t;
+            if g.skin[i] {
+                sums[2] += e;
+                sums[3] += t;
+            }
         }
     }
     let sum = |x: &[f64], ids: &mut dyn Iterator<Item = usize>| ids.map(|i| x[i]).sum::<f64>();
@@ -420,6 +449,21 @@ pub(super) fn score_positions(
                 .collect(),
             lips_open: lips.map(|l| l.1),
             lips_open_frame: lips.map(|l| l.0),
+            segments: perf
+                .segments
+                .iter()
+                .map(|(name, span)| {
+                    let within = frame_sums.get(span.clone()).unwrap_or(&[]);
+                    let total = |k: usize| within.iter().map(|s| s[k]).sum::<f64>();
+                    let (e, t, skin_e, skin_t) = (total(0), total(1), total(2), total(3));
+                    SegmentScore {
+                        name: name.clone(),
+                        error: (t > 0.0).then(|| ratio(e, t)),
+                        skin: (skin_t > 0.0).then(|| ratio(skin_e, skin_t)),
+                        share_of_motion: t / t_all,
+                    }
+                })
+                .collect(),
         },
         map,
     )

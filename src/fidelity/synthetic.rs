@@ -239,6 +239,7 @@ pub fn performance(
         rate_hz: motion.rate_hz,
         frames,
         weights: None,
+        segments: Vec::new(),
     })
 }
 
@@ -355,6 +356,44 @@ pub fn rig_performance(rig: &Mesh, frames: usize, rate_hz: f64, seed: u64) -> Re
     Performance::from_morph_animation(rig.clone(), &anim)
 }
 
+/// A performance of a rig's own targets one at a time: after a neutral frame each target rises
+/// to full weight and falls back (sin² over about `seconds_per_target`) while the others rest, so
+/// every shape the rig holds is seen alone, in the file's order.
+pub fn targets_in_turn(rig: &Mesh, rate_hz: f64, seconds_per_target: f64) -> Result<Performance> {
+    let targets = rig.morph_targets.len();
+    if targets == 0 {
+        return Err(Error::invalid_field(
+            "synthetic performance",
+            "morph targets",
+            "the mesh has no morph targets to play",
+        ));
+    }
+    // An odd count puts one frame at the peak, so every target reaches full weight.
+    let per = ((seconds_per_target * rate_hz).round() as usize).max(3) | 1;
+    let frames = 1 + targets * per;
+    let mut weights = vec![0.0f32; frames * targets];
+    for s in 0..targets {
+        for i in 0..per {
+            let phase = std::f64::consts::PI * (i + 1) as f64 / (per + 1) as f64;
+            weights[(1 + s * per + i) * targets + s] = phase.sin().powi(2) as f32;
+        }
+    }
+    let anim = crate::mesh::gltf_animation::MorphAnimation {
+        name: format!("each of {targets} targets in turn"),
+        times_s: (0..frames).map(|f| (f as f64 / rate_hz) as f32).collect(),
+        targets,
+        weights,
+    };
+    let mut perf = Performance::from_morph_animation(rig.clone(), &anim)?;
+    perf.segments = rig
+        .morph_targets
+        .iter()
+        .enumerate()
+        .map(|(s, t)| (t.name.clone(), 1 + s * per..1 + (s + 1) * per))
+        .collect();
+    Ok(perf)
+}
+
 /// `mesh` with a lower-teeth part added inside the mouth: a strip bent as a dental arch, apart
 /// from the skin (no shared position), behind the lower lip marker and below the lip line, as
 /// a scanned or sculpted head's teeth are. The synthetic jaw carries it rigidly, so a chain
@@ -410,4 +449,42 @@ pub fn with_lower_teeth(mesh: &Mesh, corr: &Correspondence, set: &MarkerSet) -> 
     }
     out.name = format!("{} with lower teeth", mesh.name);
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::MorphTarget;
+
+    #[test]
+    fn each_target_plays_alone_in_its_own_span() {
+        let target = |name: &str, d: [f32; 3]| MorphTarget {
+            name: name.into(),
+            position_deltas: vec![d; 3],
+        };
+        let mesh = Mesh {
+            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            triangles: vec![[0, 1, 2]],
+            morph_targets: vec![target("a", [0.0, 0.0, 1.0]), target("b", [2.0, 0.0, 0.0])],
+            ..Mesh::default()
+        };
+        let perf = targets_in_turn(&mesh, 10.0, 0.5).unwrap();
+        assert_eq!(perf.frame_count(), 11);
+        assert_eq!(perf.frames[0], mesh.positions);
+        assert_eq!(perf.segments.len(), 2);
+        assert_eq!(perf.segments[0], ("a".to_string(), 1..6));
+        assert_eq!(perf.segments[1], ("b".to_string(), 6..11));
+        for (s, (_, span)) in perf.segments.iter().enumerate() {
+            let other = 1 - s;
+            let peak = span
+                .clone()
+                .map(|f| perf.weights.as_ref().unwrap()[f * 2 + s])
+                .fold(0.0f32, f32::max);
+            assert!((peak - 1.0).abs() < 1e-6, "target {s} peaks at {peak}");
+            for f in span.clone() {
+                assert_eq!(perf.weights.as_ref().unwrap()[f * 2 + other], 0.0);
+            }
+        }
+        assert!(targets_in_turn(&Mesh::default(), 30.0, 1.0).is_err());
+    }
 }

@@ -32,6 +32,49 @@ fn relative<const N: usize>(a: &[[f32; N]], b: &[[f32; N]], floor: f32) -> Vec<f
         .collect()
 }
 
+/// Per vertex, |t| / |t − n̂(n̂·t)| of its summed face normal n and UV tangent t (as
+/// `deform::normals` sums them, here in f64): how much the tangent's orthogonalisation
+/// magnifies a rounding of the sums.
+fn tangent_conditioning(mesh: &Mesh, topo: &Topology, positions: &[[f32; 3]]) -> Vec<f32> {
+    let p = |i: u32| glam::Vec3::from(positions[i as usize]).as_dvec3();
+    let uv = |i: u32| {
+        mesh.uvs.as_ref().map_or(glam::DVec2::ZERO, |u| {
+            glam::Vec2::from(u[i as usize]).as_dvec2()
+        })
+    };
+    let faces: Vec<[glam::DVec3; 2]> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let (e1, e2) = (p(t[1]) - p(t[0]), p(t[2]) - p(t[0]));
+            let (d1, d2) = (uv(t[1]) - uv(t[0]), uv(t[2]) - uv(t[0]));
+            let det = d1.x * d2.y - d2.x * d1.y;
+            let tangent = if det.abs() > 1e-20 {
+                (e1 * d2.y - e2 * d1.y) * det.signum()
+            } else {
+                glam::DVec3::ZERO
+            };
+            [e1.cross(e2), tangent]
+        })
+        .collect();
+    (0..mesh.vertex_count() as u32)
+        .map(|v| {
+            let (mut n, mut t) = (glam::DVec3::ZERO, glam::DVec3::ZERO);
+            for &tri in topo.triangles_of(v) {
+                n += faces[tri as usize][0];
+                t += faces[tri as usize][1];
+            }
+            let n = n.normalize_or_zero();
+            let kept = (t - n * n.dot(t)).length();
+            if kept > 0.0 {
+                (t.length() / kept) as f32
+            } else {
+                f32::INFINITY
+            }
+        })
+        .collect()
+}
+
 fn worst_relative<const N: usize>(a: &[[f32; N]], b: &[[f32; N]], floor: f32) -> f32 {
     relative(a, b, floor).into_iter().fold(0.0, f32::max)
 }
@@ -88,7 +131,15 @@ fn compare(
             let (mut n, mut t) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
             cpu::normals(mesh, topo, frame, &mut n, &mut t);
             worst[1] = worst[1].max(worst_relative(&gpu.normals[f * v..(f + 1) * v], &n, 1.0));
-            worst[2] = worst[2].max(worst_relative(&gpu.tangents[f * v..(f + 1) * v], &t, 1.0));
+            // A tangent that nearly lies along its normal keeps little after Gram-Schmidt, and
+            // any rounding of the sums is magnified by |t| / |t − n(n·t)| (wgpu's GL backend on
+            // llvmpipe, where no Vulkan driver is installed, gave 3.5e-5 at 6 of a million
+            // vertices and 2.0e-7 at the normals; lavapipe's Vulkan equals the CPU bit for
+            // bit): each difference is measured against that conditioning.
+            let cond = tangent_conditioning(mesh, topo, frame);
+            let tangents = relative(&gpu.tangents[f * v..(f + 1) * v], &t, 1.0);
+            let conditioned = tangents.iter().zip(&cond).map(|(d, c)| d / c.max(1.0));
+            worst[2] = conditioned.fold(worst[2], f32::max);
             // End to end (each side's own positions), reported as percentiles.
             let own = &positions[f * v..(f + 1) * v];
             let (mut n2, mut t2) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);

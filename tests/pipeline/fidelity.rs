@@ -244,6 +244,54 @@ fn the_facecap_performance_comes_back_on_its_own_head() {
 }
 
 #[test]
+fn each_of_facecaps_targets_alone_is_scored_on_its_own() {
+    // A performance no constant was chosen on: the head's 52 shapes one at a time. What the
+    // markers see comes back (the skin, the lips, the jaw's opening); what a one-degree hinge
+    // cannot carry (the jaw pushed forward or sideways, the lips closed over an open jaw's
+    // teeth) is where the error is.
+    let Some(recorded) = facecap() else { return };
+    let perf =
+        markerskin::fidelity::synthetic::targets_in_turn(&recorded.perf.mesh, 30.0, 1.0).unwrap();
+    assert_eq!(perf.segments.len(), 52);
+    let case = recorded.with(perf);
+    let r = score(&case, &[Method::Biharmonic], ChainOptions::default());
+    print(&r);
+    let s = &run(&r, Method::Biharmonic).score;
+    let seg = |name: &str| s.segments.iter().find(|g| g.name == name).unwrap();
+    for g in &s.segments {
+        eprintln!(
+            "{:<20} {:?} ({:.1} %)",
+            g.name,
+            g.error,
+            100.0 * g.share_of_motion
+        );
+    }
+    let error = |name: &str| seg(name).error.unwrap();
+    let share: f64 = s.segments.iter().map(|g| g.share_of_motion).sum();
+    assert!(
+        (share - 1.0).abs() < 1e-9,
+        "the spans hold all the motion: {share}"
+    );
+    assert!(s.at_markers <= 0.01, "at the markers {}", s.at_markers);
+    assert!(s.skin <= 0.3, "on the skin {}", s.skin);
+    assert!(s.lips_open.unwrap() <= 0.1, "lips open {:?}", s.lips_open);
+    assert!(error("jawOpen") <= 0.35, "{:?}", seg("jawOpen"));
+    for shape in [
+        "mouthSmile_L",
+        "mouthFunnel",
+        "mouthLeft",
+        "cheekPuff",
+        "browInnerUp",
+    ] {
+        assert!(error(shape) <= 0.6, "{:?}", seg(shape));
+    }
+    // 0.445 on 2026-12-21, most of it on the teeth under jawForward, jawLeft, jawRight and
+    // mouthClose (README, "Fidelity").
+    assert!(s.overall <= 0.5, "overall {}", s.overall);
+    assert!(seg("tongueOut").error.is_none(), "{:?}", seg("tongueOut"));
+}
+
+#[test]
 fn teeth_no_marker_reaches_follow_the_jaw_hinge() {
     let case = lee_with(&Motion::JAW_BROWS_SMILE, true);
     let plain = lee(&Motion::JAW_BROWS_SMILE);
