@@ -13,7 +13,7 @@
 //! candidates compete globally, best first, instead of first come first served.
 
 use super::gap_fit::best_gap_fit;
-use super::merge_events::{compare, list_events, Candidate};
+use super::merge_events::{compare, list_events, Candidate, Event};
 use crate::mocap::{Provenance, Take};
 
 /// Match fraction accepted after all criteria when markers are still too many.
@@ -91,7 +91,7 @@ pub(super) struct Track {
 /// Output markers keep the name of their earliest raw marker and are ordered by first
 /// appearance.
 pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport) {
-    let (frames, markers) = (raw.frames(), raw.markers());
+    let markers = raw.markers();
     let mut report = MergeReport {
         markers_in: markers,
         markers_out: markers,
@@ -99,116 +99,66 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
         erased: Vec::new(),
         unresolved: Vec::new(),
     };
-    if frames == 0 || markers == 0 {
+    if raw.frames() == 0 || markers == 0 {
         return (raw.clone(), report);
     }
-    let present = |f: usize, m: usize| !raw.is_missing(f, m);
-
-    // One track per non-empty raw marker; its runs are the raw marker's runs.
-    let mut tracks: Vec<Track> = Vec::new();
-    let mut track_of = vec![usize::MAX; markers];
-    let mut first_raw = vec![usize::MAX; markers];
-    for m in 0..markers {
-        let mut runs = Vec::new();
-        let mut start = None;
-        for f in 0..frames {
-            match (present(f, m), start) {
-                (true, None) => start = Some(f),
-                (false, Some(s)) => {
-                    runs.push((s, f - 1));
-                    start = None;
-                }
-                _ => {}
-            }
-        }
-        if let Some(s) = start {
-            runs.push((s, frames - 1));
-        }
-        if runs.is_empty() {
-            report.erased.push(raw.labels[m].clone());
-            continue;
-        }
-        first_raw[m] = runs[0].0;
-        track_of[m] = tracks.len();
-        tracks.push(Track {
-            members: vec![m],
-            runs,
-            alive: true,
-        });
+    let mut tracks = Tracks::of_raw(raw, &mut report.erased);
+    neighbourhood_rounds(raw, opts, &mut tracks, &mut report.merges);
+    gap_fit_rounds(raw, opts, &mut tracks, &mut report.merges);
+    let out = tracks.into_take(raw, &mut report.erased);
+    report.markers_out = out.markers();
+    if opts.expected_markers > 0 && out.markers() != opts.expected_markers {
+        report.unresolved.push(format!(
+            "expected {} markers, {} remain",
+            opts.expected_markers,
+            out.markers()
+        ));
     }
-    // Raw markers present per frame, fixed; tracks are found through `track_of`.
-    let on_frame: Vec<Vec<usize>> = (0..frames)
-        .map(|f| (0..markers).filter(|&m| present(f, m)).collect())
-        .collect();
+    (out, report)
+}
+
+/// The criteria, strictest first, with the last resort appended: a fast marker (a brow raise)
+/// outruns its neighbours over a long gap and fails 85 %, which the thesis leaves to manual
+/// revision. The record's criterion says which merges were taken this way.
+fn merge_criteria(opts: &MergeOptions) -> Vec<f64> {
     let mut criteria = opts.criteria.clone();
     criteria.retain(|c| c.is_finite());
     criteria.sort_by(|a, b| b.total_cmp(a));
-    // Last resort while the stop criterion is unmet: a fast marker (a brow raise) outruns its
-    // neighbours over a long gap and fails 85 %; the thesis leaves it to manual revision. The
-    // record's criterion says which merges were taken this way.
     if opts.expected_markers > 0 && criteria.last().is_some_and(|&c| c > LAST_RESORT_FRACTION) {
         criteria.push(LAST_RESORT_FRACTION);
     }
-    let first_frame = |t: &Track| t.runs[0].0;
-    let earliest = |t: &Track| {
-        t.members
-            .iter()
-            .copied()
-            .min_by_key(|&m| (first_raw[m], m))
-            .expect("a track has at least one member")
-    };
-    let name = |t: &Track| raw.labels[earliest(t)].clone();
-    let mut alive = tracks.len();
-    let done = |alive: usize| opts.expected_markers > 0 && alive <= opts.expected_markers;
+    criteria
+}
 
-    // Rounds: list events, score all candidates, merge the best ones of the strictest level
-    // that has any, and start over (merged tracks give better references next round).
-    while !done(alive) && !criteria.is_empty() {
-        let (vanish, appear) = list_events(raw, &tracks, &track_of, &on_frame, frames);
-        let mut candidates = Vec::new();
-        for (vi, v) in vanish.iter().enumerate() {
-            let start = appear.partition_point(|a| a.frame <= v.frame);
-            for (ai, a) in appear.iter().enumerate().skip(start) {
-                if a.frame >= v.next_start {
-                    break; // A itself is back before B appears: not this gap.
-                }
-                if a.track == v.track || a.prev_end.is_some_and(|e| e >= v.frame) {
-                    continue;
-                }
-                if let Some(c) = compare(v, a, raw.rate_hz, opts, &criteria) {
-                    if disjoint(&tracks[v.track].runs, &tracks[a.track].runs) {
-                        candidates.push(Candidate {
-                            vanish: vi,
-                            appear: ai,
-                            ..c
-                        });
-                    }
-                }
-            }
-        }
-        // Drop a candidate that another one for the same event beats on both gap and
-        // agreement: a long gap must not steal a marker from its own recent vanish.
-        let gap = |c: &Candidate| appear[c.appear].frame - vanish[c.vanish].frame;
-        let beaten = |c: &Candidate| {
-            candidates.iter().any(|d| {
-                (d.appear == c.appear || d.vanish == c.vanish)
-                    && gap(d) < gap(c)
-                    && d.score < c.score
-            })
-        };
-        let keep: Vec<bool> = candidates.iter().map(|c| !beaten(c)).collect();
-        let mut keep = keep.into_iter();
-        candidates.retain(|_| keep.next().unwrap_or(false));
-        let Some(level) = candidates.iter().map(|c| c.level).min() else {
+/// The neighbourhood rounds: list events, score all candidates, merge the best ones of the
+/// strictest level that has any, and start over (merged tracks give better references next
+/// round).
+fn neighbourhood_rounds(
+    raw: &Take,
+    opts: &MergeOptions,
+    tracks: &mut Tracks,
+    merges: &mut Vec<MergeRecord>,
+) {
+    let criteria = merge_criteria(opts);
+    let frames = raw.frames();
+    // Raw markers present per frame, fixed; tracks are found through `track_of`.
+    let on_frame: Vec<Vec<usize>> = (0..frames)
+        .map(|f| {
+            (0..raw.markers())
+                .filter(|&m| !raw.is_missing(f, m))
+                .collect()
+        })
+        .collect();
+    while !tracks.done(opts) && !criteria.is_empty() {
+        let (vanish, appear) = list_events(raw, &tracks.all, &tracks.track_of, &on_frame, frames);
+        let candidates = round_candidates(raw, opts, &criteria, tracks, &vanish, &appear);
+        if candidates.is_empty() {
             break;
-        };
-        candidates.retain(|c| c.level == level);
-        // Within a level, the smallest mean disagreement first.
-        candidates.sort_by(|a, b| a.score.total_cmp(&b.score));
+        }
         // Each track takes part in one merge per round, so the scores stay valid.
-        let mut used = vec![false; tracks.len()];
+        let mut used = vec![false; tracks.all.len()];
         for c in &candidates {
-            if done(alive) {
+            if tracks.done(opts) {
                 break;
             }
             let (ta, tb) = (vanish[c.vanish].track, appear[c.appear].track);
@@ -217,90 +167,211 @@ pub fn merge_trajectories(raw: &Take, opts: &MergeOptions) -> (Take, MergeReport
             }
             used[ta] = true;
             used[tb] = true;
-            report.merges.push(MergeRecord {
-                into: name(&tracks[ta]),
-                from: name(&tracks[tb]),
-                at_frame: appear[c.appear].frame,
-                criterion: criteria[level],
-                match_fraction: c.fraction,
-            });
-            absorb(&mut tracks, &mut track_of, ta, tb);
-            alive -= 1;
+            let at = appear[c.appear].frame;
+            merges.push(tracks.merge(raw, ta, tb, at, criteria[c.level], c.fraction));
         }
     }
+}
 
-    // With a stop criterion, fragments still left over go into the track whose gap they fit
-    // best (no overlap, the path continuous at every junction): what the neighbourhood rounds
-    // could not decide, e.g. a marker back after a dropout that overlapped its neighbours' own.
-    while opts.expected_markers > 0 && !done(alive) {
-        let best = best_gap_fit(&tracks, raw);
-        let Some((cost, ta, tb)) = best else {
-            break;
-        };
-        report.merges.push(MergeRecord {
-            into: name(&tracks[ta]),
-            from: name(&tracks[tb]),
-            at_frame: tracks[tb].runs[0].0,
-            criterion: 0.0,
-            match_fraction: 1.0 - cost,
-        });
-        absorb(&mut tracks, &mut track_of, ta, tb);
-        alive -= 1;
-    }
-
-    // Output: one marker per live track, by first appearance, named after its earliest part.
-    let mut order: Vec<usize> = (0..tracks.len()).filter(|&t| tracks[t].alive).collect();
-    order.sort_by_key(|&t| (first_frame(&tracks[t]), tracks[t].members[0]));
-    let labels: Vec<String> = order.iter().map(|&t| name(&tracks[t])).collect();
-    let out_markers = order.len();
-    let mut positions = vec![[f64::NAN; 3]; frames * out_markers];
-    let mut base = vec![usize::MAX; out_markers];
-    for (o, &t) in order.iter().enumerate() {
-        base[o] = earliest(&tracks[t]);
-        for &m in &tracks[t].members {
-            if m != base[o] {
-                report.erased.push(raw.labels[m].clone());
+/// One round's merges to try, best first: every vanish paired with each track appearing in
+/// its gap, those beaten by another for the same event on both gap and agreement dropped (a
+/// long gap must not steal a marker from its own recent vanish), and of the rest those of
+/// the strictest level, by mean disagreement.
+fn round_candidates(
+    raw: &Take,
+    opts: &MergeOptions,
+    criteria: &[f64],
+    tracks: &Tracks,
+    vanish: &[Event],
+    appear: &[Event],
+) -> Vec<Candidate> {
+    let mut candidates = Vec::new();
+    for (vi, v) in vanish.iter().enumerate() {
+        let start = appear.partition_point(|a| a.frame <= v.frame);
+        for (ai, a) in appear.iter().enumerate().skip(start) {
+            if a.frame >= v.next_start {
+                break; // A itself is back before B appears: not this gap.
+            }
+            if a.track == v.track || a.prev_end.is_some_and(|e| e >= v.frame) {
+                continue;
+            }
+            if let Some(c) = compare(v, a, raw.rate_hz, opts, criteria) {
+                if disjoint(&tracks.all[v.track].runs, &tracks.all[a.track].runs) {
+                    candidates.push(Candidate {
+                        vanish: vi,
+                        appear: ai,
+                        ..c
+                    });
+                }
             }
         }
     }
-    for (o, &t) in order.iter().enumerate() {
-        for &m in &tracks[t].members {
+    let gap = |c: &Candidate| appear[c.appear].frame - vanish[c.vanish].frame;
+    let beaten = |c: &Candidate| {
+        candidates.iter().any(|d| {
+            (d.appear == c.appear || d.vanish == c.vanish) && gap(d) < gap(c) && d.score < c.score
+        })
+    };
+    let keep: Vec<bool> = candidates.iter().map(|c| !beaten(c)).collect();
+    let mut keep = keep.into_iter();
+    candidates.retain(|_| keep.next().unwrap_or(false));
+    let Some(level) = candidates.iter().map(|c| c.level).min() else {
+        return candidates;
+    };
+    candidates.retain(|c| c.level == level);
+    candidates.sort_by(|a, b| a.score.total_cmp(&b.score));
+    candidates
+}
+
+/// With a stop criterion, fragments still left over go into the track whose gap they fit best
+/// (no overlap, the path continuous at every junction): what the neighbourhood rounds could
+/// not decide, e.g. a marker back after a dropout that overlapped its neighbours' own.
+fn gap_fit_rounds(
+    raw: &Take,
+    opts: &MergeOptions,
+    tracks: &mut Tracks,
+    merges: &mut Vec<MergeRecord>,
+) {
+    while opts.expected_markers > 0 && !tracks.done(opts) {
+        let Some((cost, ta, tb)) = best_gap_fit(&tracks.all, raw) else {
+            break;
+        };
+        let at = tracks.all[tb].runs[0].0;
+        merges.push(tracks.merge(raw, ta, tb, at, 0.0, 1.0 - cost));
+    }
+}
+
+/// The tracks being merged, with which track holds each raw marker.
+struct Tracks {
+    all: Vec<Track>,
+    /// Track of each raw marker (`usize::MAX` for an empty one).
+    track_of: Vec<usize>,
+    /// First frame of each raw marker.
+    first_raw: Vec<usize>,
+    /// Tracks still alive.
+    alive: usize,
+}
+
+impl Tracks {
+    /// One track per non-empty raw marker, its runs the raw marker's; empty ones are erased.
+    fn of_raw(raw: &Take, erased: &mut Vec<String>) -> Tracks {
+        let (frames, markers) = (raw.frames(), raw.markers());
+        let mut tracks = Tracks {
+            all: Vec::new(),
+            track_of: vec![usize::MAX; markers],
+            first_raw: vec![usize::MAX; markers],
+            alive: 0,
+        };
+        for m in 0..markers {
+            let mut runs = Vec::new();
+            let mut start = None;
             for f in 0..frames {
-                if present(f, m) {
+                match (!raw.is_missing(f, m), start) {
+                    (true, None) => start = Some(f),
+                    (false, Some(s)) => {
+                        runs.push((s, f - 1));
+                        start = None;
+                    }
+                    _ => {}
+                }
+            }
+            if let Some(s) = start {
+                runs.push((s, frames - 1));
+            }
+            if runs.is_empty() {
+                erased.push(raw.labels[m].clone());
+                continue;
+            }
+            tracks.first_raw[m] = runs[0].0;
+            tracks.track_of[m] = tracks.all.len();
+            tracks.all.push(Track {
+                members: vec![m],
+                runs,
+                alive: true,
+            });
+        }
+        tracks.alive = tracks.all.len();
+        tracks
+    }
+
+    /// Whether the stop criterion is met.
+    fn done(&self, opts: &MergeOptions) -> bool {
+        opts.expected_markers > 0 && self.alive <= opts.expected_markers
+    }
+
+    /// The raw marker that appears first in track `t`.
+    fn earliest(&self, t: usize) -> usize {
+        self.all[t]
+            .members
+            .iter()
+            .copied()
+            .min_by_key(|&m| (self.first_raw[m], m))
+            .expect("a track has at least one member")
+    }
+
+    /// Track `tb` glued into `ta`, as the record says.
+    fn merge(
+        &mut self,
+        raw: &Take,
+        ta: usize,
+        tb: usize,
+        at_frame: usize,
+        criterion: f64,
+        match_fraction: f64,
+    ) -> MergeRecord {
+        let record = MergeRecord {
+            into: raw.labels[self.earliest(ta)].clone(),
+            from: raw.labels[self.earliest(tb)].clone(),
+            at_frame,
+            criterion,
+            match_fraction,
+        };
+        absorb(&mut self.all, &mut self.track_of, ta, tb);
+        self.alive -= 1;
+        record
+    }
+
+    /// One marker per live track, by first appearance, named after its earliest part; the
+    /// other raw markers are erased.
+    fn into_take(self, raw: &Take, erased: &mut Vec<String>) -> Take {
+        let frames = raw.frames();
+        let mut order: Vec<usize> = (0..self.all.len()).filter(|&t| self.all[t].alive).collect();
+        order.sort_by_key(|&t| (self.all[t].runs[0].0, self.all[t].members[0]));
+        let base: Vec<usize> = order.iter().map(|&t| self.earliest(t)).collect();
+        let labels: Vec<String> = base.iter().map(|&m| raw.labels[m].clone()).collect();
+        let out_markers = order.len();
+        for (o, &t) in order.iter().enumerate() {
+            for &m in self.all[t].members.iter().filter(|&&m| m != base[o]) {
+                erased.push(raw.labels[m].clone());
+            }
+        }
+        let mut positions = vec![[f64::NAN; 3]; frames * out_markers];
+        for (o, &t) in order.iter().enumerate() {
+            for &m in &self.all[t].members {
+                for f in (0..frames).filter(|&f| !raw.is_missing(f, m)) {
                     positions[f * out_markers + o] = raw.position(f, m);
                 }
             }
         }
-    }
-    let mut out = Take::new(labels, raw.rate_hz, positions).expect("shape kept from a take");
-    out.first_frame = raw.first_frame;
-    out.source_units = raw.source_units;
-    for (o, &t) in order.iter().enumerate() {
-        for &m in &tracks[t].members {
-            for f in 0..frames {
-                if !present(f, m) {
-                    continue;
-                }
-                let p = raw.position(f, m);
-                let prov = if m == base[o] {
-                    raw.provenance(f, m)
-                } else {
-                    Provenance::Merged
-                };
-                if prov != Provenance::Measured {
-                    out.set(f, o, Some(p), prov);
+        let mut out = Take::new(labels, raw.rate_hz, positions).expect("shape kept from a take");
+        out.first_frame = raw.first_frame;
+        out.source_units = raw.source_units;
+        for (o, &t) in order.iter().enumerate() {
+            for &m in &self.all[t].members {
+                for f in (0..frames).filter(|&f| !raw.is_missing(f, m)) {
+                    let prov = if m == base[o] {
+                        raw.provenance(f, m)
+                    } else {
+                        Provenance::Merged
+                    };
+                    if prov != Provenance::Measured {
+                        out.set(f, o, Some(raw.position(f, m)), prov);
+                    }
                 }
             }
         }
+        out
     }
-    report.markers_out = out_markers;
-    if opts.expected_markers > 0 && out_markers != opts.expected_markers {
-        report.unresolved.push(format!(
-            "expected {} markers, {} remain",
-            opts.expected_markers, out_markers
-        ));
-    }
-    (out, report)
 }
 
 /// Track `tb` glued into `ta`: its raw markers and runs.

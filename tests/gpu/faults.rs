@@ -5,7 +5,7 @@
 use crate::common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 /// Whether a GPU adapter is there; with MARKERSKIN_REQUIRE_GPU=1 its absence fails the test.
 fn have_gpu(what: &str) -> bool {
@@ -13,7 +13,7 @@ fn have_gpu(what: &str) -> bool {
 }
 
 fn render(spec: &Path, out: &Path, fault: Option<&str>) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_markerskin"));
+    let mut c = crate::command::markerskin();
     c.args(["render", "--gpu", "--experiment"])
         .arg(spec)
         .arg("-o")

@@ -2,6 +2,8 @@
 //! rendering, wrinkle blending and injected device faults. Without an adapter each says it was
 //! skipped, and fails when MARKERSKIN_REQUIRE_GPU=1.
 
+#[path = "../common/command.rs"]
+mod command;
 #[path = "../common/mod.rs"]
 mod common;
 

@@ -4,11 +4,11 @@
 use crate::common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn markerskin(args: &[&str], env: &[(&str, Option<&str>)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_markerskin"));
-    c.args(args).current_dir(env!("CARGO_MANIFEST_DIR"));
+    let mut c = crate::command::markerskin();
+    c.args(args);
     for (k, v) in env {
         match v {
             Some(v) => c.env(k, v),
@@ -241,7 +241,7 @@ fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
     // 6.3 s on lavapipe where eight seconds of stimulus took 26.7 s.
     let spec = spec(&dir, "0.0, 2.0");
     let out = dir.join("out");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let mut child = crate::command::markerskin()
         .args([
             "render",
             "--experiment",

@@ -25,14 +25,8 @@ fn screenshot(out: &Path, after: u32) -> String {
 
 /// `screenshot` with `view` given `extra` arguments (a mesh, `--rig`).
 fn screenshot_of(extra: &[&std::ffi::OsStr], out: &Path, after: u32) -> String {
-    let run = Command::new("xvfb-run")
-        .args([
-            "-a",
-            "-s",
-            "-screen 0 1280x720x24",
-            env!("CARGO_BIN_EXE_markerskin"),
-            "view",
-        ])
+    let run = crate::command::markerskin_under_xvfb()
+        .arg("view")
         .args(extra)
         .args([
             "--every-frame",
@@ -46,7 +40,6 @@ fn screenshot_of(extra: &[&std::ffi::OsStr], out: &Path, after: u32) -> String {
         .arg("--screenshot")
         .arg(out)
         .args(["--screenshot-after", &after.to_string()])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
         .env("XDG_RUNTIME_DIR", "/tmp")
         .output()
         .unwrap();
@@ -95,7 +88,7 @@ fn view_plays_a_take_in_a_window_and_the_face_moves() {
 
 #[test]
 fn view_without_a_display_exits_with_the_gpu_fault_code() {
-    let run = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let run = crate::command::markerskin()
         .arg("view")
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
@@ -120,17 +113,8 @@ fn view_live_shows_the_frames_a_stream_sends() {
         .port();
     let url = format!("udp://127.0.0.1:{port}");
     let out = std::env::temp_dir().join(format!("markerskin-live-{}.png", std::process::id()));
-    let bin = env!("CARGO_BIN_EXE_markerskin");
-    let viewer = Command::new("xvfb-run")
-        .args([
-            "-a",
-            "-s",
-            "-screen 0 1280x720x24",
-            bin,
-            "view",
-            "--live",
-            &url,
-        ])
+    let viewer = crate::command::markerskin_under_xvfb()
+        .args(["view", "--live", &url])
         .args(["--width", "640", "--height", "360", "--screenshot"])
         .arg(&out)
         // 150 frames (about 9 s on lavapipe at this size) inside the stream's 10 s: the
@@ -138,7 +122,6 @@ fn view_live_shows_the_frames_a_stream_sends() {
         // for `send_to`), so the test lasts the stream, not 400 frames (24 s alone, 38 s beside
         // the other GPU tests, the binary's longest test).
         .args(["--screenshot-after", "150"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
         .env("XDG_RUNTIME_DIR", "/tmp")
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -146,7 +129,7 @@ fn view_live_shows_the_frames_a_stream_sends() {
         .unwrap();
     // The viewer prepares the chain and opens its window first: send for a while.
     let take = markerskin::defaults::asset("assets/takes/CheeksMoCap.trc");
-    let sent = Command::new(bin)
+    let sent = crate::command::markerskin()
         .args(["stream", take.to_str().unwrap(), "--to", &url])
         .args(["--rate", "60", "--first", "600", "--frames", "600"])
         .output()
@@ -214,11 +197,8 @@ fn view_rig_plays_a_meshs_own_blendshapes() {
     let background = *picture.get_pixel(0, 0);
     assert!(picture.pixels().filter(|p| **p != background).count() > 640 * 360 / 5);
     // The embedded head has no targets: refused, by name, in one line.
-    let plain = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1280x720x24"])
-        .arg(env!("CARGO_BIN_EXE_markerskin"))
+    let plain = crate::command::markerskin_under_xvfb()
         .args(["view", "--rig", "--width", "320", "--height", "180"])
-        .current_dir(root)
         .env("XDG_RUNTIME_DIR", "/tmp")
         .output()
         .unwrap();

@@ -7,7 +7,6 @@ use markerskin::wrinkle::gpu::WrinkleBlender;
 use markerskin::wrinkle::{self, CompressionOptions, LineOptions, NormalMap};
 use std::collections::HashMap;
 use std::path::Path;
-use std::process::Command;
 
 /// Marker name → per-frame positions, read straight from the TRC text (tab separated: five
 /// header lines, names on line 4 every third column from column 3, data from line 6).
@@ -45,7 +44,7 @@ fn compression_csv_matches_an_independent_reading_of_the_take() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("p.csv");
     for amplify in [1.0, 1.7] {
-        let out = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        let out = crate::command::markerskin()
             .args(["compression", "--take", take.to_str().unwrap(), "--amplify"])
             .arg(amplify.to_string())
             .args(["--scale", "6", "-o", csv.to_str().unwrap()])

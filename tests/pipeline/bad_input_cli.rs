@@ -4,7 +4,6 @@
 //! an output file from a failed run.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -29,9 +28,8 @@ impl Case {
     }
     /// Runs markerskin; checks the contract and returns (exit code, stderr).
     fn run(&self, args: &[&str], names: &str, outputs: &[&Path]) -> (i32, String) {
-        let o = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+        let o = crate::command::markerskin()
             .args(args)
-            .current_dir(root())
             .env("MARKERSKIN_REQUIRE_GPU", "0")
             .output()
             .unwrap();
@@ -368,7 +366,7 @@ fn a_missing_file_is_named_once_with_the_reason_once() {
     assert!(code == 2 && err.contains(".glb"), "{err}");
     // The viewer's correspondence needs its mesh, and says so before loading anything.
     // (clap's own message, with its usage lines).
-    let o = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let o = crate::command::markerskin()
         .args(["view", "--correspondence", "x.toml"])
         .output()
         .unwrap();

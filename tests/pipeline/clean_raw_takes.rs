@@ -84,7 +84,7 @@ fn render(path: &Path, out: &Path) {
 /// Runs `markerskin COMMAND` with `take` on the embedded head (CPU, no wrinkles) into `output`.
 fn on_the_embedded_head(command: &str, take: &Path, extra: &[&str], output: &Path) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let run = crate::command::markerskin()
         .args([command, "--mesh"])
         .arg(root.join("assets/LeePerrySmith.glb"))
         .arg("--correspondence")

@@ -1,20 +1,10 @@
 //! The CLI contract: JSON keys, exit codes and one-line errors naming the file.
 
 use std::path::Path;
-use std::process::Command;
 
 /// Runs the built command in the crate's root: its exit code, stdout and stderr.
 pub(crate) fn markerskin(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_markerskin"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    crate::command::outcome(&crate::command::markerskin().args(args).output().unwrap())
 }
 
 #[test]

@@ -4,7 +4,6 @@
 
 use markerskin::live::{send_take, LivePacket, LiveSource};
 use std::net::UdpSocket;
-use std::process::Command;
 use std::time::Duration;
 
 fn cheeks() -> markerskin::mocap::Take {
@@ -141,7 +140,7 @@ fn the_stream_command_replays_a_take_to_a_live_source() {
     let mut source = LiveSource::bind("udp://127.0.0.1:0", take.labels.clone()).unwrap();
     let to = format!("udp://{}", source.local_addr().unwrap());
     let path = markerskin::defaults::asset("assets/takes/CheeksMoCap.trc");
-    let out = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let out = crate::command::markerskin()
         .args(["stream", path.to_str().unwrap(), "--to", &to])
         .args(["--rate", "0", "--first", "10", "--frames", "40"])
         .output()
@@ -157,7 +156,7 @@ fn the_stream_command_replays_a_take_to_a_live_source() {
         assert_eq!(f.frame, k);
         assert_frame(&take, &f, 10 + k as usize);
     }
-    let bad = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let bad = crate::command::markerskin()
         .args([
             "stream",
             path.to_str().unwrap(),

@@ -1,6 +1,8 @@
 //! The pipeline's integration tests, one binary (each test binary links the whole crate and
 //! wgpu): readers and bad input, cleaning, retargeting, binding, fidelity, registration, the CLI.
 
+#[path = "../common/command.rs"]
+mod command;
 #[path = "../common/shared.rs"]
 mod shared;
 

@@ -4,7 +4,6 @@
 
 use markerskin::mesh::morph::{mesh_face_frame, morph, MorphParams, Term};
 use std::path::Path;
-use std::process::Command;
 
 fn lee() -> markerskin::defaults::DefaultScene {
     markerskin::defaults::default_scene("CheeksMoCap.trc", None).unwrap()
@@ -92,11 +91,7 @@ fn a_morphed_head_animates_end_to_end() {
     let dir = std::env::temp_dir().join(format!("markerskin-morph-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let run = |args: &[&str]| {
-        let o = Command::new(env!("CARGO_BIN_EXE_markerskin"))
-            .args(args)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
+        let o = crate::command::markerskin().args(args).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let child = dir.join("child.glb");

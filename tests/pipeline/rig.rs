@@ -14,7 +14,6 @@ use markerskin::mesh::gltf_animation::load_morph_animation;
 use markerskin::mesh::load_mesh;
 use markerskin::rig::{solve_take, RestPose, RigBasis, SolveOptions};
 use std::path::PathBuf;
-use std::process::Command;
 
 use super::fidelity::{facecap, root, Case};
 
@@ -219,15 +218,13 @@ fn facecaps_performance_comes_back_through_its_own_rig() {
 }
 
 fn markerskin(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_markerskin"))
+    let out = crate::command::markerskin()
         .args(args)
         .env("MARKERSKIN_REQUIRE_GPU", "0")
         .output()
         .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (code, _, err) = crate::command::outcome(&out);
+    (code, err)
 }
 
 fn tempdir() -> PathBuf {

@@ -1,0 +1,30 @@
+//! The built `markerskin` command, for the tests that run it.
+
+use std::process::{Command, Output};
+
+/// The built command, to run in the crate's root.
+pub fn markerskin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_markerskin"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// The built command under Xvfb (a 1280×720 screen of its own), in the crate's root.
+#[allow(dead_code)] // The pipeline's binary opens no window.
+pub fn markerskin_under_xvfb() -> Command {
+    let mut c = Command::new("xvfb-run");
+    c.args(["-a", "-s", "-screen 0 1280x720x24"])
+        .arg(env!("CARGO_BIN_EXE_markerskin"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// What a finished run said: its exit code (-1 when a signal ended it), stdout and stderr.
+#[allow(dead_code)] // The GPU binary reads its runs' outputs itself.
+pub fn outcome(o: &Output) -> (i32, String, String) {
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
