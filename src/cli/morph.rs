@@ -72,8 +72,12 @@ pub fn run_morph(args: MorphArgs) -> Result<()> {
         .zip(&out.positions)
         .map(|(a, b)| glam::Vec3::from(*a).distance(glam::Vec3::from(*b)))
         .fold(0.0, f32::max);
+    let targets = match out.morph_targets.len() {
+        0 => String::new(),
+        n => format!(", its {n} morph targets morphed with it"),
+    };
     eprintln!(
-        "{}: {} vertices, the same topology; largest move {moved:.4} mesh units",
+        "{}: {} vertices, the same topology; largest move {moved:.4} mesh units{targets}",
         args.output.display(),
         out.vertex_count()
     );

@@ -83,25 +83,34 @@ pub fn write_glb_with(
     let mut primitive = json!({ "attributes": attributes, "indices": indices });
     let mut mesh_json = json!({ "name": mesh.name });
     let mut animations = Vec::new();
+    // The mesh's own targets (a rig's blendshapes) are kept, named, at weight 0, unless a
+    // keyframe animation takes the targets' place.
+    if animation.is_none() && n > 0 && !mesh.morph_targets.is_empty() {
+        let mut targets = Vec::with_capacity(mesh.morph_targets.len());
+        for t in mesh
+            .morph_targets
+            .iter()
+            .filter(|t| t.position_deltas.len() == n)
+        {
+            targets.push(json!({ "POSITION": add_offsets(&mut bin, &t.position_deltas) }));
+        }
+        if targets.len() != mesh.morph_targets.len() {
+            return Err(Error::invalid_field(
+                "glTF export",
+                "morph targets",
+                format!("a target does not hold one offset per vertex ({n})"),
+            ));
+        }
+        mesh_json["weights"] = vec![0.0; targets.len()].into();
+        let names: Vec<&str> = mesh.morph_targets.iter().map(|t| t.name.as_str()).collect();
+        mesh_json["extras"] = json!({ "targetNames": names });
+        primitive["targets"] = targets.into();
+    }
     if let Some(a) = animation.filter(|a| n > 0 && a.offsets.len() == a.times_s.len() * n) {
         let frames = a.times_s.len();
         let mut targets = Vec::with_capacity(frames);
         for f in 0..frames {
-            let d = &a.offsets[f * n..(f + 1) * n];
-            let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
-            for p in d {
-                for i in 0..3 {
-                    lo[i] = lo[i].min(p[i]);
-                    hi[i] = hi[i].max(p[i]);
-                }
-            }
-            let acc = bin.add(
-                bytemuck::cast_slice(d),
-                n,
-                FLOAT,
-                "VEC3",
-                json!({ "min": lo, "max": hi }),
-            );
+            let acc = add_offsets(&mut bin, &a.offsets[f * n..(f + 1) * n]);
             targets.push(json!({ "POSITION": acc }));
         }
         primitive["targets"] = targets.into();
@@ -138,6 +147,24 @@ pub fn write_glb_with(
         doc["animations"] = animations.into();
     }
     write_container(path, &doc, bin)
+}
+
+/// One morph target's POSITION offsets as an accessor, with the bounds the spec requires.
+fn add_offsets(bin: &mut Bin, d: &[[f32; 3]]) -> usize {
+    let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+    for p in d {
+        for i in 0..3 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    bin.add(
+        bytemuck::cast_slice(d),
+        d.len(),
+        FLOAT,
+        "VEC3",
+        json!({ "min": lo, "max": hi }),
+    )
 }
 
 #[cfg(test)]
@@ -183,6 +210,35 @@ mod tests {
         let back = crate::mesh::load_mesh(&path_again(&path, &mesh, &anim), None).unwrap();
         assert_eq!(back.morph_targets.len(), 2);
         assert_eq!(back.morph_targets[1].position_deltas[2], [0.0, 0.0, 2.0]);
+    }
+
+    #[test]
+    fn a_meshs_own_targets_are_written_with_their_names() {
+        let mesh = Mesh {
+            name: "rig".into(),
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            triangles: vec![[0, 1, 2]],
+            morph_targets: vec![
+                crate::mesh::MorphTarget {
+                    name: "jawOpen".into(),
+                    position_deltas: vec![[0.0, -0.5, 0.0]; 3],
+                },
+                crate::mesh::MorphTarget {
+                    name: "smile".into(),
+                    position_deltas: vec![[0.25, 0.0, 0.0], [0.0; 3], [0.0, 0.0, 1.0]],
+                },
+            ],
+            ..Mesh::default()
+        };
+        let path = std::env::temp_dir().join(format!("markerskin-rig-{}.glb", std::process::id()));
+        write_glb(&path, &mesh, None).unwrap();
+        let back = crate::mesh::load_mesh(&path, None).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(back.morph_targets, mesh.morph_targets);
+        let mut short = mesh.clone();
+        short.morph_targets[1].position_deltas.pop();
+        assert!(write_glb(&path, &short, None).is_err());
+        assert!(!path.exists(), "nothing is left of a refused write");
     }
 
     fn path_again(path: &Path, mesh: &Mesh, anim: &MorphAnimation) -> std::path::PathBuf {

@@ -199,21 +199,40 @@ pub fn displacement(frame: &FaceFrame, params: &MorphParams, p: DVec3) -> DVec3 
 
 /// `mesh` with every vertex moved by eq. 8.4. Added as p + (p − c)·(f − 1), so k = 0 leaves
 /// every coordinate bit for bit. Normals are dropped (they no longer hold); UVs and triangles stay.
+/// A morph target (a rig's blendshape) is the face it poses, morphed as the rest is: its offset
+/// becomes morph(p + d) − morph(p), so a longer head's jaw opens the longer way.
 pub fn morph(mesh: &Mesh, frame: &FaceFrame, params: &MorphParams) -> Mesh {
-    let positions = mesh
-        .positions
-        .iter()
-        .map(|p| {
-            let q = DVec3::from(p.map(f64::from));
-            let d = displacement(frame, params, q).as_vec3().to_array();
-            // A zero displacement leaves the coordinate alone (−0.0 + 0.0 would be +0.0).
-            [0, 1, 2].map(|i| if d[i] == 0.0 { p[i] } else { p[i] + d[i] })
-        })
-        .collect();
+    let moved = |p: [f32; 3]| {
+        let q = DVec3::from(p.map(f64::from));
+        let d = displacement(frame, params, q).as_vec3().to_array();
+        // A zero displacement leaves the coordinate alone (−0.0 + 0.0 would be +0.0).
+        [0, 1, 2].map(|i| if d[i] == 0.0 { p[i] } else { p[i] + d[i] })
+    };
+    let positions: Vec<[f32; 3]> = mesh.positions.iter().map(|&p| moved(p)).collect();
     let identity = *params == MorphParams::IDENTITY;
+    let morph_targets = if identity {
+        mesh.morph_targets.clone()
+    } else {
+        mesh.morph_targets
+            .iter()
+            .map(|t| crate::mesh::MorphTarget {
+                name: t.name.clone(),
+                position_deltas: t
+                    .position_deltas
+                    .iter()
+                    .zip(mesh.positions.iter().zip(&positions))
+                    .map(|(d, (p, rest))| {
+                        let posed = moved([p[0] + d[0], p[1] + d[1], p[2] + d[2]]);
+                        [0, 1, 2].map(|i| posed[i] - rest[i])
+                    })
+                    .collect(),
+            })
+            .collect()
+    };
     Mesh {
         positions,
         normals: if identity { mesh.normals.clone() } else { None },
+        morph_targets,
         ..mesh.clone()
     }
 }

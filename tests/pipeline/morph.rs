@@ -143,3 +143,66 @@ fn a_morphed_head_animates_end_to_end() {
     assert!(moved > 0.01, "the morphed face moves: {moved}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_rigs_blendshapes_are_morphed_with_its_head() {
+    // The embedded head with six synthetic blendshapes, through the command: every target
+    // comes back by name, as the posed face morphed (morph(p + d) − morph(p)), not as it was.
+    let s = lee();
+    let rig = markerskin::fidelity::synthetic::rig(&s.mesh, &s.correspondence, &s.set).unwrap();
+    assert_eq!(rig.morph_targets.len(), 6);
+    let dir = std::env::temp_dir().join(format!("markerskin-morph-rig-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (input, output) = (dir.join("rig.glb"), dir.join("long.glb"));
+    markerskin::export::glb::write_glb(&input, &rig, None).unwrap();
+    let o = crate::command::markerskin()
+        .args(["morph", input.to_str().unwrap(), "--age-regression", "long"])
+        .args([
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "-o",
+        ])
+        .arg(&output)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("its 6 morph targets morphed with it"), "{err}");
+    let back = markerskin::mesh::load_mesh(&output, None).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    let frame = mesh_face_frame(&rig, &s.correspondence, &s.set).unwrap();
+    let params = MorphParams::preset("long").unwrap();
+    let rest = morph(&rig, &frame, &params);
+    assert_eq!(back.positions, rest.positions);
+    let names = |m: &markerskin::mesh::Mesh| -> Vec<String> {
+        m.morph_targets.iter().map(|t| t.name.clone()).collect()
+    };
+    assert_eq!(names(&back), names(&rig));
+    let mut changed = 0;
+    for (s_i, (got, was)) in back
+        .morph_targets
+        .iter()
+        .zip(&rig.morph_targets)
+        .enumerate()
+    {
+        let posed = morph(
+            &markerskin::mesh::Mesh {
+                positions: rig.posed(&(0..6).map(|k| f32::from(k == s_i)).collect::<Vec<_>>()),
+                morph_targets: Vec::new(),
+                ..rig.clone()
+            },
+            &frame,
+            &params,
+        );
+        for v in 0..rig.vertex_count() {
+            let want = [0, 1, 2].map(|i| posed.positions[v][i] - rest.positions[v][i]);
+            let d = (0..3).map(|i| (got.position_deltas[v][i] - want[i]).abs());
+            assert!(d.fold(0.0, f32::max) < 1e-5, "target {s_i} vertex {v}");
+            changed += usize::from(got.position_deltas[v] != was.position_deltas[v]);
+        }
+    }
+    assert!(
+        changed > 1000,
+        "the targets were carried as they were ({changed} changed)"
+    );
+}
