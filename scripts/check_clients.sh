@@ -30,6 +30,10 @@ node scripts/gltf-check/three_check.mjs "$out/skinned4.glb" "$out/skinned4.npy" 
 "$bin" solve-blendshapes --mesh "$out/morph.glb" --take assets/takes/NoseMoCap.trc \
     --correspondence assets/correspondences/LeePerrySmith.toml -o "$out/rig.glb" --curves "$out/rig.csv"
 node scripts/gltf-check/validate.mjs "$out/rig.glb"
+# The rig reshaped by `morph` keeps its targets, named, each morphed with the head.
+"$bin" morph "$out/morph.glb" --age-regression long \
+    --correspondence assets/correspondences/LeePerrySmith.toml -o "$out/rig_long.glb"
+node scripts/gltf-check/validate.mjs "$out/rig_long.glb"
 blender -b --factory-startup --python scripts/blender_rig_check.py -- "$out/rig.glb" "$out/rig.csv" \
     2>&1 | grep -E "against|FAIL|Error" ; test "${PIPESTATUS[0]}" -eq 0
 node scripts/gltf-check/three_check.mjs --weights "$out/rig.glb" "$out/rig.csv"
