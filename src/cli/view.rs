@@ -480,6 +480,9 @@ impl App {
                 w.config.format,
                 false,
             )?;
+            if let Some(live) = self.live.as_mut() {
+                live.rebound();
+            }
             eprintln!("now {}", w.scene.method.name());
         }
         Ok(())

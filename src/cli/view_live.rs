@@ -27,6 +27,9 @@ pub(super) struct Live {
     pub head: HeadPose,
     /// Frames handed over and steadied.
     pub frames: u64,
+    /// The binding's markers resolved against the retarget, made at the first frame and
+    /// again after a rebind (`rebound`).
+    mapper: Option<FrameMapper<'static>>,
 }
 
 impl Live {
@@ -63,7 +66,13 @@ impl Live {
             deltas: vec![[0.0; 3]; p.binding.marker_names.len()],
             head: HeadPose::IDENTITY,
             frames: 0,
+            mapper: None,
         })
+    }
+
+    /// The scene was bound again: the next frame resolves the new binding's markers.
+    pub fn rebound(&mut self) {
+        self.mapper = None;
     }
 
     /// Takes the newest frame waiting, if any, into `deltas` and `head`; whether one came.
@@ -87,9 +96,15 @@ impl Live {
             *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
         }
         match rig {
-            Some(rig) => rig.frame(p, &self.seen, &mut self.deltas)?,
+            Some(rig) => rig.frame(&self.seen, &mut self.deltas)?,
             None => {
-                let mut mapper = FrameMapper::new(&p.retarget, &p.binding.marker_names)?;
+                let mapper = match &mut self.mapper {
+                    Some(m) => m,
+                    slot => slot.insert(FrameMapper::owned(
+                        p.retarget.clone(),
+                        &p.binding.marker_names,
+                    )?),
+                };
                 if self.deltas.len() != mapper.markers() {
                     self.deltas = vec![[0.0; 3]; mapper.markers()];
                 }

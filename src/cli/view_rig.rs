@@ -15,6 +15,8 @@ pub(super) struct RigPlay {
     drive: RigDrive,
     solver: BlendshapeSolver,
     markers: Vec<[f32; 3]>,
+    /// The basis' markers resolved against the retarget, once.
+    mapper: FrameMapper<'static>,
 }
 
 impl RigPlay {
@@ -26,6 +28,7 @@ impl RigPlay {
         let solver = BlendshapeSolver::new(&basis, &opts, &vec![0.0; basis.shapes.len()])?;
         Ok(RigPlay {
             markers: vec![[0.0; 3]; basis.markers.len()],
+            mapper: FrameMapper::owned(p.retarget.clone(), &basis.markers)?,
             basis,
             drive,
             solver,
@@ -59,9 +62,8 @@ impl RigPlay {
 
     /// One live frame: the retarget's markers in take space (`seen`) → the drive's
     /// displacements in `out`.
-    pub fn frame(&mut self, p: &Prepared, seen: &[DVec3], out: &mut Vec<[f32; 3]>) -> Result<()> {
-        let mut mapper = FrameMapper::new(&p.retarget, &self.basis.markers)?;
-        mapper.map(seen, &mut self.markers)?;
+    pub fn frame(&mut self, seen: &[DVec3], out: &mut Vec<[f32; 3]>) -> Result<()> {
+        self.mapper.map(seen, &mut self.markers)?;
         let weights = self.solver.solve_frame(&self.markers)?.weights;
         out.resize(self.drive.markers(), [0.0; 3]);
         self.drive.deltas(weights, out);

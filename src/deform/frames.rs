@@ -125,7 +125,9 @@ pub fn head_rig(mesh: &Mesh, retarget: &Retarget, set: &MarkerSet) -> HeadRig {
 /// per-frame path of a viewer or a live source, and the one `frame_batch` runs every frame
 /// through.
 pub struct FrameMapper<'a> {
-    retarget: &'a Retarget,
+    /// Borrowed (`new`), or a copy the mapper keeps (`owned`) for a caller that holds it
+    /// across frames beside the stage it came from.
+    retarget: std::borrow::Cow<'a, Retarget>,
     /// Per binding marker: where it comes from and its rest position on the mesh.
     order: Vec<(MarkerSource, DVec3)>,
     /// The jaw's drivers as retarget marker indices with their rest positions (empty when no
@@ -142,6 +144,19 @@ impl<'a> FrameMapper<'a> {
     /// The mapper for a binding whose markers are `marker_names` (each a marker of `retarget`
     /// or one of its jaw's virtual markers).
     pub fn new(retarget: &'a Retarget, marker_names: &[String]) -> Result<FrameMapper<'a>> {
+        FrameMapper::resolved(std::borrow::Cow::Borrowed(retarget), marker_names)
+    }
+
+    /// The same, keeping its own copy of `retarget` (a few kilobytes: the markers and the
+    /// network's weights), so that a live feed builds it once and not per frame.
+    pub fn owned(retarget: Retarget, marker_names: &[String]) -> Result<FrameMapper<'static>> {
+        FrameMapper::resolved(std::borrow::Cow::Owned(retarget), marker_names)
+    }
+
+    fn resolved(
+        retarget: std::borrow::Cow<'a, Retarget>,
+        marker_names: &[String],
+    ) -> Result<FrameMapper<'a>> {
         let order: Vec<(MarkerSource, DVec3)> = marker_names
             .iter()
             .map(|n| {
@@ -167,6 +182,7 @@ impl<'a> FrameMapper<'a> {
                 .collect(),
             _ => Vec::new(),
         };
+        let on_mesh = vec![DVec3::ZERO; retarget.markers.len()];
         Ok(FrameMapper {
             retarget,
             uses_jaw,
@@ -174,7 +190,7 @@ impl<'a> FrameMapper<'a> {
             now: vec![DVec3::ZERO; drivers.len()],
             drivers,
             order,
-            on_mesh: vec![DVec3::ZERO; retarget.markers.len()],
+            on_mesh,
         })
     }
 
