@@ -149,6 +149,16 @@ fn write_weight_maps(
             c.map(|x| (x + (1.0 - sum).max(0.0) * 255.0).clamp(0.0, 255.0) as u8)
         })
         .collect();
-    crate::export::glb::write_glb(&dir.join("binding.glb"), mesh, Some(&colours))?;
+    // The weights as colours only: a rig's blendshapes stay out of this picture.
+    let path = dir.join("binding.glb");
+    if mesh.morph_targets.is_empty() {
+        crate::export::glb::write_glb(&path, mesh, Some(&colours))?;
+    } else {
+        let plain = crate::mesh::Mesh {
+            morph_targets: Vec::new(),
+            ..mesh.clone()
+        };
+        crate::export::glb::write_glb(&path, &plain, Some(&colours))?;
+    }
     Ok(())
 }

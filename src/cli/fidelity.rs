@@ -260,7 +260,8 @@ fn print_table(r: &FidelityReport) {
     // face at all.
     if let Some(run) = r.runs.first().filter(|run| !run.score.segments.is_empty()) {
         let mut spans: Vec<_> = run.score.segments.iter().collect();
-        let error = |s: &crate::fidelity::score::SegmentScore| s.error.unwrap_or(f64::NAN);
+        // A span that moves nothing ('-') goes last.
+        let error = |s: &crate::fidelity::score::SegmentScore| s.error.unwrap_or(f64::NEG_INFINITY);
         spans.sort_by(|a, b| error(b).total_cmp(&error(a)));
         println!(
             "{} alone, {} (worst first: overall, skin, share of the motion; '-': moves \

@@ -85,6 +85,17 @@ pub fn write_glb_with(
     let mut animations = Vec::new();
     // The mesh's own targets (a rig's blendshapes) are kept, named, at weight 0, unless a
     // keyframe animation takes the targets' place.
+    if let Some(a) = animation.filter(|a| a.offsets.len() != a.times_s.len() * n) {
+        return Err(Error::invalid_field(
+            "glTF export",
+            "animation",
+            format!(
+                "{} offsets for {} keyframes of {n} vertices",
+                a.offsets.len(),
+                a.times_s.len()
+            ),
+        ));
+    }
     if animation.is_none() && n > 0 && !mesh.morph_targets.is_empty() {
         let mut targets = Vec::with_capacity(mesh.morph_targets.len());
         for t in mesh
@@ -239,6 +250,13 @@ mod tests {
         short.morph_targets[1].position_deltas.pop();
         assert!(write_glb(&path, &short, None).is_err());
         assert!(!path.exists(), "nothing is left of a refused write");
+        // Keyframes that do not cover the mesh are refused, not dropped with its targets.
+        let bad = MorphAnimation {
+            times_s: &[0.0, 1.0],
+            offsets: &[[0.0; 3]; 5],
+        };
+        assert!(write_glb_with(&path, &mesh, None, Some(&bad)).is_err());
+        assert!(!path.exists());
     }
 
     fn path_again(path: &Path, mesh: &Mesh, anim: &MorphAnimation) -> std::path::PathBuf {

@@ -369,8 +369,22 @@ pub fn targets_in_turn(rig: &Mesh, rate_hz: f64, seconds_per_target: f64) -> Res
         ));
     }
     // An odd count puts one frame at the peak, so every target reaches full weight.
-    let per = ((seconds_per_target * rate_hz).round() as usize).max(3) | 1;
-    let frames = 1 + targets * per;
+    let span = seconds_per_target * rate_hz;
+    if !(span.is_finite() && span > 0.0 && span < 1e6) {
+        return Err(Error::invalid_field(
+            "synthetic performance",
+            "seconds per target",
+            format!("{seconds_per_target} s at {rate_hz} Hz is no span of frames"),
+        ));
+    }
+    let per = (span.round() as usize).max(3) | 1;
+    let frames = targets
+        .checked_mul(per)
+        .and_then(|f| f.checked_add(1))
+        .filter(|f| f.checked_mul(targets).is_some())
+        .ok_or_else(|| {
+            Error::invalid_field("synthetic performance", "targets", "too many frames")
+        })?;
     let mut weights = vec![0.0f32; frames * targets];
     for s in 0..targets {
         for i in 0..per {
@@ -486,5 +500,16 @@ mod tests {
             }
         }
         assert!(targets_in_turn(&Mesh::default(), 30.0, 1.0).is_err());
+        for (rate, seconds) in [
+            (f64::NAN, 1.0),
+            (30.0, -1.0),
+            (30.0, f64::INFINITY),
+            (1e300, 1e300),
+        ] {
+            assert!(
+                targets_in_turn(&mesh, rate, seconds).is_err(),
+                "{rate} Hz, {seconds} s"
+            );
+        }
     }
 }

@@ -217,13 +217,17 @@ pub fn morph(mesh: &Mesh, frame: &FaceFrame, params: &MorphParams) -> Mesh {
             .iter()
             .map(|t| crate::mesh::MorphTarget {
                 name: t.name.clone(),
+                // In f64 as d + (D(p + d) − D(p)), D eq. 8.4's displacement: a small offset
+                // keeps its digits, which a difference of morphed f32 positions would lose.
                 position_deltas: t
                     .position_deltas
                     .iter()
-                    .zip(mesh.positions.iter().zip(&positions))
-                    .map(|(d, (p, rest))| {
-                        let posed = moved([p[0] + d[0], p[1] + d[1], p[2] + d[2]]);
-                        [0, 1, 2].map(|i| posed[i] - rest[i])
+                    .zip(&mesh.positions)
+                    .map(|(d, p)| {
+                        let (q, d) = (DVec3::from(p.map(f64::from)), DVec3::from(d.map(f64::from)));
+                        let change =
+                            displacement(frame, params, q + d) - displacement(frame, params, q);
+                        (d + change).as_vec3().to_array()
                     })
                     .collect(),
             })

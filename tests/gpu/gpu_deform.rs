@@ -27,7 +27,12 @@ fn relative<const N: usize>(a: &[[f32; N]], b: &[[f32; N]], floor: f32) -> Vec<f
         .map(|(x, y)| {
             let d = (0..N).map(|i| (x[i] - y[i]).powi(2)).sum::<f32>().sqrt();
             let n = (0..N).map(|i| y[i].powi(2)).sum::<f32>().sqrt();
-            d / n.max(floor)
+            // A NaN on either side is the worst difference, not one `f32::max` skips.
+            if d.is_nan() {
+                f32::INFINITY
+            } else {
+                d / n.max(floor)
+            }
         })
         .collect()
 }
@@ -66,7 +71,9 @@ fn tangent_conditioning(mesh: &Mesh, topo: &Topology, positions: &[[f32; 3]]) ->
             }
             let n = n.normalize_or_zero();
             let kept = (t - n * n.dot(t)).length();
-            if kept > 0.0 {
+            if t.length() == 0.0 {
+                1.0 // No tangent (no UVs there): nothing to magnify, the output must be 0.
+            } else if kept > 0.0 {
                 (t.length() / kept) as f32
             } else {
                 f32::INFINITY
