@@ -27,9 +27,10 @@ pub(super) struct Live {
     pub head: HeadPose,
     /// Frames handed over and steadied.
     pub frames: u64,
-    /// The binding's markers resolved against the retarget, made at the first frame and
-    /// again after a rebind (`rebound`).
-    mapper: Option<FrameMapper<'static>>,
+    /// The binding's markers resolved against the retarget, with the names it was made for:
+    /// made at the first frame, and again for a binding of other markers or after a rebind
+    /// (`rebound`).
+    mapper: Option<(Vec<String>, FrameMapper<'static>)>,
 }
 
 impl Live {
@@ -98,12 +99,13 @@ impl Live {
         match rig {
             Some(rig) => rig.frame(&self.seen, &mut self.deltas)?,
             None => {
-                let mapper = match &mut self.mapper {
-                    Some(m) => m,
-                    slot => slot.insert(FrameMapper::owned(
-                        p.retarget.clone(),
-                        &p.binding.marker_names,
-                    )?),
+                let names = &p.binding.marker_names;
+                let (_, mapper) = match &mut self.mapper {
+                    Some(m) if m.0 == *names => m,
+                    slot => slot.insert((
+                        names.clone(),
+                        FrameMapper::owned(p.retarget.clone(), names)?,
+                    )),
                 };
                 if self.deltas.len() != mapper.markers() {
                     self.deltas = vec![[0.0; 3]; mapper.markers()];
