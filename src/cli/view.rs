@@ -298,7 +298,7 @@ impl App {
         };
         let (deltas, head) = match &mut self.live {
             Some(live) => {
-                live.poll(&s.p, s.rig.as_mut())?;
+                live.poll(s)?;
                 if live.deltas.len() != m {
                     live.deltas = vec![[0.0; 3]; m];
                 }
@@ -480,9 +480,6 @@ impl App {
                 w.config.format,
                 false,
             )?;
-            if let Some(live) = self.live.as_mut() {
-                live.rebound();
-            }
             eprintln!("now {}", w.scene.method.name());
         }
         Ok(())

@@ -5,7 +5,7 @@
 //! performer's own first complete frame is their rest, their motion carried onto the
 //! reference's (`LiveSteadier::rebased`).
 
-use crate::deform::frames::{mesh_pose, FrameMapper, HeadPose};
+use crate::deform::frames::{mesh_pose, HeadPose};
 use crate::experiment::chain::Prepared;
 use crate::live::{LiveSource, LiveStats, LiveSteadier};
 use crate::markerset::MarkerSet;
@@ -27,10 +27,6 @@ pub(super) struct Live {
     pub head: HeadPose,
     /// Frames handed over and steadied.
     pub frames: u64,
-    /// The binding's markers resolved against the retarget, with the names it was made for:
-    /// made at the first frame, and again for a binding of other markers or after a rebind
-    /// (`rebound`).
-    mapper: Option<(Vec<String>, FrameMapper<'static>)>,
 }
 
 impl Live {
@@ -67,22 +63,12 @@ impl Live {
             deltas: vec![[0.0; 3]; p.binding.marker_names.len()],
             head: HeadPose::IDENTITY,
             frames: 0,
-            mapper: None,
         })
-    }
-
-    /// The scene was bound again: the next frame resolves the new binding's markers.
-    pub fn rebound(&mut self) {
-        self.mapper = None;
     }
 
     /// Takes the newest frame waiting, if any, into `deltas` and `head`; whether one came.
     /// With `rig`, the frame is solved for the rig's weights and driven instead.
-    pub fn poll(
-        &mut self,
-        p: &Prepared,
-        rig: Option<&mut super::view_rig::RigPlay>,
-    ) -> Result<bool> {
+    pub fn poll(&mut self, scene: &mut super::view_scene::Scene) -> Result<bool> {
         let mut newest = None;
         while let Some(f) = self.source.next_frame(Duration::from_millis(1))? {
             newest = Some(f);
@@ -96,24 +82,21 @@ impl Live {
         for (s, c) in self.seen.iter_mut().zip(&self.columns) {
             *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
         }
-        match rig {
-            Some(rig) => rig.frame(&self.seen, &mut self.deltas)?,
-            None => {
-                let names = &p.binding.marker_names;
-                let (_, mapper) = match &mut self.mapper {
-                    Some(m) if m.0 == *names => m,
-                    slot => slot.insert((
-                        names.clone(),
-                        FrameMapper::owned(p.retarget.clone(), names)?,
-                    )),
-                };
+        match (&mut scene.rig, &mut scene.mapper) {
+            (Some(rig), _) => rig.frame(&self.seen, &mut self.deltas)?,
+            (None, Some(mapper)) => {
                 if self.deltas.len() != mapper.markers() {
                     self.deltas = vec![[0.0; 3]; mapper.markers()];
                 }
                 mapper.map(&self.seen, &mut self.deltas)?;
             }
+            (None, None) => anyhow::bail!("view: a scene without --rig lacks its marker mapper"),
         }
-        self.head = mesh_pose(&p.retarget, steady.head.rotation, steady.head.translation);
+        self.head = mesh_pose(
+            &scene.p.retarget,
+            steady.head.rotation,
+            steady.head.translation,
+        );
         self.markers = steady.markers;
         self.frames += 1;
         Ok(true)

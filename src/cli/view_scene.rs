@@ -3,7 +3,7 @@
 
 use crate::bind::Method;
 use crate::deform::engine::DeformEngine;
-use crate::deform::frames::FrameBatch;
+use crate::deform::frames::{FrameBatch, FrameMapper};
 use crate::experiment::chain::Prepared;
 use crate::gpu::GpuContext;
 use crate::markerset::MarkerSet;
@@ -28,6 +28,8 @@ pub(super) struct Scene {
     pub wrinkles: Option<(CompressionMeter, WrinkleBlender)>,
     /// `--rig`: the rig's solve and drive (the engine runs its virtual markers).
     pub rig: Option<super::view_rig::RigPlay>,
+    /// Without `--rig`: the binding's markers resolved against the retarget, for live frames.
+    pub mapper: Option<FrameMapper<'static>>,
 }
 
 impl Scene {
@@ -41,6 +43,13 @@ impl Scene {
     ) -> Result<Scene> {
         let keys: Vec<usize> = (0..p.take.frames()).collect();
         let mut batch = p.frame_batch(&keys)?;
+        let mapper = match rig {
+            true => None,
+            false => Some(FrameMapper::owned(
+                p.retarget.clone(),
+                &p.binding.marker_names,
+            )?),
+        };
         let rig = match rig {
             true => {
                 let play = super::view_rig::RigPlay::new(&p)?;
@@ -76,6 +85,7 @@ impl Scene {
             renderer,
             wrinkles,
             rig,
+            mapper,
         })
     }
 }

@@ -83,8 +83,6 @@ pub fn write_glb_with(
     let mut primitive = json!({ "attributes": attributes, "indices": indices });
     let mut mesh_json = json!({ "name": mesh.name });
     let mut animations = Vec::new();
-    // The mesh's own targets (a rig's blendshapes) are kept, named, at weight 0, unless a
-    // keyframe animation takes the targets' place.
     if let Some(a) = animation.filter(|a| a.offsets.len() != a.times_s.len() * n) {
         return Err(Error::invalid_field(
             "glTF export",
@@ -96,22 +94,25 @@ pub fn write_glb_with(
             ),
         ));
     }
+    // The mesh's own targets (a rig's blendshapes) are kept, named, at weight 0, unless a
+    // keyframe animation takes the targets' place.
     if animation.is_none() && n > 0 && !mesh.morph_targets.is_empty() {
-        let mut targets = Vec::with_capacity(mesh.morph_targets.len());
-        for t in mesh
+        if let Some(t) = mesh
             .morph_targets
             .iter()
-            .filter(|t| t.position_deltas.len() == n)
+            .find(|t| t.position_deltas.len() != n)
         {
-            targets.push(json!({ "POSITION": add_offsets(&mut bin, &t.position_deltas) }));
-        }
-        if targets.len() != mesh.morph_targets.len() {
             return Err(Error::invalid_field(
                 "glTF export",
-                "morph targets",
-                format!("a target does not hold one offset per vertex ({n})"),
+                format!("morph target '{}'", t.name),
+                format!("{} offsets for {n} vertices", t.position_deltas.len()),
             ));
         }
+        let targets: Vec<_> = mesh
+            .morph_targets
+            .iter()
+            .map(|t| json!({ "POSITION": add_offsets(&mut bin, &t.position_deltas) }))
+            .collect();
         mesh_json["weights"] = vec![0.0; targets.len()].into();
         let names: Vec<&str> = mesh.morph_targets.iter().map(|t| t.name.as_str()).collect();
         mesh_json["extras"] = json!({ "targetNames": names });
