@@ -5,17 +5,19 @@
 //! the markers and do not sag between them, unlike Gaussians. The lip and lid lines are cut
 //! open first (`Restriction::slit_edges`), so no weight passes across the mouth or an eye, and the
 //! surface farther than a few marker spacings from every marker is held to the rigid head
-//! motion. One sparse Cholesky factorisation (faer) serves every marker.
+//! motion. One sparse Cholesky factorisation (faer) serves every marker; on a mesh far finer
+//! than the markers' spacing it is made on a coarser level (`level`).
 
 use crate::error::{Error, Result};
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
-use faer::Mat;
 use glam::DVec3;
-use rayon::prelude::*;
+use level::{coarsen, Role, Solved, COARSEN_EDGES_PER_SPACING};
 use solve::solve;
 
+mod level;
 mod solve;
+mod system;
 
 /// A sparse column: (row, value) pairs.
 type SparseColumn = Vec<(u32, f64)>;
@@ -189,6 +191,12 @@ impl Graph {
     fn len(&self) -> usize {
         self.canon.len()
     }
+    /// Neighbours of `i` over kept edges (not cut, positive weight).
+    fn kept(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
+        (self.offsets[i]..self.offsets[i + 1])
+            .filter(|&t| self.w[t] > 0.0)
+            .map(|t| self.nbrs[t] as usize)
+    }
     /// Row i of K = D − W (the positive semi-definite cotangent Laplacian), as (column, value).
     fn k_row(&self, i: usize, out: &mut Vec<(u32, f64)>) {
         out.clear();
@@ -240,13 +248,33 @@ fn nearest_marker_distance(mesh: &Mesh, g: &Graph, sources: &[u32]) -> Vec<f64> 
 
 impl BiharmonicField {
     /// Solves the fields for markers at `marker_vertex`, with the edges of `cut` removed and
-    /// the surface beyond `reach` held to the head.
+    /// the surface beyond `reach` held to the head; on a mesh far finer than the markers'
+    /// spacing, on coarser levels (`level`).
     pub fn new(
         mesh: &Mesh,
         topo: &Topology,
         marker_vertex: &[u32],
         cut: &[(u32, u32)],
         reach: Reach,
+    ) -> Result<BiharmonicField> {
+        Self::coarsened_above(
+            mesh,
+            topo,
+            marker_vertex,
+            cut,
+            reach,
+            COARSEN_EDGES_PER_SPACING,
+        )
+    }
+
+    /// `new`, with levels coarsened while a marker spacing spans more than `edges` edges.
+    fn coarsened_above(
+        mesh: &Mesh,
+        topo: &Topology,
+        marker_vertex: &[u32],
+        cut: &[(u32, u32)],
+        reach: Reach,
+        edges: f64,
     ) -> Result<BiharmonicField> {
         let g = graph(mesh, topo, cut);
         let n = g.len();
@@ -263,7 +291,6 @@ impl BiharmonicField {
                 ));
             }
         }
-        // Anchors: far from every marker (or never reached), held at weight 0.
         let pos =
             |i: u32| glam::Vec3::from(mesh.positions[g.canon[i as usize] as usize]).as_dvec3();
         let mut spacing: Vec<f64> = handles
@@ -279,104 +306,46 @@ impl BiharmonicField {
         spacing.sort_by(f64::total_cmp);
         let spacing = spacing[m / 2];
         let near = nearest_marker_distance(mesh, &g, &handles);
-        // Compact id → column of the free system, or a role.
-        const HANDLE: u32 = u32::MAX - 1;
-        const ANCHOR: u32 = u32::MAX;
-        const FREE: u32 = 0;
-        let mut col: Vec<u32> = near
+        // Anchors: far from every marker (or never reached), held at weight 0.
+        let mut role: Vec<Role> = near
             .iter()
             .enumerate()
             .map(|(i, &d)| {
                 if d > reach.spacings(pos(i as u32)) * spacing {
-                    ANCHOR
+                    Role::Anchor
                 } else {
-                    FREE
+                    Role::Free
                 }
             })
             .collect();
-        let mut handle_of = vec![u32::MAX; n];
         for (j, &h) in handles.iter().enumerate() {
-            col[h as usize] = HANDLE;
-            handle_of[h as usize] = j as u32;
+            role[h as usize] = Role::Handle(j as u32);
         }
-        // Free vertices numbered densely (faer orders the factorisation by minimum degree).
-        let by_order: Vec<u32> = (0..n as u32).filter(|&i| col[i as usize] == FREE).collect();
-        let nf = by_order.len();
-        let mut order = vec![0u32; n];
-        for (k, &i) in by_order.iter().enumerate() {
-            order[i as usize] = k as u32;
+        let levels = coarsen(mesh, &g, &role, spacing / edges);
+        let (lg, lrole) = levels.last().map_or((&g, &role), |l| (&l.graph, &l.role));
+        let mut system = system::assemble(lg, lrole, m);
+        let (unknown, nf) = system::unknowns(lrole);
+        if nf > 0 {
+            solve(
+                nf,
+                system.col_ptr,
+                system.rows,
+                system.vals,
+                &mut system.rhs,
+            )?;
         }
-        // Q = K M⁻¹ K, column by column (lower triangle of the free block), and the free rows
-        // of −Q·(handle columns) as right-hand sides.
-        let columns: Vec<(SparseColumn, SparseColumn)> = by_order
-            .par_iter()
-            .map(|&j| j as usize)
-            .map_init(
-                || (vec![0.0f64; n], Vec::<u32>::new(), Vec::new(), Vec::new()),
-                |(acc, touched, kj, kk), j| {
-                    g.k_row(j, kj);
-                    for &(k, a) in kj.iter() {
-                        let scale = a / g.mass[k as usize];
-                        g.k_row(k as usize, kk);
-                        for &(i, b) in kk.iter() {
-                            if acc[i as usize] == 0.0 {
-                                touched.push(i);
-                            }
-                            acc[i as usize] += scale * b;
-                            if acc[i as usize] == 0.0 {
-                                acc[i as usize] = f64::MIN_POSITIVE; // keep it listed
-                            }
-                        }
-                    }
-                    let (mut lower, mut rhs) = (Vec::new(), Vec::new());
-                    for &i in touched.iter() {
-                        let v = std::mem::take(&mut acc[i as usize]);
-                        match col[i as usize] {
-                            HANDLE => rhs.push((handle_of[i as usize], -v)),
-                            ANCHOR => {}
-                            _ if order[i as usize] >= order[j] => {
-                                lower.push((order[i as usize], v))
-                            }
-                            _ => {}
-                        }
-                    }
-                    touched.clear();
-                    lower.sort_unstable_by_key(|e| e.0);
-                    (lower, rhs)
-                },
-            )
-            .collect();
-        let mut col_ptr = Vec::with_capacity(nf + 1);
-        col_ptr.push(0usize);
-        let (mut rows, mut vals) = (Vec::new(), Vec::new());
-        let mut b = Mat::<f64>::zeros(nf, m);
-        for (j, (lower, rhs)) in columns.into_iter().enumerate() {
-            for (i, v) in lower {
-                rows.push(i as usize);
-                vals.push(v);
-            }
-            col_ptr.push(rows.len());
-            for (h, v) in rhs {
-                b[(j, h as usize)] = v;
-            }
-        }
+        let solved = Solved::new(&levels, lrole, &unknown, &system.rhs, m);
         let mut weights = vec![0.0f32; n * m];
         let (mut min_weight, mut undershooting) = (0.0f64, 0usize);
-        if nf > 0 {
-            solve(nf, col_ptr, rows, vals, &mut b)?;
-            for i in 0..n {
-                if col[i] == FREE {
-                    let r = order[i] as usize;
-                    let mut low = 0.0f64;
-                    for j in 0..m {
-                        let x = b[(r, j)];
-                        low = low.min(x);
-                        weights[i * m + j] = x as f32;
-                    }
-                    min_weight = min_weight.min(low);
-                    undershooting += usize::from(low < -UNDERSHOOT);
-                }
+        let mut field = vec![0.0f64; m];
+        for i in (0..n).filter(|&i| role[i] == Role::Free) {
+            solved.field(i, &mut field);
+            let low = field.iter().fold(0.0f64, |a, &x| a.min(x));
+            for (w, &x) in weights[i * m..(i + 1) * m].iter_mut().zip(&field) {
+                *w = x as f32;
             }
+            min_weight = min_weight.min(low);
+            undershooting += usize::from(low < -UNDERSHOOT);
         }
         for (j, &h) in handles.iter().enumerate() {
             weights[h as usize * m + j] = 1.0;
@@ -384,9 +353,9 @@ impl BiharmonicField {
         // A part of the mesh no marker reaches along the surface (teeth, a mouth bag or lashes
         // modelled apart from the skin) has no field: `bind` weighs it in the projection.
         let part_row: Vec<u32> = (0..n)
-            .map(|i| match (near[i].is_finite(), col[i]) {
+            .map(|i| match (near[i].is_finite(), role[i]) {
                 (false, _) => DETACHED,
-                (true, ANCHOR) => u32::MAX,
+                (true, Role::Anchor) => u32::MAX,
                 _ => i as u32,
             })
             .collect();
@@ -528,6 +497,62 @@ mod tests {
         eprintln!("below the slit, the marker above it: {w_cut:.4} cut, {w_whole:.4} whole");
         assert!(w_whole > 0.1, "{w_whole}");
         assert!(w_cut < 0.25 * w_whole, "{w_cut} vs {w_whole}");
+    }
+
+    #[test]
+    fn coarser_levels_keep_the_fields_of_a_fine_mesh() {
+        // Markers 51 edges apart (their median spacing) on a 121 × 121 grid, two of them 16
+        // apart across a slit: solved exactly, and on one and on two coarser levels.
+        let n = 121;
+        let mesh = grid(n);
+        let topo = Topology::new(&mesh);
+        let at = |x: u32, y: u32| y * n + x;
+        let markers = [
+            at(20, 20),
+            at(100, 20),
+            at(60, 52),
+            at(60, 68),
+            at(20, 100),
+            at(100, 100),
+        ];
+        let spacing = 40f64.hypot(32.0);
+        let cut: Vec<(u32, u32)> = (40..=80)
+            .flat_map(|x| [(at(x, 60), at(x, 59)), (at(x, 60), at(x - 1, 59))])
+            .collect();
+        let solve = |edges: f64| {
+            BiharmonicField::coarsened_above(&mesh, &topo, &markers, &cut, Reach::UNIFORM, edges)
+                .unwrap()
+        };
+        let exact = solve(f64::INFINITY);
+        for (edges, levels) in [(35.0, 1), (20.0, 2)] {
+            let g = graph(&mesh, &topo, &cut);
+            let role: Vec<Role> = (0..g.len()).map(|_| Role::Free).collect();
+            assert_eq!(coarsen(&mesh, &g, &role, spacing / edges).len(), levels);
+            let coarse = solve(edges);
+            let mut worst = 0.0f64;
+            for v in 0..mesh.vertex_count() {
+                let (a, b) = (weights_of(&exact, v, 6), weights_of(&coarse, v, 6));
+                let sum: f64 = b.iter().sum();
+                assert!(sum < 1.0 + 1e-6, "vertex {v}: Σw = {sum}");
+                for j in 0..6 {
+                    worst = worst.max((a[j] - b[j]).abs());
+                }
+            }
+            eprintln!("{levels} coarser levels: largest weight difference {worst:.4}");
+            // Measured 0.0015 and 0.053: two levels leave 15 edges per spacing, and the slit's
+            // free edge is discretised a little differently on each (K M⁻¹ K's implicit
+            // boundary condition; Stein et al. 2018).
+            assert!(worst < [0.01, 0.1][levels - 1], "{levels} levels: {worst}");
+            for (j, &v) in markers.iter().enumerate() {
+                assert!((weights_of(&coarse, v as usize, 6)[j] - 1.0).abs() < 1e-9);
+            }
+            // Across the slit: the marker below it barely reaches the vertex above it.
+            let (w_exact, w_coarse) = (
+                weights_of(&exact, at(60, 61) as usize, 6)[2],
+                weights_of(&coarse, at(60, 61) as usize, 6)[2],
+            );
+            assert!(w_coarse < w_exact + 0.02, "{w_coarse} vs {w_exact}");
+        }
     }
 
     #[test]

@@ -64,6 +64,11 @@ pub struct FidelityArgs {
     /// positions ([vertices, 3]) in a second file beside it (`…_rest.npy`), for analysis.
     #[arg(long)]
     vertex_errors: Option<PathBuf>,
+    /// Subdivide the mesh (and its morph targets) uniformly until it has at least this many
+    /// vertices before sampling and binding: the fidelity of a mesh far finer than the markers,
+    /// on the same surface and the same performance.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=50_000_000))]
+    subdivide_to: Option<u64>,
     #[arg(long)]
     json: bool,
 }
@@ -89,7 +94,11 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
     };
     let corr = Correspondence::load(&corr_path)?;
     let set = super::marker_set_for(None, &corr)?;
-    let mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref())?;
+    let mut mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref())?;
+    // Subdivision keeps the original vertices first, so the correspondence still holds.
+    if let Some(n) = args.subdivide_to {
+        mesh = crate::mesh::subdivide::subdivide_to(&mesh, n as usize);
+    }
     corr.validate(&corr_path, mesh.vertex_count(), Some(&set))?;
     let synthetic = match (&args.synthetic, &args.mesh) {
         (Some(s), _) => Some(s.clone()),

@@ -1,0 +1,303 @@
+//! Coarser levels for meshes far finer than the markers. The fields vary over a marker
+//! spacing; on a scan or a subdivided head of a million vertices that is forty edges or more,
+//! and the exact system's factorisation is most of the binding's time. There the fields are
+//! solved on a coarser level and interpolated back, as algebraic multigrid builds its levels
+//! (Ruge & Stüben 1987): a maximal independent set of the vertices (the markers' first) is
+//! kept, every other vertex interpolates its kept neighbours, and the coarse Laplacian is the
+//! Galerkin product Pᵀ K P with lumped areas Pᵀ M 1. Its K M⁻¹ K is then the same mixed
+//! discretisation of the bi-Laplacian one level coarser (a Galerkin product of the fine
+//! bi-Laplacian itself would not do: piecewise-linear fields have kinks whose Laplacian energy
+//! grows without bound as the fine edges shorten). Only kept edges interpolate, so the cuts
+//! stay cut; the markers stay exact and the held surface at zero.
+
+use super::Graph;
+use crate::mesh::Mesh;
+use faer::Mat;
+use rayon::prelude::*;
+
+/// A vertex's role in the solve.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(super) enum Role {
+    /// Solved for.
+    Free,
+    /// Marker `j`'s vertex: 1 in its own field, 0 in the others.
+    Handle(u32),
+    /// Held to the head: 0 in every field.
+    Anchor,
+}
+
+/// A level is coarsened while the markers' median spacing spans more than this many of its
+/// mean free edges (a level lengthens the mean edge 1.5–2 times). Measured on the embedded
+/// head subdivided to 1.07 M vertices (README): its 41 edges per spacing are solved one level
+/// coarser, at 22, with the fidelity as exact; the benchmark's own heads (3.8 and 2.6) never.
+pub const COARSEN_EDGES_PER_SPACING: f64 = 30.0;
+
+/// One level coarser than a graph: its own graph and roles, and how the finer vertices
+/// interpolate it.
+pub(super) struct Coarser {
+    /// The coarse graph; `canon` names each coarse vertex's mesh vertex, `id` is empty.
+    pub graph: Graph,
+    pub role: Vec<Role>,
+    /// Finer vertex → (coarse vertex, coefficient), CSR.
+    offsets: Vec<usize>,
+    terms: Vec<(u32, f64)>,
+}
+
+impl Coarser {
+    /// Coarsens `g` (roles `role`): markers first, then every vertex none of whose kept
+    /// neighbours is kept yet, in order. A free vertex interpolates every kept neighbour, a
+    /// held one only held ones (it stays zero), by inverse edge length: linear at the
+    /// midpoint of an edge between two kept vertices.
+    pub fn new(mesh: &Mesh, g: &Graph, role: &[Role]) -> Coarser {
+        let n = g.len();
+        let mut coarse = vec![u32::MAX; n];
+        let mut kept_vertices = Vec::new();
+        let mut keep = |i: usize, coarse: &mut Vec<u32>| {
+            coarse[i] = kept_vertices.len() as u32;
+            kept_vertices.push(i);
+        };
+        for i in (0..n).filter(|&i| matches!(role[i], Role::Handle(_))) {
+            keep(i, &mut coarse);
+        }
+        for i in 0..n {
+            if coarse[i] == u32::MAX && !g.kept(i).any(|u| coarse[u] != u32::MAX) {
+                keep(i, &mut coarse);
+            }
+        }
+        let pos = |i: usize| glam::Vec3::from(mesh.positions[g.canon[i] as usize]).as_dvec3();
+        let mut offsets = vec![0usize];
+        let mut terms = Vec::new();
+        for i in 0..n {
+            if coarse[i] != u32::MAX {
+                terms.push((coarse[i], 1.0));
+            } else {
+                let start = terms.len();
+                for u in g.kept(i).filter(|&u| coarse[u] != u32::MAX) {
+                    if role[i] == Role::Anchor && role[u] != Role::Anchor {
+                        continue;
+                    }
+                    let w = 1.0 / pos(i).distance(pos(u)).max(f64::MIN_POSITIVE);
+                    terms.push((coarse[u], w));
+                }
+                let total: f64 = terms[start..].iter().map(|t| t.1).sum();
+                for t in &mut terms[start..] {
+                    t.1 /= total;
+                }
+            }
+            offsets.push(terms.len());
+        }
+        let mut level = Coarser {
+            graph: Graph {
+                canon: kept_vertices.iter().map(|&i| g.canon[i]).collect(),
+                id: Vec::new(),
+                offsets: Vec::new(),
+                nbrs: Vec::new(),
+                w: Vec::new(),
+                mass: Vec::new(),
+            },
+            role: kept_vertices.iter().map(|&i| role[i]).collect(),
+            offsets,
+            terms,
+        };
+        level.galerkin(g, &kept_vertices);
+        level
+    }
+
+    /// Finer vertex `i`'s coarse vertices with their coefficients.
+    pub fn row(&self, i: usize) -> &[(u32, f64)] {
+        &self.terms[self.offsets[i]..self.offsets[i + 1]]
+    }
+
+    /// The coarse graph's edge weights, −(Pᵀ K P) off the diagonal, and lumped areas Pᵀ M 1.
+    fn galerkin(&mut self, g: &Graph, kept_vertices: &[usize]) {
+        let nc = kept_vertices.len();
+        // Pᵀ: coarse vertex → finer vertices interpolating it.
+        let mut spread: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nc];
+        let mut mass = vec![0.0f64; nc];
+        for i in 0..g.len() {
+            for &(c, p) in self.row(i) {
+                spread[c as usize].push((i as u32, p));
+                mass[c as usize] += p * g.mass[i];
+            }
+        }
+        let rows: Vec<Vec<(u32, f64)>> = spread
+            .par_iter()
+            .enumerate()
+            .map_init(
+                || {
+                    (
+                        vec![0.0f64; g.len()],
+                        Vec::new(),
+                        vec![0.0f64; nc],
+                        Vec::new(),
+                        Vec::new(),
+                    )
+                },
+                |(fine, fine_touched, acc, touched, k_row), (c, column)| {
+                    // K P e_c on the finer vertices, then Pᵀ of it.
+                    for &(i, p) in column {
+                        g.k_row(i as usize, k_row);
+                        for &(l, k) in k_row.iter() {
+                            if fine[l as usize] == 0.0 {
+                                fine_touched.push(l);
+                            }
+                            fine[l as usize] += p * k;
+                        }
+                    }
+                    for &l in fine_touched.iter() {
+                        let v = std::mem::take(&mut fine[l as usize]);
+                        for &(d, q) in self.row(l as usize) {
+                            if d as usize != c {
+                                if acc[d as usize] == 0.0 {
+                                    touched.push(d);
+                                }
+                                acc[d as usize] += q * v;
+                            }
+                        }
+                    }
+                    fine_touched.clear();
+                    let mut row: Vec<(u32, f64)> = touched
+                        .drain(..)
+                        .map(|d| (d, -std::mem::take(&mut acc[d as usize])))
+                        .filter(|e| e.1 != 0.0) // listed twice after cancelling to zero
+                        .collect();
+                    row.sort_unstable_by_key(|e| e.0);
+                    row
+                },
+            )
+            .collect();
+        let coarse = &mut self.graph;
+        coarse.offsets = Vec::with_capacity(nc + 1);
+        coarse.offsets.push(0);
+        for row in rows {
+            for (d, w) in row {
+                coarse.nbrs.push(d);
+                // Interpolation can leave a pair with a negative weight; clipped, as the
+                // finest level's obtuse cotangents are, the operator stays an M-matrix.
+                coarse.w.push(w.max(0.0));
+            }
+            coarse.offsets.push(coarse.nbrs.len());
+        }
+        let mean = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
+        coarse.mass = mass
+            .into_iter()
+            .map(|m| m.max(1e-6 * mean).max(f64::MIN_POSITIVE))
+            .collect();
+    }
+}
+
+/// Coarser levels of `g` while its mean free edge is shorter than `edge` (none when it is
+/// not, or when a level would no longer shrink).
+pub(super) fn coarsen(mesh: &Mesh, g: &Graph, role: &[Role], edge: f64) -> Vec<Coarser> {
+    let mut levels: Vec<Coarser> = Vec::new();
+    loop {
+        let (lg, lrole) = levels.last().map_or((g, role), |l| (&l.graph, &l.role));
+        if mean_free_edge(mesh, lg, lrole) >= edge {
+            return levels;
+        }
+        let next = Coarser::new(mesh, lg, lrole);
+        if next.graph.len() >= lg.len() {
+            return levels;
+        }
+        levels.push(next);
+    }
+}
+
+/// The solved fields, read at the finest level's free vertices.
+pub(super) enum Solved<'a> {
+    /// Solved on the finest level: unknowns by vertex, the solution by unknown.
+    Exact { unknown: &'a [u32], y: &'a Mat<f64> },
+    /// Solved on a coarser level: the first coarser level, and every field at each of its
+    /// vertices (`m` per vertex), prolonged from the coarsest.
+    Coarse {
+        level: &'a Coarser,
+        values: Vec<f64>,
+    },
+}
+
+impl<'a> Solved<'a> {
+    pub fn new(
+        levels: &'a [Coarser],
+        solved_role: &[Role],
+        unknown: &'a [u32],
+        y: &'a Mat<f64>,
+        m: usize,
+    ) -> Solved<'a> {
+        let Some(first) = levels.first() else {
+            return Solved::Exact { unknown, y };
+        };
+        let mut values = vec![0.0f64; solved_role.len() * m];
+        for (i, row) in values.chunks_mut(m).enumerate() {
+            match solved_role[i] {
+                Role::Free => {
+                    for (j, x) in row.iter_mut().enumerate() {
+                        *x = y[(unknown[i] as usize, j)];
+                    }
+                }
+                Role::Handle(h) => row[h as usize] = 1.0,
+                Role::Anchor => {}
+            }
+        }
+        for pair in levels.windows(2).rev() {
+            let (finer, coarse) = (&pair[0], &pair[1]);
+            let mut next = vec![0.0f64; finer.role.len() * m];
+            for (i, row) in next.chunks_mut(m).enumerate() {
+                match finer.role[i] {
+                    Role::Free => interpolate(coarse, i, &values, row),
+                    Role::Handle(h) => row[h as usize] = 1.0,
+                    Role::Anchor => {}
+                }
+            }
+            values = next;
+        }
+        Solved::Coarse {
+            level: first,
+            values,
+        }
+    }
+
+    /// Every field at free vertex `i` of the finest level, into `out`.
+    pub fn field(&self, i: usize, out: &mut [f64]) {
+        match self {
+            Solved::Exact { unknown, y } => {
+                for (j, x) in out.iter_mut().enumerate() {
+                    *x = y[(unknown[i] as usize, j)];
+                }
+            }
+            Solved::Coarse { level, values } => interpolate(level, i, values, out),
+        }
+    }
+}
+
+/// Vertex `i` of the level finer than `coarse`, interpolated from `values` at its vertices.
+fn interpolate(coarse: &Coarser, i: usize, values: &[f64], out: &mut [f64]) {
+    let m = out.len();
+    out.fill(0.0);
+    for &(c, p) in coarse.row(i) {
+        for (x, v) in out
+            .iter_mut()
+            .zip(&values[c as usize * m..(c as usize + 1) * m])
+        {
+            *x += p * v;
+        }
+    }
+}
+
+/// Mean length of the kept edges at free vertices: the resolution the fields are solved at.
+fn mean_free_edge(mesh: &Mesh, g: &Graph, role: &[Role]) -> f64 {
+    let pos = |i: usize| glam::Vec3::from(mesh.positions[g.canon[i] as usize]).as_dvec3();
+    let (mut total, mut count) = (0.0, 0usize);
+    for i in (0..g.len()).filter(|&i| role[i] == Role::Free) {
+        for t in g.offsets[i]..g.offsets[i + 1] {
+            if g.w[t] > 0.0 {
+                total += pos(i).distance(pos(g.nbrs[t] as usize));
+                count += 1;
+            }
+        }
+    }
+    if count == 0 {
+        f64::INFINITY
+    } else {
+        total / count as f64
+    }
+}
