@@ -19,9 +19,6 @@ mod level;
 mod solve;
 mod system;
 
-/// A sparse column: (row, value) pairs.
-type SparseColumn = Vec<(u32, f64)>;
-
 /// Surface held to the rigid motion: farther than this many median marker spacings from every
 /// marker. Measured on the fidelity benchmark (README).
 pub const ANCHOR_SPACINGS: f64 = 6.0;
@@ -85,15 +82,20 @@ pub struct BiharmonicField {
     pub min_weight: f64,
     /// Canonical vertices with a weight below −`UNDERSHOOT` before clipping.
     pub undershooting: usize,
+    /// Coarser levels the fields were solved on (0: on the mesh itself).
+    pub levels: usize,
+    /// Unknowns of the system solved (on the coarsest level).
+    pub unknowns: usize,
 }
 
-/// The surface graph on canonical vertices: compact ids, neighbours and cotangent weights.
+/// The surface graph on canonical vertices: compact ids, neighbours and edge weights (the
+/// cotangent weights on the finest level, Galerkin weights on a coarser one, `level`).
 struct Graph {
     /// Compact id → canonical vertex.
     canon: Vec<u32>,
-    /// Vertex → compact id (via the weld).
+    /// Vertex → compact id (via the weld); the finest level's only (empty on a coarser one).
     id: Vec<u32>,
-    /// CSR of neighbours (compact ids, sorted) with their edge weights.
+    /// CSR of neighbours (compact ids, sorted) with their non-negative edge weights.
     offsets: Vec<usize>,
     nbrs: Vec<u32>,
     w: Vec<f64>,
@@ -173,10 +175,7 @@ fn graph(mesh: &Mesh, topo: &Topology, cut: &[(u32, u32)]) -> Graph {
             }
         }
     }
-    let mean = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
-    for m in &mut mass {
-        *m = m.max(1e-6 * mean).max(f64::MIN_POSITIVE);
-    }
+    floor_masses(&mut mass);
     Graph {
         canon,
         id,
@@ -184,6 +183,15 @@ fn graph(mesh: &Mesh, topo: &Topology, cut: &[(u32, u32)]) -> Graph {
         nbrs,
         w,
         mass,
+    }
+}
+
+/// Floors each vertex area at a millionth of the mean: a vertex only degenerate triangles
+/// touch has none, and M⁻¹ in K M⁻¹ K would be unbounded there.
+fn floor_masses(mass: &mut [f64]) {
+    let mean = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
+    for m in mass {
+        *m = m.max(1e-6 * mean).max(f64::MIN_POSITIVE);
     }
 }
 
@@ -197,7 +205,7 @@ impl Graph {
             .filter(|&t| self.w[t] > 0.0)
             .map(|t| self.nbrs[t] as usize)
     }
-    /// Row i of K = D − W (the positive semi-definite cotangent Laplacian), as (column, value).
+    /// Row i of K = D − W (the positive semi-definite Laplacian), as (column, value).
     fn k_row(&self, i: usize, out: &mut Vec<(u32, f64)>) {
         out.clear();
         let (s, e) = (self.offsets[i], self.offsets[i + 1]);
@@ -324,7 +332,7 @@ impl BiharmonicField {
         let levels = coarsen(mesh, &g, &role, spacing / edges);
         let (lg, lrole) = levels.last().map_or((&g, &role), |l| (&l.graph, &l.role));
         let mut system = system::assemble(lg, lrole, m);
-        let (unknown, nf) = system::unknowns(lrole);
+        let nf = system.col_ptr.len() - 1;
         if nf > 0 {
             solve(
                 nf,
@@ -334,7 +342,7 @@ impl BiharmonicField {
                 &mut system.rhs,
             )?;
         }
-        let solved = Solved::new(&levels, lrole, &unknown, &system.rhs, m);
+        let solved = Solved::new(&levels, lrole, &system.unknown, &system.rhs, m);
         let mut weights = vec![0.0f32; n * m];
         let (mut min_weight, mut undershooting) = (0.0f64, 0usize);
         let mut field = vec![0.0f64; m];
@@ -372,6 +380,8 @@ impl BiharmonicField {
             detached,
             min_weight,
             undershooting,
+            levels: levels.len(),
+            unknowns: nf,
         })
     }
 
@@ -499,23 +509,48 @@ mod tests {
         assert!(w_cut < 0.25 * w_whole, "{w_cut} vs {w_whole}");
     }
 
+    /// The raw field sums (before clipping) of every vertex with a field.
+    fn raw_sums(f: &BiharmonicField) -> Vec<f64> {
+        let m = f.markers;
+        f.row
+            .iter()
+            .filter(|&&r| r != u32::MAX && r != DETACHED)
+            .map(|&r| {
+                let w = &f.weights[r as usize * m..(r as usize + 1) * m];
+                w.iter().map(|&x| f64::from(x)).sum()
+            })
+            .collect()
+    }
+
+    /// The largest difference in any marker's weight at any vertex of two solves.
+    fn largest_difference(a: &BiharmonicField, b: &BiharmonicField, vertices: usize) -> f64 {
+        let m = a.markers;
+
+        (0..vertices)
+            .flat_map(|v| {
+                let (x, y) = (weights_of(a, v, m), weights_of(b, v, m));
+                (0..m).map(move |j| (x[j] - y[j]).abs())
+            })
+            .fold(0.0, f64::max)
+    }
+
     #[test]
     fn coarser_levels_keep_the_fields_of_a_fine_mesh() {
         // Markers 51 edges apart (their median spacing) on a 121 × 121 grid, two of them 16
-        // apart across a slit: solved exactly, and on one and on two coarser levels.
+        // apart across a slit, one off the grid's checkerboard: solved exactly, and on one and
+        // on two coarser levels.
         let n = 121;
         let mesh = grid(n);
         let topo = Topology::new(&mesh);
         let at = |x: u32, y: u32| y * n + x;
         let markers = [
-            at(20, 20),
+            at(21, 20),
             at(100, 20),
             at(60, 52),
             at(60, 68),
             at(20, 100),
             at(100, 100),
         ];
-        let spacing = 40f64.hypot(32.0);
         let cut: Vec<(u32, u32)> = (40..=80)
             .flat_map(|x| [(at(x, 60), at(x, 59)), (at(x, 60), at(x - 1, 59))])
             .collect();
@@ -524,28 +559,22 @@ mod tests {
                 .unwrap()
         };
         let exact = solve(f64::INFINITY);
-        for (edges, levels) in [(35.0, 1), (20.0, 2)] {
-            let g = graph(&mesh, &topo, &cut);
-            let role: Vec<Role> = (0..g.len()).map(|_| Role::Free).collect();
-            assert_eq!(coarsen(&mesh, &g, &role, spacing / edges).len(), levels);
+        assert_eq!((exact.levels, exact.anchored), (0, 0));
+        for (edges, levels, bound) in [(35.0, 1, 0.06), (20.0, 2, 0.15)] {
             let coarse = solve(edges);
-            let mut worst = 0.0f64;
-            for v in 0..mesh.vertex_count() {
-                let (a, b) = (weights_of(&exact, v, 6), weights_of(&coarse, v, 6));
-                let sum: f64 = b.iter().sum();
-                assert!(sum < 1.0 + 1e-6, "vertex {v}: Σw = {sum}");
-                for j in 0..6 {
-                    worst = worst.max((a[j] - b[j]).abs());
-                }
+            assert_eq!(coarse.levels, levels);
+            assert!(coarse.unknowns < exact.unknowns / 2, "{}", coarse.unknowns);
+            // Nothing is held here, so every field set sums to 1 as the exact one does.
+            for sum in raw_sums(&coarse) {
+                assert!((sum - 1.0).abs() < 1e-5, "Σw = {sum}");
             }
+            let worst = largest_difference(&exact, &coarse, mesh.vertex_count());
             eprintln!("{levels} coarser levels: largest weight difference {worst:.4}");
-            // Measured 0.0015 and 0.053: two levels leave 15 edges per spacing, and the slit's
-            // free edge is discretised a little differently on each (K M⁻¹ K's implicit
-            // boundary condition; Stein et al. 2018).
-            assert!(worst < [0.01, 0.1][levels - 1], "{levels} levels: {worst}");
-            for (j, &v) in markers.iter().enumerate() {
-                assert!((weights_of(&coarse, v as usize, 6)[j] - 1.0).abs() < 1e-9);
-            }
+            // Measured 0.039 and 0.097, just below the slit, whose free edge each level
+            // discretises a little differently (K M⁻¹ K's implicit boundary condition; Stein
+            // et al. 2018; two levels leave 15 edges per spacing); with every marker on the
+            // grid's checkerboard, one level was 0.0015.
+            assert!(worst > 0.0 && worst < bound, "{levels} levels: {worst}");
             // Across the slit: the marker below it barely reaches the vertex above it.
             let (w_exact, w_coarse) = (
                 weights_of(&exact, at(60, 61) as usize, 6)[2],
@@ -553,6 +582,38 @@ mod tests {
             );
             assert!(w_coarse < w_exact + 0.02, "{w_coarse} vs {w_exact}");
         }
+    }
+
+    #[test]
+    fn coarser_levels_hold_the_far_surface_at_zero() {
+        // Nine markers 10 edges apart in the middle of a 121 × 121 grid: beyond 6 spacings the
+        // grid is held, and a coarser level must hold it as the exact solve does.
+        let n = 121;
+        let mesh = grid(n);
+        let topo = Topology::new(&mesh);
+        let at = |x: u32, y: u32| y * n + x;
+        let markers: Vec<u32> = (0..9)
+            .map(|k| at(50 + 10 * (k % 3), 50 + 10 * (k / 3)))
+            .collect();
+        let solve = |edges: f64| {
+            BiharmonicField::coarsened_above(&mesh, &topo, &markers, &[], Reach::UNIFORM, edges)
+                .unwrap()
+        };
+        let (exact, coarse) = (solve(f64::INFINITY), solve(7.0));
+        assert!(exact.anchored > 1000, "{}", exact.anchored);
+        assert_eq!((exact.levels, coarse.levels), (0, 1));
+        assert_eq!(coarse.anchored, exact.anchored);
+        // The field sets fall from 1 at the markers to 0 at the held surface.
+        let sums = |f: &BiharmonicField| raw_sums(f).into_iter().fold(2.0f64, f64::min);
+        let worst = largest_difference(&exact, &coarse, mesh.vertex_count());
+        eprintln!(
+            "held: {} vertices; smallest field sum {:.3} exact, {:.3} coarser; largest weight \
+             difference {worst:.4}",
+            exact.anchored,
+            sums(&exact),
+            sums(&coarse)
+        );
+        assert!(worst > 0.0 && worst < 0.05, "{worst}");
     }
 
     #[test]

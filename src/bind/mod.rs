@@ -422,6 +422,13 @@ fn binding_notes(
             biharmonic::UNDERSHOOT,
             f.min_weight
         ));
+        if f.levels > 0 {
+            notes.push(format!(
+                "biharmonic: the mesh's edges are short against the markers' spacing, so the \
+                 fields were solved {} level(s) coarser, on {} unknowns, and interpolated back",
+                f.levels, f.unknowns
+            ));
+        }
     }
     if let Some(j) = jaw {
         notes.push(format!(

@@ -1,10 +1,12 @@
 //! Coarser levels for meshes far finer than the markers. The fields vary over a marker
 //! spacing; on a scan or a subdivided head of a million vertices that is forty edges or more,
 //! and the exact system's factorisation is most of the binding's time. There the fields are
-//! solved on a coarser level and interpolated back, as algebraic multigrid builds its levels
-//! (Ruge & Stüben 1987): a maximal independent set of the vertices (the markers' first) is
-//! kept, every other vertex interpolates its kept neighbours, and the coarse Laplacian is the
-//! Galerkin product Pᵀ K P with lumped areas Pᵀ M 1. Its K M⁻¹ K is then the same mixed
+//! solved on a coarser level and interpolated back, in the way of algebraic multigrid's
+//! Galerkin coarse operators (Ruge & Stüben 1987), here with a plain greedy independent set
+//! and geometric interpolation: a maximal independent set of the vertices (the markers'
+//! first) is kept, every other vertex interpolates its kept neighbours, and the coarse
+//! Laplacian is the Galerkin product Pᵀ K P (its negative off-diagonals clipped, as the
+//! finest level's are) with lumped areas Pᵀ M 1. Its K M⁻¹ K is then the same mixed
 //! discretisation of the bi-Laplacian one level coarser (a Galerkin product of the fine
 //! bi-Laplacian itself would not do: piecewise-linear fields have kinks whose Laplacian energy
 //! grows without bound as the fine edges shorten). Only kept edges interpolate, so the cuts
@@ -30,13 +32,14 @@ pub(super) enum Role {
 /// mean free edges (a level lengthens the mean edge 1.5–2 times). Measured on the embedded
 /// head subdivided to 1.07 M vertices (README): its 41 edges per spacing are solved one level
 /// coarser, at 22, with the fidelity as exact; the benchmark's own heads (3.8 and 2.6) never.
-pub const COARSEN_EDGES_PER_SPACING: f64 = 30.0;
+pub(super) const COARSEN_EDGES_PER_SPACING: f64 = 30.0;
 
 /// One level coarser than a graph: its own graph and roles, and how the finer vertices
 /// interpolate it.
 pub(super) struct Coarser {
     /// The coarse graph; `canon` names each coarse vertex's mesh vertex, `id` is empty.
     pub graph: Graph,
+    /// Each coarse vertex's role (its finer vertex's).
     pub role: Vec<Role>,
     /// Finer vertex → (coarse vertex, coefficient), CSR.
     offsets: Vec<usize>,
@@ -44,48 +47,13 @@ pub(super) struct Coarser {
 }
 
 impl Coarser {
-    /// Coarsens `g` (roles `role`): markers first, then every vertex none of whose kept
-    /// neighbours is kept yet, in order. A free vertex interpolates every kept neighbour, a
-    /// held one only held ones (it stays zero), by inverse edge length: linear at the
-    /// midpoint of an edge between two kept vertices.
-    pub fn new(mesh: &Mesh, g: &Graph, role: &[Role]) -> Coarser {
-        let n = g.len();
-        let mut coarse = vec![u32::MAX; n];
-        let mut kept_vertices = Vec::new();
-        let mut keep = |i: usize, coarse: &mut Vec<u32>| {
-            coarse[i] = kept_vertices.len() as u32;
-            kept_vertices.push(i);
-        };
-        for i in (0..n).filter(|&i| matches!(role[i], Role::Handle(_))) {
-            keep(i, &mut coarse);
+    /// One level coarser than `g` (roles `role`), or `None` when it would not shrink.
+    pub fn new(mesh: &Mesh, g: &Graph, role: &[Role]) -> Option<Coarser> {
+        let (coarse, kept_vertices) = independent_set(g, role);
+        if kept_vertices.len() >= g.len() {
+            return None;
         }
-        for i in 0..n {
-            if coarse[i] == u32::MAX && !g.kept(i).any(|u| coarse[u] != u32::MAX) {
-                keep(i, &mut coarse);
-            }
-        }
-        let pos = |i: usize| glam::Vec3::from(mesh.positions[g.canon[i] as usize]).as_dvec3();
-        let mut offsets = vec![0usize];
-        let mut terms = Vec::new();
-        for i in 0..n {
-            if coarse[i] != u32::MAX {
-                terms.push((coarse[i], 1.0));
-            } else {
-                let start = terms.len();
-                for u in g.kept(i).filter(|&u| coarse[u] != u32::MAX) {
-                    if role[i] == Role::Anchor && role[u] != Role::Anchor {
-                        continue;
-                    }
-                    let w = 1.0 / pos(i).distance(pos(u)).max(f64::MIN_POSITIVE);
-                    terms.push((coarse[u], w));
-                }
-                let total: f64 = terms[start..].iter().map(|t| t.1).sum();
-                for t in &mut terms[start..] {
-                    t.1 /= total;
-                }
-            }
-            offsets.push(terms.len());
-        }
+        let (offsets, terms) = interpolation(mesh, g, role, &coarse);
         let mut level = Coarser {
             graph: Graph {
                 canon: kept_vertices.iter().map(|&i| g.canon[i]).collect(),
@@ -99,8 +67,8 @@ impl Coarser {
             offsets,
             terms,
         };
-        level.galerkin(g, &kept_vertices);
-        level
+        level.galerkin(g, kept_vertices.len());
+        Some(level)
     }
 
     /// Finer vertex `i`'s coarse vertices with their coefficients.
@@ -108,9 +76,11 @@ impl Coarser {
         &self.terms[self.offsets[i]..self.offsets[i + 1]]
     }
 
-    /// The coarse graph's edge weights, −(Pᵀ K P) off the diagonal, and lumped areas Pᵀ M 1.
-    fn galerkin(&mut self, g: &Graph, kept_vertices: &[usize]) {
-        let nc = kept_vertices.len();
+    /// The coarse graph: edge weights −(Pᵀ K P) off the diagonal, symmetrised (rows add up
+    /// in different orders) and clipped at zero as the finest level's obtuse cotangents are,
+    /// so the operator stays an M-matrix whose diagonal `k_row` sums from them (Pᵀ K P's own,
+    /// since P·1 = 1 and K·1 = 0); lumped areas Pᵀ M 1.
+    fn galerkin(&mut self, g: &Graph, nc: usize) {
         // Pᵀ: coarse vertex → finer vertices interpolating it.
         let mut spread: Vec<Vec<(u32, f64)>> = vec![Vec::new(); nc];
         let mut mass = vec![0.0f64; nc];
@@ -166,40 +136,112 @@ impl Coarser {
                 },
             )
             .collect();
+        let weight = |c: usize, d: u32| {
+            rows[c]
+                .binary_search_by_key(&d, |e| e.0)
+                .map_or(0.0, |k| rows[c][k].1)
+        };
+        let symmetric: Vec<Vec<(u32, f64)>> = (0..nc)
+            .into_par_iter()
+            .map(|c| {
+                rows[c]
+                    .iter()
+                    .map(|&(d, w)| (d, 0.5 * (w + weight(d as usize, c as u32))))
+                    .filter(|e| e.1 > 0.0)
+                    .collect()
+            })
+            .collect();
         let coarse = &mut self.graph;
         coarse.offsets = Vec::with_capacity(nc + 1);
         coarse.offsets.push(0);
-        for row in rows {
+        for row in symmetric {
             for (d, w) in row {
                 coarse.nbrs.push(d);
-                // Interpolation can leave a pair with a negative weight; clipped, as the
-                // finest level's obtuse cotangents are, the operator stays an M-matrix.
-                coarse.w.push(w.max(0.0));
+                coarse.w.push(w);
             }
             coarse.offsets.push(coarse.nbrs.len());
         }
-        let mean = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
-        coarse.mass = mass
-            .into_iter()
-            .map(|m| m.max(1e-6 * mean).max(f64::MIN_POSITIVE))
-            .collect();
+        super::floor_masses(&mut mass);
+        coarse.mass = mass;
     }
+}
+
+/// The vertices a coarser level keeps (vertex → coarse id, and the kept in coarse order): the
+/// markers first, then in order every free vertex none of whose neighbours over kept edges is
+/// kept yet, and every held one none of whose held neighbours is; so each vertex not kept has
+/// a kept neighbour to interpolate, and a held one a held neighbour.
+fn independent_set(g: &Graph, role: &[Role]) -> (Vec<u32>, Vec<usize>) {
+    let n = g.len();
+    let mut coarse = vec![u32::MAX; n];
+    let mut kept_vertices = Vec::new();
+    for i in (0..n).filter(|&i| matches!(role[i], Role::Handle(_))) {
+        coarse[i] = kept_vertices.len() as u32;
+        kept_vertices.push(i);
+    }
+    for i in 0..n {
+        let blocked = g
+            .kept(i)
+            .any(|u| coarse[u] != u32::MAX && (role[i] != Role::Anchor || role[u] == Role::Anchor));
+        if coarse[i] == u32::MAX && !blocked {
+            coarse[i] = kept_vertices.len() as u32;
+            kept_vertices.push(i);
+        }
+    }
+    (coarse, kept_vertices)
+}
+
+/// The prolongation P as CSR over the finer vertices: a kept vertex its coarse self; another
+/// free vertex every kept neighbour, a held one only held ones (it stays zero), by inverse
+/// edge length, which is linear at the midpoint of an edge between two kept vertices. Every
+/// row sums to 1 (`independent_set` leaves none empty).
+fn interpolation(
+    mesh: &Mesh,
+    g: &Graph,
+    role: &[Role],
+    coarse: &[u32],
+) -> (Vec<usize>, Vec<(u32, f64)>) {
+    let pos = |i: usize| glam::Vec3::from(mesh.positions[g.canon[i] as usize]).as_dvec3();
+    let mut offsets = vec![0usize];
+    let mut terms = Vec::new();
+    for i in 0..g.len() {
+        if coarse[i] != u32::MAX {
+            terms.push((coarse[i], 1.0));
+        } else {
+            let start = terms.len();
+            for u in g.kept(i).filter(|&u| coarse[u] != u32::MAX) {
+                if role[i] == Role::Anchor && role[u] != Role::Anchor {
+                    continue;
+                }
+                let w = 1.0 / pos(i).distance(pos(u)).max(f64::MIN_POSITIVE);
+                terms.push((coarse[u], w));
+            }
+            let total: f64 = terms[start..].iter().map(|t| t.1).sum();
+            for t in &mut terms[start..] {
+                t.1 /= total;
+            }
+        }
+        offsets.push(terms.len());
+    }
+    (offsets, terms)
 }
 
 /// Coarser levels of `g` while its mean free edge is shorter than `edge` (none when it is
 /// not, or when a level would no longer shrink).
 pub(super) fn coarsen(mesh: &Mesh, g: &Graph, role: &[Role], edge: f64) -> Vec<Coarser> {
     let mut levels: Vec<Coarser> = Vec::new();
+    // One marker has no spacing: nothing to coarsen against.
+    if !(edge.is_finite() && edge > 0.0) {
+        return levels;
+    }
     loop {
         let (lg, lrole) = levels.last().map_or((g, role), |l| (&l.graph, &l.role));
         if mean_free_edge(mesh, lg, lrole) >= edge {
             return levels;
         }
-        let next = Coarser::new(mesh, lg, lrole);
-        if next.graph.len() >= lg.len() {
-            return levels;
+        match Coarser::new(mesh, lg, lrole) {
+            Some(next) => levels.push(next),
+            None => return levels,
         }
-        levels.push(next);
     }
 }
 

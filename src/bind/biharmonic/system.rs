@@ -3,9 +3,12 @@
 //! own field and 0 in the others, the held surface at 0.
 
 use super::level::Role;
-use super::{Graph, SparseColumn};
+use super::Graph;
 use faer::Mat;
 use rayon::prelude::*;
+
+/// A sparse column: (row, value) pairs.
+type SparseColumn = Vec<(u32, f64)>;
 
 /// The lower triangle of the system (compressed columns over the free vertices, numbered in
 /// order) and its right-hand sides, one column per marker.
@@ -14,11 +17,13 @@ pub(super) struct System {
     pub rows: Vec<usize>,
     pub vals: Vec<f64>,
     pub rhs: Mat<f64>,
+    /// Each vertex's unknown (its row and column); `u32::MAX` for a vertex not free.
+    pub unknown: Vec<u32>,
 }
 
 /// Each vertex's unknown: the free vertices numbered densely in order (faer orders the
 /// factorisation by minimum degree); `u32::MAX` for the rest.
-pub(super) fn unknowns(role: &[Role]) -> (Vec<u32>, usize) {
+fn unknowns(role: &[Role]) -> (Vec<u32>, usize) {
     let mut next = 0u32;
     let unknown = role
         .iter()
@@ -96,5 +101,6 @@ pub(super) fn assemble(g: &Graph, role: &[Role], markers: usize) -> System {
         rows,
         vals,
         rhs,
+        unknown,
     }
 }
