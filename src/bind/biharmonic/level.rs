@@ -343,3 +343,117 @@ fn mean_free_edge(mesh: &Mesh, g: &Graph, role: &[Role]) -> f64 {
         total / count as f64
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{grid, weights_of};
+    use super::super::{BiharmonicField, Reach, DETACHED};
+    use crate::mesh::topology::Topology;
+
+    /// The raw field sums (before clipping) of every vertex with a field.
+    fn raw_sums(f: &BiharmonicField) -> Vec<f64> {
+        let m = f.markers;
+        f.row
+            .iter()
+            .filter(|&&r| r != u32::MAX && r != DETACHED)
+            .map(|&r| {
+                let w = &f.weights[r as usize * m..(r as usize + 1) * m];
+                w.iter().map(|&x| f64::from(x)).sum()
+            })
+            .collect()
+    }
+
+    /// The largest difference in any marker's weight at any vertex of two solves.
+    fn largest_difference(a: &BiharmonicField, b: &BiharmonicField, vertices: usize) -> f64 {
+        let m = a.markers;
+
+        (0..vertices)
+            .flat_map(|v| {
+                let (x, y) = (weights_of(a, v, m), weights_of(b, v, m));
+                (0..m).map(move |j| (x[j] - y[j]).abs())
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn coarser_levels_keep_the_fields_of_a_fine_mesh() {
+        // Markers 51 edges apart (their median spacing) on a 121 × 121 grid, two of them 16
+        // apart across a slit, one off the grid's checkerboard: solved exactly, and on one and
+        // on two coarser levels.
+        let n = 121;
+        let mesh = grid(n);
+        let topo = Topology::new(&mesh);
+        let at = |x: u32, y: u32| y * n + x;
+        let markers = [
+            at(21, 20),
+            at(100, 20),
+            at(60, 52),
+            at(60, 68),
+            at(20, 100),
+            at(100, 100),
+        ];
+        let cut: Vec<(u32, u32)> = (40..=80)
+            .flat_map(|x| [(at(x, 60), at(x, 59)), (at(x, 60), at(x - 1, 59))])
+            .collect();
+        let solve = |edges: f64| {
+            BiharmonicField::coarsened_above(&mesh, &topo, &markers, &cut, Reach::UNIFORM, edges)
+                .unwrap()
+        };
+        let exact = solve(f64::INFINITY);
+        assert_eq!((exact.levels, exact.anchored), (0, 0));
+        for (edges, levels, bound) in [(35.0, 1, 0.06), (20.0, 2, 0.15)] {
+            let coarse = solve(edges);
+            assert_eq!(coarse.levels, levels);
+            assert!(coarse.unknowns < exact.unknowns / 2, "{}", coarse.unknowns);
+            // Nothing is held here, so every field set sums to 1 as the exact one does.
+            for sum in raw_sums(&coarse) {
+                assert!((sum - 1.0).abs() < 1e-5, "Σw = {sum}");
+            }
+            let worst = largest_difference(&exact, &coarse, mesh.vertex_count());
+            eprintln!("{levels} coarser levels: largest weight difference {worst:.4}");
+            // Measured 0.039 and 0.097, just below the slit, whose free edge each level
+            // discretises a little differently (K M⁻¹ K's implicit boundary condition; Stein
+            // et al. 2018; two levels leave 15 edges per spacing); with every marker on the
+            // grid's checkerboard, one level was 0.0015.
+            assert!(worst > 0.0 && worst < bound, "{levels} levels: {worst}");
+            // Across the slit: the marker below it barely reaches the vertex above it.
+            let (w_exact, w_coarse) = (
+                weights_of(&exact, at(60, 61) as usize, 6)[2],
+                weights_of(&coarse, at(60, 61) as usize, 6)[2],
+            );
+            assert!(w_coarse < w_exact + 0.02, "{w_coarse} vs {w_exact}");
+        }
+    }
+
+    #[test]
+    fn coarser_levels_hold_the_far_surface_at_zero() {
+        // Nine markers 10 edges apart in the middle of a 121 × 121 grid: beyond 6 spacings the
+        // grid is held, and a coarser level must hold it as the exact solve does.
+        let n = 121;
+        let mesh = grid(n);
+        let topo = Topology::new(&mesh);
+        let at = |x: u32, y: u32| y * n + x;
+        let markers: Vec<u32> = (0..9)
+            .map(|k| at(50 + 10 * (k % 3), 50 + 10 * (k / 3)))
+            .collect();
+        let solve = |edges: f64| {
+            BiharmonicField::coarsened_above(&mesh, &topo, &markers, &[], Reach::UNIFORM, edges)
+                .unwrap()
+        };
+        let (exact, coarse) = (solve(f64::INFINITY), solve(7.0));
+        assert!(exact.anchored > 1000, "{}", exact.anchored);
+        assert_eq!((exact.levels, coarse.levels), (0, 1));
+        assert_eq!(coarse.anchored, exact.anchored);
+        // The field sets fall from 1 at the markers to 0 at the held surface.
+        let sums = |f: &BiharmonicField| raw_sums(f).into_iter().fold(2.0f64, f64::min);
+        let worst = largest_difference(&exact, &coarse, mesh.vertex_count());
+        eprintln!(
+            "held: {} vertices; smallest field sum {:.3} exact, {:.3} coarser; largest weight \
+             difference {worst:.4}",
+            exact.anchored,
+            sums(&exact),
+            sums(&coarse)
+        );
+        assert!(worst > 0.0 && worst < 0.05, "{worst}");
+    }
+}
