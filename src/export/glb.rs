@@ -118,7 +118,8 @@ pub fn write_glb_with(
         mesh_json["extras"] = json!({ "targetNames": names });
         primitive["targets"] = targets.into();
     }
-    if let Some(a) = animation.filter(|a| n > 0 && a.offsets.len() == a.times_s.len() * n) {
+    // Its length was checked above.
+    if let Some(a) = animation.filter(|_| n > 0) {
         let frames = a.times_s.len();
         let mut targets = Vec::with_capacity(frames);
         for f in 0..frames {

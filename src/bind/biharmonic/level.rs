@@ -268,29 +268,12 @@ impl<'a> Solved<'a> {
         let Some(first) = levels.first() else {
             return Solved::Exact { unknown, y };
         };
-        let mut values = vec![0.0f64; solved_role.len() * m];
-        for (i, row) in values.chunks_mut(m).enumerate() {
-            match solved_role[i] {
-                Role::Free => {
-                    for (j, x) in row.iter_mut().enumerate() {
-                        *x = y[(unknown[i] as usize, j)];
-                    }
-                }
-                Role::Handle(h) => row[h as usize] = 1.0,
-                Role::Anchor => {}
-            }
-        }
+        let mut values = by_role(solved_role, m, |i, row| solution(unknown, y, i, row));
         for pair in levels.windows(2).rev() {
             let (finer, coarse) = (&pair[0], &pair[1]);
-            let mut next = vec![0.0f64; finer.role.len() * m];
-            for (i, row) in next.chunks_mut(m).enumerate() {
-                match finer.role[i] {
-                    Role::Free => interpolate(coarse, i, &values, row),
-                    Role::Handle(h) => row[h as usize] = 1.0,
-                    Role::Anchor => {}
-                }
-            }
-            values = next;
+            values = by_role(&finer.role, m, |i, row| {
+                interpolate(coarse, i, &values, row)
+            });
         }
         Solved::Coarse {
             level: first,
@@ -301,13 +284,30 @@ impl<'a> Solved<'a> {
     /// Every field at free vertex `i` of the finest level, into `out`.
     pub fn field(&self, i: usize, out: &mut [f64]) {
         match self {
-            Solved::Exact { unknown, y } => {
-                for (j, x) in out.iter_mut().enumerate() {
-                    *x = y[(unknown[i] as usize, j)];
-                }
-            }
+            Solved::Exact { unknown, y } => solution(unknown, y, i, out),
             Solved::Coarse { level, values } => interpolate(level, i, values, out),
         }
+    }
+}
+
+/// Every field at each vertex of a level (`m` per vertex): 1 / 0 at the markers, 0 on the held
+/// surface, `free` for the rest.
+fn by_role(role: &[Role], m: usize, mut free: impl FnMut(usize, &mut [f64])) -> Vec<f64> {
+    let mut values = vec![0.0f64; role.len() * m];
+    for (i, row) in values.chunks_mut(m).enumerate() {
+        match role[i] {
+            Role::Free => free(i, row),
+            Role::Handle(h) => row[h as usize] = 1.0,
+            Role::Anchor => {}
+        }
+    }
+    values
+}
+
+/// Free vertex `i`'s solved unknowns, every field, into `out`.
+fn solution(unknown: &[u32], y: &Mat<f64>, i: usize, out: &mut [f64]) {
+    for (j, x) in out.iter_mut().enumerate() {
+        *x = y[(unknown[i] as usize, j)];
     }
 }
 
@@ -330,11 +330,9 @@ fn mean_free_edge(mesh: &Mesh, g: &Graph, role: &[Role]) -> f64 {
     let pos = |i: usize| glam::Vec3::from(mesh.positions[g.canon[i] as usize]).as_dvec3();
     let (mut total, mut count) = (0.0, 0usize);
     for i in (0..g.len()).filter(|&i| role[i] == Role::Free) {
-        for t in g.offsets[i]..g.offsets[i + 1] {
-            if g.w[t] > 0.0 {
-                total += pos(i).distance(pos(g.nbrs[t] as usize));
-                count += 1;
-            }
+        for u in g.kept(i) {
+            total += pos(i).distance(pos(u));
+            count += 1;
         }
     }
     if count == 0 {
