@@ -4,8 +4,8 @@
 //! block's own list) is computed once. A block's faces are computed into a per-thread buffer
 //! that stays in cache and gathered at once, so no frame-sized face buffer goes to memory and
 //! back, and a frame allocates nothing; a batch runs every frame through a block while its
-//! lists are in cache (the gather is the same for every frame); on AVX-512, sixteen frames at a
-//! time in lanes (`lanes`).
+//! lists are in cache (the gather is the same for every frame); on AVX-512 or AVX2, sixteen
+//! frames at a time in lanes (`lanes`).
 
 #[cfg(target_arch = "x86_64")]
 mod lanes;
@@ -38,10 +38,17 @@ pub struct Normals<'a> {
     /// `local[offsets[v]..offsets[v + 1]]`.
     local: Vec<u32>,
     offsets: Vec<usize>,
-    /// The sixteen-frame path's lists, where the processor has AVX-512.
+    /// The sixteen-frame path's lists and the widest kernel the processor runs them with, where
+    /// it has AVX-512 or AVX2.
     #[cfg(target_arch = "x86_64")]
-    lanes: Option<lanes::LanePlan>,
+    lanes: Option<(lanes::Kernel, lanes::LanePlan)>,
 }
+
+/// A kernel of `lanes`, on the processors that have them.
+#[cfg(target_arch = "x86_64")]
+type LaneKernel = lanes::Kernel;
+#[cfg(not(target_arch = "x86_64"))]
+type LaneKernel = std::convert::Infallible;
 
 /// One frame's positions, and a block's normals and tangents in that frame.
 type FrameOfBlock<'p, 'o> = (&'p [[f32; 3]], &'o mut [[f32; 3]], &'o mut [[f32; 4]]);
@@ -117,8 +124,12 @@ impl<'a> Normals<'a> {
         Normals {
             topo,
             #[cfg(target_arch = "x86_64")]
-            lanes: super::avx512::available()
-                .then(|| lanes::LanePlan::new(&mesh.triangles, &tangent_terms, topo)),
+            lanes: lanes::Kernel::available().first().map(|&k| {
+                (
+                    k,
+                    lanes::LanePlan::new(&mesh.triangles, &tangent_terms, topo),
+                )
+            }),
             block_start,
             corners,
             tangent_terms: terms,
@@ -216,10 +227,25 @@ impl<'a> Normals<'a> {
     }
 
     /// Every frame of `positions` (`[frame][vertex]`) into `normals` and `tangents` laid out
-    /// the same way. Where the processor has AVX-512, sixteen frames run at once, one per lane
-    /// (`lanes`), and give the one-frame pass's results bit for bit.
+    /// the same way. Where the processor has AVX-512 or AVX2, sixteen frames run at once, one
+    /// per lane (`lanes`), and give the one-frame pass's results bit for bit.
     pub fn frames(
         &mut self,
+        positions: &[[f32; 3]],
+        normals: &mut [[f32; 3]],
+        tangents: &mut [[f32; 4]],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        let kernel = self.lanes.as_ref().map(|l| l.0);
+        #[cfg(not(target_arch = "x86_64"))]
+        let kernel = None;
+        self.frames_by(kernel, positions, normals, tangents)
+    }
+
+    /// `frames` through `kernel`'s lanes, or one frame at a time through `block` with none.
+    fn frames_by(
+        &self,
+        kernel: Option<LaneKernel>,
         positions: &[[f32; 3]],
         normals: &mut [[f32; 3]],
         tangents: &mut [[f32; 4]],
@@ -232,14 +258,28 @@ impl<'a> Normals<'a> {
             "whole frames of {v} vertices"
         );
         #[cfg(target_arch = "x86_64")]
-        if let Some(plan) = self.lanes.as_ref().filter(|_| 48 * v < i32::MAX as usize) {
-            let jobs = block_jobs(lanes::LANE_BLOCK, v, positions, normals, tangents);
-            return jobs.into_par_iter().enumerate().for_each(|(b, mut job)| {
-                // SAFETY: `plan` exists only where the processor has AVX-512F and was made with
-                // these offsets' mesh; `positions` holds the jobs' whole frames (checked above),
-                // few enough floats for sixteen of them; job b holds lane block b of each frame.
-                unsafe { lanes::block(plan, &self.offsets, b, positions, &mut job) }
-            });
+        if let (Some(kernel), Some((_, plan))) = (kernel, self.lanes.as_ref()) {
+            if kernel.runs_here() && 48 * v < i32::MAX as usize {
+                let jobs = block_jobs(lanes::LANE_BLOCK, v, positions, normals, tangents);
+                return jobs.into_par_iter().enumerate().for_each(|(b, mut job)| {
+                    // SAFETY: the processor runs `kernel` (checked above), and `plan` was made
+                    // with these offsets' mesh;
+                    // `positions` holds the jobs' whole frames (checked above), few enough
+                    // floats for sixteen of them; job b holds lane block b of each frame.
+                    unsafe {
+                        lanes::block(
+                            kernel,
+                            lanes::Job {
+                                plan,
+                                offsets: &self.offsets,
+                                b,
+                                positions,
+                                out: &mut job,
+                            },
+                        )
+                    }
+                });
+            }
         }
         block_jobs(CHUNK, v, positions, normals, tangents)
             .into_par_iter()
@@ -310,15 +350,45 @@ mod tests {
         m
     }
 
-    /// Runs `all` (whole frames of `v` vertices) as one batch and frame by frame, asserts both
-    /// give the same bits (naming the first vertex that differs) and returns the batch's normals.
+    /// Every batch path this processor runs: block by block one frame at a time, then each
+    /// lane kernel, with its name.
+    fn batch_kernels() -> Vec<(Option<LaneKernel>, &'static str)> {
+        let mut kernels = vec![(None, "one frame at a time")];
+        #[cfg(target_arch = "x86_64")]
+        kernels.extend(
+            lanes::Kernel::available()
+                .into_iter()
+                .map(|k| (Some(k), k.name())),
+        );
+        kernels
+    }
+
+    /// Runs `all` (whole frames of `v` vertices) as one batch through each of `batch_kernels`
+    /// and frame by frame, asserts both give the same bits (naming the kernel and the first
+    /// vertex that differs) and returns the last kernel's normals.
     fn batch_equals_one_frame_at_a_time(
         normals: &mut Normals,
         all: &[[f32; 3]],
         v: usize,
     ) -> Vec<[f32; 3]> {
+        let mut last = Vec::new();
+        for (kernel, name) in batch_kernels() {
+            eprintln!("batch kernel: {name}");
+            last = batch_by_equals_one_frame_at_a_time(normals, kernel, name, all, v);
+        }
+        last
+    }
+
+    /// `batch_equals_one_frame_at_a_time` for one kernel.
+    fn batch_by_equals_one_frame_at_a_time(
+        normals: &mut Normals,
+        kernel: Option<LaneKernel>,
+        name: &str,
+        all: &[[f32; 3]],
+        v: usize,
+    ) -> Vec<[f32; 3]> {
         let (mut n, mut t) = (vec![[0.0; 3]; all.len()], vec![[0.0; 4]; all.len()]);
-        normals.frames(all, &mut n, &mut t);
+        normals.frames_by(kernel, all, &mut n, &mut t);
         let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
         // The first vertex whose bits differ, if any.
         let first_off = |a: &[f32], b: &[f32], width: usize| {
@@ -335,12 +405,12 @@ mod tests {
             let off = first_off(n[frame.clone()].as_flattened(), n1.as_flattened(), 3);
             assert_eq!(
                 off, None,
-                "normals of frame {f} differ from vertex {off:?} on"
+                "{name}: normals of frame {f} differ from vertex {off:?} on"
             );
             let off = first_off(t[frame.clone()].as_flattened(), t1.as_flattened(), 4);
             assert_eq!(
                 off, None,
-                "tangents of frame {f} differ from vertex {off:?} on"
+                "{name}: tangents of frame {f} differ from vertex {off:?} on"
             );
         }
         n
@@ -376,15 +446,6 @@ mod tests {
             }));
         }
         let mut normals = Normals::new(&mesh, &topo);
-        #[cfg(target_arch = "x86_64")]
-        eprintln!(
-            "batch kernel: {}",
-            if normals.lanes.is_some() {
-                "AVX-512, sixteen frames in lanes"
-            } else {
-                "one frame at a time (no AVX-512)"
-            }
-        );
         let batch = batch_equals_one_frame_at_a_time(&mut normals, &all, v);
         let zero = batch.iter().filter(|n| **n == [0.0; 3]).count();
         assert!(
@@ -394,7 +455,7 @@ mod tests {
     }
 
     /// Every kernel this processor can run (the portable loops always; AVX2 and FMA for one
-    /// frame; sixteen frames in AVX-512 lanes), each against the normals computed here from
+    /// frame; the batches, sixteen frames in AVX-512 or AVX2 lanes), each against the normals computed here from
     /// their definition in f64 (each vertex's area-weighted face normals summed over its welded
     /// triangles, made unit), with unit tangents orthogonal to them; it says which ran.
     #[test]
@@ -460,14 +521,13 @@ mod tests {
             ran.push("AVX2 and FMA");
         }
         let (mut nb, mut tb) = (vec![[0.0; 3]; all.len()], vec![[0.0; 4]; all.len()]);
-        normals.frames(&all, &mut nb, &mut tb);
-        for f in 0..frames {
-            let r = f * v..(f + 1) * v;
-            check("the batch", &nb[r.clone()], &tb[r.clone()], &all[r]);
-        }
-        #[cfg(target_arch = "x86_64")]
-        if normals.lanes.is_some() {
-            ran.push("AVX-512 lanes");
+        for (kernel, name) in batch_kernels() {
+            normals.frames_by(kernel, &all, &mut nb, &mut tb);
+            for f in 0..frames {
+                let r = f * v..(f + 1) * v;
+                check(name, &nb[r.clone()], &tb[r.clone()], &all[r]);
+            }
+            ran.push(name);
         }
         eprintln!("normals kernels checked: {}", ran.join(", "));
     }
