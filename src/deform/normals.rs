@@ -239,17 +239,18 @@ impl<'a> Normals<'a> {
         let kernel = self.lanes.as_ref().map(|l| l.0);
         #[cfg(not(target_arch = "x86_64"))]
         let kernel = None;
-        self.frames_by(kernel, positions, normals, tangents)
+        self.frames_by(kernel, positions, normals, tangents);
     }
 
-    /// `frames` through `kernel`'s lanes, or one frame at a time through `block` with none.
+    /// `frames` through `kernel`'s lanes, or one frame at a time through `block` with none (or
+    /// where the processor lacks the kernel's features); true where the lanes ran.
     fn frames_by(
         &self,
         kernel: Option<LaneKernel>,
         positions: &[[f32; 3]],
         normals: &mut [[f32; 3]],
         tangents: &mut [[f32; 4]],
-    ) {
+    ) -> bool {
         let v = self.vertex_count().max(1);
         assert!(
             positions.len().is_multiple_of(v)
@@ -261,7 +262,7 @@ impl<'a> Normals<'a> {
         if let (Some(kernel), Some((_, plan))) = (kernel, self.lanes.as_ref()) {
             if kernel.runs_here() && 48 * v < i32::MAX as usize {
                 let jobs = block_jobs(lanes::LANE_BLOCK, v, positions, normals, tangents);
-                return jobs.into_par_iter().enumerate().for_each(|(b, mut job)| {
+                jobs.into_par_iter().enumerate().for_each(|(b, mut job)| {
                     // SAFETY: the processor runs `kernel` (checked above), and `plan` was made
                     // with these offsets' mesh;
                     // `positions` holds the jobs' whole frames (checked above), few enough
@@ -279,12 +280,16 @@ impl<'a> Normals<'a> {
                         )
                     }
                 });
+                return true;
             }
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = kernel;
         block_jobs(CHUNK, v, positions, normals, tangents)
             .into_par_iter()
             .enumerate()
             .for_each(|(c, mut job)| self.block(c, &mut job));
+        false
     }
 }
 
@@ -353,13 +358,16 @@ mod tests {
     /// Every batch path this processor runs: block by block one frame at a time, then each
     /// lane kernel, with its name.
     fn batch_kernels() -> Vec<(Option<LaneKernel>, &'static str)> {
-        let mut kernels = vec![(None, "one frame at a time")];
+        let kernels = vec![(None, "one frame at a time")];
         #[cfg(target_arch = "x86_64")]
-        kernels.extend(
-            lanes::Kernel::available()
-                .into_iter()
-                .map(|k| (Some(k), k.name())),
-        );
+        let kernels = kernels
+            .into_iter()
+            .chain(
+                lanes::Kernel::available()
+                    .into_iter()
+                    .map(|k| (Some(k), k.name())),
+            )
+            .collect();
         kernels
     }
 
@@ -387,8 +395,13 @@ mod tests {
         all: &[[f32; 3]],
         v: usize,
     ) -> Vec<[f32; 3]> {
-        let (mut n, mut t) = (vec![[0.0; 3]; all.len()], vec![[0.0; 4]; all.len()]);
-        normals.frames_by(kernel, all, &mut n, &mut t);
+        // NaN-filled, so a kernel that skips a frame, a tile or a block shows.
+        let (mut n, mut t) = (
+            vec![[f32::NAN; 3]; all.len()],
+            vec![[f32::NAN; 4]; all.len()],
+        );
+        let lanes_ran = normals.frames_by(kernel, all, &mut n, &mut t);
+        assert_eq!(lanes_ran, kernel.is_some(), "{name}: the lanes ran");
         let (mut n1, mut t1) = (vec![[0.0; 3]; v], vec![[0.0; 4]; v]);
         // The first vertex whose bits differ, if any.
         let first_off = |a: &[f32], b: &[f32], width: usize| {
@@ -520,9 +533,14 @@ mod tests {
             check("AVX2 and FMA", &n, &t, last);
             ran.push("AVX2 and FMA");
         }
-        let (mut nb, mut tb) = (vec![[0.0; 3]; all.len()], vec![[0.0; 4]; all.len()]);
         for (kernel, name) in batch_kernels() {
-            normals.frames_by(kernel, &all, &mut nb, &mut tb);
+            // NaN-filled for each kernel, so none passes on another's results.
+            let (mut nb, mut tb) = (
+                vec![[f32::NAN; 3]; all.len()],
+                vec![[f32::NAN; 4]; all.len()],
+            );
+            let lanes_ran = normals.frames_by(kernel, &all, &mut nb, &mut tb);
+            assert_eq!(lanes_ran, kernel.is_some(), "{name}: the lanes ran");
             for f in 0..frames {
                 let r = f * v..(f + 1) * v;
                 check(name, &nb[r.clone()], &tb[r.clone()], &all[r]);

@@ -182,8 +182,8 @@ trait Isa: Copy {
     fn sqrt(self, a: Self::R) -> Self::R;
     /// x / len in the lanes where len > 0, x in the others.
     fn div_where_positive(self, x: Self::R, len: Self::R) -> Self::R;
-    /// `r` into a row of sixteen floats at a 64-byte boundary.
-    fn store_row(self, row: &mut [f32; LANES], r: Self::R);
+    /// `r` into row `i` of `rows` (sixteen floats at a 64-byte boundary).
+    fn store_row(self, rows: &mut Rows, i: usize, r: Self::R);
     /// Tile `at` (its first vertex and the group's frames) into `into`, a vertex's x, y and z
     /// over the frames in three values. Rows of frames past a short group's end keep what they
     /// held, are computed on and never stored.
@@ -356,8 +356,8 @@ fn tile<I: Isa>(
         }
         let (n, t) = finish(isa, n, t);
         for d in 0..3 {
-            isa.store_row(&mut out.n[d].0[i], n[d]);
-            isa.store_row(&mut out.t[d].0[i], t[d]);
+            isa.store_row(&mut out.n[d], i, n[d]);
+            isa.store_row(&mut out.t[d], i, t[d]);
         }
     }
 }

@@ -49,8 +49,8 @@ const SCATTER: [[i32; 8]; 3] = [
 /// `ORDER` and `SCATTER` as vectors, and a tile's x, y and z rows of each frame.
 type Scratch = ([__m256i; 3], [__m256i; 3], [Rows; 3]);
 
-// SAFETY (every block below): an `Avx2` exists only inside `block`, which runs where the
-// processor has AVX2, and each of these functions is inlined there.
+// SAFETY (every block below): an `Avx2` is made only inside `block`, which runs where the
+// processor has AVX2, so holding one proves the features (inlining into `block` is for speed).
 impl Isa for Avx2 {
     type R = R;
     type Scratch = Scratch;
@@ -113,8 +113,9 @@ impl Isa for Avx2 {
         }
     }
     #[inline(always)]
-    fn store_row(self, row: &mut [f32; LANES], r: R) {
-        // SAFETY: see the impl; the row is 16 floats at a 64-byte boundary (`Rows`).
+    fn store_row(self, rows: &mut Rows, i: usize, r: R) {
+        let row = &mut rows.0[i];
+        // SAFETY: see the impl; a row of `Rows` is 16 floats at a 64-byte boundary.
         unsafe {
             _mm256_store_ps(row.as_mut_ptr(), r[0]);
             _mm256_store_ps(row.as_mut_ptr().add(8), r[1]);

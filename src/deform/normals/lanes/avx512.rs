@@ -31,8 +31,8 @@ pub(super) unsafe fn block(job: Job) {
 /// y and z rows of each frame.
 type Scratch = ([[__m512i; 2]; 3], ([__m512i; 3], [__m512i; 3]), [Rows; 3]);
 
-// SAFETY (every block below): an `Avx512` exists only inside `block`, which runs where the
-// processor has AVX-512F, and each of these functions is inlined there.
+// SAFETY (every block below): an `Avx512` is made only inside `block`, which runs where the
+// processor has AVX-512F, so holding one proves the features (inlining into `block` is for speed).
 impl Isa for Avx512 {
     type R = __m512;
     type Scratch = Scratch;
@@ -87,9 +87,9 @@ impl Isa for Avx512 {
         }
     }
     #[inline(always)]
-    fn store_row(self, row: &mut [f32; LANES], r: __m512) {
-        // SAFETY: see the impl; the row is 16 floats at a 64-byte boundary (`Rows`).
-        unsafe { _mm512_store_ps(row.as_mut_ptr(), r) }
+    fn store_row(self, rows: &mut Rows, i: usize, r: __m512) {
+        // SAFETY: see the impl; a row of `Rows` is 16 floats at a 64-byte boundary.
+        unsafe { _mm512_store_ps(rows.0[i].as_mut_ptr(), r) }
     }
     #[inline(always)]
     fn load_tile(self, at: TileAt, scratch: &mut Scratch, into: &mut [[__m512; 3]]) {
@@ -124,9 +124,10 @@ fn load_tile(
     });
     for (f, frame) in frames.chunks_exact(v).enumerate() {
         let row = frame[u0..].as_ptr().cast::<f32>();
-        // SAFETY: the masks cover only the frame's floats from vertex u0 on.
+        // SAFETY: the masks cover only the frame's floats from vertex u0 on (an address past
+        // them is formed by wrapping arithmetic and never read).
         let r: [__m512; 3] =
-            [0, 1, 2].map(|j| unsafe { _mm512_maskz_loadu_ps(masks[j], row.add(16 * j)) });
+            [0, 1, 2].map(|j| unsafe { _mm512_maskz_loadu_ps(masks[j], row.wrapping_add(16 * j)) });
         for (d, [first, second]) in picks.iter().enumerate() {
             let part = _mm512_permutex2var_ps(r[0], *first, r[1]);
             let whole = _mm512_permutex2var_ps(part, *second, r[2]);
