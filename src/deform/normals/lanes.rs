@@ -184,13 +184,28 @@ trait Isa: Copy {
     fn div_where_positive(self, x: Self::R, len: Self::R) -> Self::R;
     /// `r` into row `i` of `rows` (sixteen floats at a 64-byte boundary).
     fn store_row(self, rows: &mut Rows, i: usize, r: Self::R);
+    /// Column c of `rows` (16 × 16) as value c.
+    fn transpose(self, rows: &Rows) -> [Self::R; 16];
     /// Tile `at` (its first vertex and the group's frames) into `into`, a vertex's x, y and z
     /// over the frames in three values. Rows of frames past a short group's end keep what they
     /// held, are computed on and never stored.
-    fn load_tile(self, at: TileAt, scratch: &mut Self::Scratch, into: &mut [[Self::R; 3]]);
+    ///
+    /// # Safety
+    /// None beyond holding `self`, which proves the processor's features: this and `store` are
+    /// compiled for them, and Rust lets only unsafe trait methods be.
+    unsafe fn load_tile(self, at: TileAt, scratch: &mut Self::Scratch, into: &mut [[Self::R; 3]]);
     /// The tile's rows into each live frame's slices from vertex `at` of the block: xyz and
     /// xyz1, full vector stores for a whole tile, float by float for the block's last few.
-    fn store(self, tile: &Tile, scratch: &Self::Scratch, group: &mut [FrameOfBlock], at: usize);
+    ///
+    /// # Safety
+    /// As `load_tile`'s.
+    unsafe fn store(
+        self,
+        tile: &Tile,
+        scratch: &Self::Scratch,
+        group: &mut [FrameOfBlock],
+        at: usize,
+    );
     /// The worker threads' buffers, reused across blocks.
     fn buffers(self) -> &'static std::thread::LocalKey<std::cell::RefCell<Buffers<Self::R>>>;
 }
@@ -245,7 +260,8 @@ fn run<I: Isa>(isa: I, job: Job) {
             }
             let into = &mut lanes[TILE16 * slot..TILE16 * (slot + 1)];
             let u0 = tile as usize * TILE16;
-            isa.load_tile(TileAt { frames, v, u0 }, &mut scratch, into);
+            // SAFETY: holding `isa` proves its features (`Isa::load_tile`).
+            unsafe { isa.load_tile(TileAt { frames, v, u0 }, &mut scratch, into) };
         }
         let span = span.clone();
         block_faces(
@@ -258,7 +274,8 @@ fn run<I: Isa>(isa: I, job: Job) {
         for t in (0..count).step_by(TILE16) {
             let (first, len) = (b * LANE_BLOCK + t, (count - t).min(TILE16));
             tile(isa, plan, offsets, &faces, first, len, &mut result);
-            isa.store(&result, &scratch, group, t);
+            // SAFETY: as above.
+            unsafe { isa.store(&result, &scratch, group, t) };
         }
     }
     isa.buffers().set((lanes, faces));
@@ -360,6 +377,20 @@ fn tile<I: Isa>(
             isa.store_row(&mut out.t[d], i, t[d]);
         }
     }
+}
+
+/// A tile's normals and tangents by frame: value f of each component holds frame f's sixteen
+/// vertices (normal x, y, z, then tangent x, y, z).
+#[inline(always)]
+fn by_frame<I: Isa>(isa: I, tile: &Tile) -> [[I::R; 16]; 6] {
+    [
+        isa.transpose(&tile.n[0]),
+        isa.transpose(&tile.n[1]),
+        isa.transpose(&tile.n[2]),
+        isa.transpose(&tile.t[0]),
+        isa.transpose(&tile.t[1]),
+        isa.transpose(&tile.t[2]),
+    ]
 }
 
 /// glam's dot of three: (x·x' + y·y') + z·z'.

@@ -122,60 +122,96 @@ impl Isa for Avx2 {
         }
     }
     #[inline(always)]
-    fn load_tile(self, at: TileAt, scratch: &mut Scratch, into: &mut [[R; 3]]) {
+    fn transpose(self, rows: &Rows) -> [R; 16] {
         // SAFETY: see the impl.
-        unsafe { load_tile(at, &scratch.0, &mut scratch.2, into) }
+        unsafe { transpose(rows) }
     }
-    #[inline(always)]
-    fn store(self, tile: &Tile, scratch: &Scratch, group: &mut [FrameOfBlock], at: usize) {
-        // SAFETY: see the impl.
-        unsafe { store(tile, &scratch.1, group, at) }
+    /// `Isa::load_tile`: each frame's 48 floats of the tile (zeros past the mesh's last vertex)
+    /// split into x, y and z rows, then each row transposed to the vertices' sixteen frames.
+    #[target_feature(enable = "avx2")]
+    unsafe fn load_tile(self, at: TileAt, scratch: &mut Scratch, into: &mut [[R; 3]]) {
+        let TileAt { frames, v, u0 } = at;
+        let (order, _, rows) = scratch;
+        let count = (v - u0).min(TILE16);
+        let mut short = [0.0f32; 48];
+        for (f, frame) in frames.chunks_exact(v).enumerate() {
+            let tile = frame[u0..u0 + count].as_flattened();
+            let floats: &[f32] = if count == TILE16 {
+                tile
+            } else {
+                short[..tile.len()].copy_from_slice(tile);
+                &short
+            };
+            for half in 0..2 {
+                let at = floats[24 * half..].as_ptr();
+                // SAFETY: `floats` holds 48 floats, 24 of them from `at`.
+                let a: [__m256; 3] = unsafe {
+                    [
+                        _mm256_loadu_ps(at),
+                        _mm256_loadu_ps(at.add(8)),
+                        _mm256_loadu_ps(at.add(16)),
+                    ]
+                };
+                for (d, row) in rows.iter_mut().enumerate() {
+                    let c = split(a, d, order[d]);
+                    // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
+                    unsafe { _mm256_store_ps(row.0[f].as_mut_ptr().add(8 * half), c) };
+                }
+            }
+        }
+        let by_vertex = [
+            transpose(&rows[0]),
+            transpose(&rows[1]),
+            transpose(&rows[2]),
+        ];
+        for (j, lane) in into.iter_mut().enumerate() {
+            *lane = [by_vertex[0][j], by_vertex[1][j], by_vertex[2][j]];
+        }
+    }
+    /// `Isa::store`: the tile's rows transposed to frames, each frame's eight-vertex halves joined
+    /// to xyz and xyz1, stored whole for a whole tile, through a buffer for a short one.
+    #[target_feature(enable = "avx2")]
+    unsafe fn store(self, tile: &Tile, scratch: &Scratch, group: &mut [FrameOfBlock], at: usize) {
+        let scatter = &scratch.1;
+        let [nx, ny, nz, tx, ty, tz] = super::by_frame(self, tile);
+        let one = _mm256_set1_ps(1.0);
+        let (mut n_short, mut t_short) = ([0.0f32; 48], [0.0f32; 64]);
+        for (f, (_, ns, ts)) in group.iter_mut().enumerate() {
+            let len = (ns.len() - at).min(TILE16);
+            let whole = len == TILE16;
+            let (n_out, t_out): (&mut [f32], &mut [f32]) = if whole {
+                (
+                    ns[at..at + TILE16].as_flattened_mut(),
+                    ts[at..at + TILE16].as_flattened_mut(),
+                )
+            } else {
+                (&mut n_short, &mut t_short)
+            };
+            for half in 0..2 {
+                let normal = join([nx[f][half], ny[f][half], nz[f][half]], scatter);
+                let tangent = join4([tx[f][half], ty[f][half], tz[f][half], one]);
+                for (j, r) in normal.iter().enumerate() {
+                    // SAFETY: `n_out` holds the 16 normals' 48 floats.
+                    unsafe { _mm256_storeu_ps(n_out.as_mut_ptr().add(24 * half + 8 * j), *r) };
+                }
+                for (j, r) in tangent.iter().enumerate() {
+                    // SAFETY: `t_out` holds the 16 tangents' 64 floats.
+                    unsafe { _mm256_storeu_ps(t_out.as_mut_ptr().add(32 * half + 8 * j), *r) };
+                }
+            }
+            if !whole {
+                ns[at..at + len]
+                    .as_flattened_mut()
+                    .copy_from_slice(&n_short[..3 * len]);
+                ts[at..at + len]
+                    .as_flattened_mut()
+                    .copy_from_slice(&t_short[..4 * len]);
+            }
+        }
     }
     #[inline(always)]
     fn buffers(self) -> &'static LocalKey<RefCell<Buffers<R>>> {
         &BUFFERS
-    }
-}
-
-/// `Isa::load_tile`: each frame's 48 floats of the tile (zeros past the mesh's last vertex)
-/// split into x, y and z rows, then each row transposed to the vertices' sixteen frames.
-#[target_feature(enable = "avx2")]
-fn load_tile(at: TileAt, order: &[__m256i; 3], rows: &mut [Rows; 3], into: &mut [[R; 3]]) {
-    let TileAt { frames, v, u0 } = at;
-    let count = (v - u0).min(TILE16);
-    let mut short = [0.0f32; 48];
-    for (f, frame) in frames.chunks_exact(v).enumerate() {
-        let tile = frame[u0..u0 + count].as_flattened();
-        let floats: &[f32] = if count == TILE16 {
-            tile
-        } else {
-            short[..tile.len()].copy_from_slice(tile);
-            &short
-        };
-        for half in 0..2 {
-            let at = floats[24 * half..].as_ptr();
-            // SAFETY: `floats` holds 48 floats, 24 of them from `at`.
-            let a: [__m256; 3] = unsafe {
-                [
-                    _mm256_loadu_ps(at),
-                    _mm256_loadu_ps(at.add(8)),
-                    _mm256_loadu_ps(at.add(16)),
-                ]
-            };
-            for (d, row) in rows.iter_mut().enumerate() {
-                let c = split(a, d, order[d]);
-                // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
-                unsafe { _mm256_store_ps(row.0[f].as_mut_ptr().add(8 * half), c) };
-            }
-        }
-    }
-    let by_vertex = [
-        transpose(&rows[0]),
-        transpose(&rows[1]),
-        transpose(&rows[2]),
-    ];
-    for (j, lane) in into.iter_mut().enumerate() {
-        *lane = [by_vertex[0][j], by_vertex[1][j], by_vertex[2][j]];
     }
 }
 
@@ -267,54 +303,4 @@ fn transpose8(r: [__m256; 8]) -> [__m256; 8] {
         out[4 + c] = _mm256_permute2f128_ps::<0x31>(s[c], s[4 + c]);
     }
     out
-}
-
-/// `Isa::store`: the tile's rows transposed to frames, each frame's eight-vertex halves joined
-/// to xyz and xyz1, stored whole for a whole tile, through a buffer for a short one.
-#[target_feature(enable = "avx2")]
-fn store(tile: &Tile, scatter: &[__m256i; 3], group: &mut [FrameOfBlock], at: usize) {
-    let [nx, ny, nz] = [
-        transpose(&tile.n[0]),
-        transpose(&tile.n[1]),
-        transpose(&tile.n[2]),
-    ];
-    let [tx, ty, tz] = [
-        transpose(&tile.t[0]),
-        transpose(&tile.t[1]),
-        transpose(&tile.t[2]),
-    ];
-    let one = _mm256_set1_ps(1.0);
-    let (mut n_short, mut t_short) = ([0.0f32; 48], [0.0f32; 64]);
-    for (f, (_, ns, ts)) in group.iter_mut().enumerate() {
-        let len = (ns.len() - at).min(TILE16);
-        let whole = len == TILE16;
-        let (n_out, t_out): (&mut [f32], &mut [f32]) = if whole {
-            (
-                ns[at..at + TILE16].as_flattened_mut(),
-                ts[at..at + TILE16].as_flattened_mut(),
-            )
-        } else {
-            (&mut n_short, &mut t_short)
-        };
-        for half in 0..2 {
-            let normal = join([nx[f][half], ny[f][half], nz[f][half]], scatter);
-            let tangent = join4([tx[f][half], ty[f][half], tz[f][half], one]);
-            for (j, r) in normal.iter().enumerate() {
-                // SAFETY: `n_out` holds the 16 normals' 48 floats.
-                unsafe { _mm256_storeu_ps(n_out.as_mut_ptr().add(24 * half + 8 * j), *r) };
-            }
-            for (j, r) in tangent.iter().enumerate() {
-                // SAFETY: `t_out` holds the 16 tangents' 64 floats.
-                unsafe { _mm256_storeu_ps(t_out.as_mut_ptr().add(32 * half + 8 * j), *r) };
-            }
-        }
-        if !whole {
-            ns[at..at + len]
-                .as_flattened_mut()
-                .copy_from_slice(&n_short[..3 * len]);
-            ts[at..at + len]
-                .as_flattened_mut()
-                .copy_from_slice(&t_short[..4 * len]);
-        }
-    }
 }

@@ -92,56 +92,91 @@ impl Isa for Avx512 {
         unsafe { _mm512_store_ps(rows.0[i].as_mut_ptr(), r) }
     }
     #[inline(always)]
-    fn load_tile(self, at: TileAt, scratch: &mut Scratch, into: &mut [[__m512; 3]]) {
+    fn transpose(self, rows: &Rows) -> [__m512; 16] {
         // SAFETY: see the impl.
-        unsafe { load_tile(at, &scratch.0, &mut scratch.2, into) }
+        unsafe { transpose(rows) }
     }
-    #[inline(always)]
-    fn store(self, tile: &Tile, scratch: &Scratch, group: &mut [FrameOfBlock], at: usize) {
-        // SAFETY: see the impl.
-        unsafe { store(tile, &scratch.1, group, at) }
+    /// `Isa::load_tile`: each frame's row of the tile read as three vectors (masked past the mesh's
+    /// last vertex), split into x, y and z, then the tile transposed.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn load_tile(self, at: TileAt, scratch: &mut Scratch, into: &mut [[__m512; 3]]) {
+        let TileAt { frames, v, u0 } = at;
+        let (picks, _, rows) = scratch;
+        let floats = 3 * (v - u0).min(TILE16);
+        let masks: [__mmask16; 3] = [0, 1, 2].map(|j| {
+            let left = floats.saturating_sub(16 * j).min(16);
+            ((1u32 << left) - 1) as __mmask16
+        });
+        for (f, frame) in frames.chunks_exact(v).enumerate() {
+            let row = frame[u0..].as_ptr().cast::<f32>();
+            // SAFETY: the masks cover only the frame's floats from vertex u0 on (an address past
+            // them is formed by wrapping arithmetic and never read).
+            let r: [__m512; 3] = [0, 1, 2]
+                .map(|j| unsafe { _mm512_maskz_loadu_ps(masks[j], row.wrapping_add(16 * j)) });
+            for (d, [first, second]) in picks.iter().enumerate() {
+                let part = _mm512_permutex2var_ps(r[0], *first, r[1]);
+                let whole = _mm512_permutex2var_ps(part, *second, r[2]);
+                // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
+                unsafe { _mm512_store_ps(rows[d].0[f].as_mut_ptr(), whole) };
+            }
+        }
+        let by_vertex = [
+            transpose(&rows[0]),
+            transpose(&rows[1]),
+            transpose(&rows[2]),
+        ];
+        for (j, lane) in into.iter_mut().enumerate() {
+            *lane = [by_vertex[0][j], by_vertex[1][j], by_vertex[2][j]];
+        }
+    }
+    /// The tile's rows into each live frame's slices from vertex `at` of the block: xyz and xyz1,
+    /// full vector stores for a whole tile, float by float for the block's last few vertices.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn store(self, tile: &Tile, scratch: &Scratch, group: &mut [FrameOfBlock], at: usize) {
+        let (pick_xy, pick_z) = &scratch.1;
+        let [nx, ny, nz, tx, ty, tz] = super::by_frame(self, tile);
+        let one = _mm512_set1_ps(1.0);
+        for (f, (_, ns, ts)) in group.iter_mut().enumerate() {
+            let len = (ns.len() - at).min(TILE16);
+            let mut normal = [_mm512_setzero_ps(); 3];
+            for (j, (ixy, iz)) in pick_xy.iter().zip(pick_z).enumerate() {
+                let xy = _mm512_permutex2var_ps(nx[f], *ixy, ny[f]);
+                normal[j] = _mm512_permutex2var_ps(xy, *iz, nz[f]);
+            }
+            let tangent = interleave4([tx[f], ty[f], tz[f], one]);
+            if len == TILE16 {
+                let (ns, ts) = (&mut ns[at..at + TILE16], &mut ts[at..at + TILE16]);
+                for j in 0..3 {
+                    // SAFETY: the 16 normals hold 48 floats.
+                    unsafe {
+                        _mm512_storeu_ps(ns.as_mut_ptr().cast::<f32>().add(16 * j), normal[j])
+                    };
+                }
+                for (j, r) in tangent.iter().enumerate() {
+                    // SAFETY: the 16 tangents hold 64 floats.
+                    unsafe { _mm512_storeu_ps(ts.as_mut_ptr().cast::<f32>().add(16 * j), *r) };
+                }
+            } else {
+                let (mut n, mut t) = ([[0.0f32; 16]; 3], [[0.0f32; 16]; 4]);
+                for j in 0..3 {
+                    // SAFETY: writes the 64 bytes of a 16-float array.
+                    unsafe { _mm512_storeu_ps(n[j].as_mut_ptr(), normal[j]) };
+                }
+                for j in 0..4 {
+                    // SAFETY: as above.
+                    unsafe { _mm512_storeu_ps(t[j].as_mut_ptr(), tangent[j]) };
+                }
+                let (n, t) = (n.as_flattened(), t.as_flattened());
+                for i in 0..len {
+                    ns[at + i] = [n[3 * i], n[3 * i + 1], n[3 * i + 2]];
+                    ts[at + i] = [t[4 * i], t[4 * i + 1], t[4 * i + 2], t[4 * i + 3]];
+                }
+            }
+        }
     }
     #[inline(always)]
     fn buffers(self) -> &'static LocalKey<RefCell<Buffers<__m512>>> {
         &BUFFERS
-    }
-}
-
-/// `Isa::load_tile`: each frame's row of the tile read as three vectors (masked past the mesh's
-/// last vertex), split into x, y and z, then the tile transposed.
-#[target_feature(enable = "avx512f")]
-fn load_tile(
-    at: TileAt,
-    picks: &[[__m512i; 2]; 3],
-    rows: &mut [Rows; 3],
-    into: &mut [[__m512; 3]],
-) {
-    let TileAt { frames, v, u0 } = at;
-    let floats = 3 * (v - u0).min(TILE16);
-    let masks: [__mmask16; 3] = [0, 1, 2].map(|j| {
-        let left = floats.saturating_sub(16 * j).min(16);
-        ((1u32 << left) - 1) as __mmask16
-    });
-    for (f, frame) in frames.chunks_exact(v).enumerate() {
-        let row = frame[u0..].as_ptr().cast::<f32>();
-        // SAFETY: the masks cover only the frame's floats from vertex u0 on (an address past
-        // them is formed by wrapping arithmetic and never read).
-        let r: [__m512; 3] =
-            [0, 1, 2].map(|j| unsafe { _mm512_maskz_loadu_ps(masks[j], row.wrapping_add(16 * j)) });
-        for (d, [first, second]) in picks.iter().enumerate() {
-            let part = _mm512_permutex2var_ps(r[0], *first, r[1]);
-            let whole = _mm512_permutex2var_ps(part, *second, r[2]);
-            // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary.
-            unsafe { _mm512_store_ps(rows[d].0[f].as_mut_ptr(), whole) };
-        }
-    }
-    let by_vertex = [
-        transpose(&rows[0]),
-        transpose(&rows[1]),
-        transpose(&rows[2]),
-    ];
-    for (j, lane) in into.iter_mut().enumerate() {
-        *lane = [by_vertex[0][j], by_vertex[1][j], by_vertex[2][j]];
     }
 }
 
@@ -163,63 +198,6 @@ fn deinterleave_indices() -> [[__m512i; 2]; 3] {
     // SAFETY: reads the 64 bytes of a 16-integer array.
     let load = |a: &[i32; 16]| unsafe { _mm512_loadu_si512(a.as_ptr().cast()) };
     picks.map(|[a, b]| [load(&a), load(&b)])
-}
-
-/// The tile's rows into each live frame's slices from vertex `at` of the block: xyz and xyz1,
-/// full vector stores for a whole tile, float by float for the block's last few vertices.
-#[target_feature(enable = "avx512f")]
-fn store(
-    tile: &Tile,
-    (pick_xy, pick_z): &([__m512i; 3], [__m512i; 3]),
-    group: &mut [FrameOfBlock],
-    at: usize,
-) {
-    let [nx, ny, nz] = [
-        transpose(&tile.n[0]),
-        transpose(&tile.n[1]),
-        transpose(&tile.n[2]),
-    ];
-    let [tx, ty, tz] = [
-        transpose(&tile.t[0]),
-        transpose(&tile.t[1]),
-        transpose(&tile.t[2]),
-    ];
-    let one = _mm512_set1_ps(1.0);
-    for (f, (_, ns, ts)) in group.iter_mut().enumerate() {
-        let len = (ns.len() - at).min(TILE16);
-        let mut normal = [_mm512_setzero_ps(); 3];
-        for (j, (ixy, iz)) in pick_xy.iter().zip(pick_z).enumerate() {
-            let xy = _mm512_permutex2var_ps(nx[f], *ixy, ny[f]);
-            normal[j] = _mm512_permutex2var_ps(xy, *iz, nz[f]);
-        }
-        let tangent = interleave4([tx[f], ty[f], tz[f], one]);
-        if len == TILE16 {
-            let (ns, ts) = (&mut ns[at..at + TILE16], &mut ts[at..at + TILE16]);
-            for j in 0..3 {
-                // SAFETY: the 16 normals hold 48 floats.
-                unsafe { _mm512_storeu_ps(ns.as_mut_ptr().cast::<f32>().add(16 * j), normal[j]) };
-            }
-            for (j, r) in tangent.iter().enumerate() {
-                // SAFETY: the 16 tangents hold 64 floats.
-                unsafe { _mm512_storeu_ps(ts.as_mut_ptr().cast::<f32>().add(16 * j), *r) };
-            }
-        } else {
-            let (mut n, mut t) = ([[0.0f32; 16]; 3], [[0.0f32; 16]; 4]);
-            for j in 0..3 {
-                // SAFETY: writes the 64 bytes of a 16-float array.
-                unsafe { _mm512_storeu_ps(n[j].as_mut_ptr(), normal[j]) };
-            }
-            for j in 0..4 {
-                // SAFETY: as above.
-                unsafe { _mm512_storeu_ps(t[j].as_mut_ptr(), tangent[j]) };
-            }
-            let (n, t) = (n.as_flattened(), t.as_flattened());
-            for i in 0..len {
-                ns[at + i] = [n[3 * i], n[3 * i + 1], n[3 * i + 2]];
-                ts[at + i] = [t[4 * i], t[4 * i + 1], t[4 * i + 2], t[4 * i + 3]];
-            }
-        }
-    }
 }
 
 /// Sixteen x, y, z and w into 64 floats x0 y0 z0 w0 x1 …: two rounds of unpacking give each
