@@ -50,6 +50,9 @@ struct Run {
     seconds: f64,
     /// Mesh parts the engine ran (the GPU splits meshes past its binding limit).
     parts: usize,
+    /// With normals: this run's vertex-frames/s over positions alone (head motion off) on the
+    /// same engine and mesh in this run, so the two compare on the same moment's machine.
+    of_positions: Option<f64>,
 }
 
 impl Run {
@@ -62,11 +65,15 @@ impl Run {
                     "engine": self.engine, "V": self.v, "M": self.m, "K": self.k, "F": self.f,
                     "seconds": self.seconds, "vertices_per_second": vps,
                     "head": self.head, "normals": self.normals, "parts": self.parts,
+                    "of_positions": self.of_positions,
                 })
             );
         } else {
+            let ratio = self
+                .of_positions
+                .map_or(String::new(), |r| format!(" of_positions={r:.4}"));
             println!(
-                "engine={} V={} M={} K={} F={} seconds={:.6} vertices_per_second={:.4e} head={} normals={} parts={}",
+                "engine={} V={} M={} K={} F={} seconds={:.6} vertices_per_second={:.4e} head={} normals={} parts={}{ratio}",
                 self.engine, self.v, self.m, self.k, self.f, self.seconds, vps, self.head, self.normals, self.parts
             );
         }
@@ -138,7 +145,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
             binding.influences.k,
             batch.frames(),
         );
-        let run = |engine, head, normals, seconds, parts| Run {
+        let run = |engine, head, normals, seconds, parts, of_positions| Run {
             engine,
             v,
             m,
@@ -148,6 +155,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
             normals,
             seconds,
             parts,
+            of_positions,
         };
         if do_cpu {
             let mut out = vec![[0.0f32; 3]; v * f];
@@ -161,9 +169,13 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                     out,
                 )
             };
+            let mut alone = f64::NAN;
             for head_motion in [false, true] {
                 let best = best_of_three(|| positions(&mut out, head_motion));
-                run("cpu", head_motion, false, best, 1).print(args.json);
+                if !head_motion {
+                    alone = best;
+                }
+                run("cpu", head_motion, false, best, 1, None).print(args.json);
             }
             // Normals and tangents of every frame, prepared once per mesh like the GPU's.
             let mut normals = Normals::new(mesh, &topo);
@@ -181,7 +193,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                     normals.frames(frames, &mut n[..len], &mut tg[..len]);
                 }
             });
-            run("cpu", true, true, best, 1).print(args.json);
+            run("cpu", true, true, best, 1, Some(alone / best)).print(args.json);
         }
         if let Some(ctx) = &ctx {
             let setup = MeshSetup {
@@ -194,6 +206,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                 pairs: &[],
             };
             let mut engine = DeformEngine::new(ctx, &setup)?;
+            let mut alone = f64::NAN;
             for (head_motion, normals) in [(false, false), (true, false), (true, true)] {
                 let opts = RunOptions {
                     amplify: 1.0,
@@ -201,7 +214,19 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                     normals,
                 };
                 let seconds = time_gpu(ctx, &mut engine, &batch, opts)?;
-                run("gpu", head_motion, normals, seconds, engine.parts().len()).print(args.json);
+                if !head_motion {
+                    alone = seconds;
+                }
+                let ratio = normals.then(|| alone / seconds);
+                run(
+                    "gpu",
+                    head_motion,
+                    normals,
+                    seconds,
+                    engine.parts().len(),
+                    ratio,
+                )
+                .print(args.json);
             }
         }
     }

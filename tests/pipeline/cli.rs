@@ -402,6 +402,31 @@ fn bench_prints_one_line_per_run() {
             assert!(l.contains(key), "{l}");
         }
     }
+    // The run with normals says how it compares with positions alone in the same run.
+    let ratio: f64 = lines[2]
+        .split("of_positions=")
+        .nth(1)
+        .and_then(|r| r.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no of_positions on the normals run: {}", lines[2]));
+    let vps = |l: &str| -> f64 {
+        l.split("vertices_per_second=")
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(
+        lines[2].contains("normals=true")
+            && (ratio - vps(lines[2]) / vps(lines[0])).abs() < 1e-3 + 1e-2 * ratio,
+        "{stdout}"
+    );
+    assert!(
+        !lines[0].contains("of_positions") && !lines[1].contains("of_positions"),
+        "{stdout}"
+    );
     let (code, stdout, _) = markerskin(&[
         "bench",
         "--vertices",
@@ -415,6 +440,9 @@ fn bench_prints_one_line_per_run() {
     let v: serde_json::Value = serde_json::from_str(stdout.lines().next().unwrap()).unwrap();
     assert_eq!(v["engine"], "cpu");
     assert!(v["vertices_per_second"].as_f64().unwrap() > 0.0);
+    assert!(v["of_positions"].is_null(), "positions alone: {v}");
+    let last: serde_json::Value = serde_json::from_str(stdout.lines().nth(2).unwrap()).unwrap();
+    assert!(last["of_positions"].as_f64().unwrap() > 0.0, "{last}");
 }
 
 #[test]
