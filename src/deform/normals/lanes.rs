@@ -263,11 +263,10 @@ fn run<I: Isa>(isa: I, job: Job) {
             // SAFETY: holding `isa` proves its features (`Isa::load_tile`).
             unsafe { isa.load_tile(TileAt { frames, v, u0 }, &mut scratch, into) };
         }
-        let span = span.clone();
         block_faces(
             isa,
             &plan.corners[span.clone()],
-            &plan.terms[span],
+            &plan.terms[span.clone()],
             &lanes,
             &mut faces,
         );
