@@ -159,13 +159,13 @@ impl Isa for Avx2 {
                 }
             }
         }
-        let by_vertex = [
-            transpose(&rows[0]),
-            transpose(&rows[1]),
-            transpose(&rows[2]),
-        ];
-        for (j, lane) in into.iter_mut().enumerate() {
-            *lane = [by_vertex[0][j], by_vertex[1][j], by_vertex[2][j]];
+        // Straight into the vertices' lanes: vertex c's frames are column c of each row set.
+        for (d, row) in rows.iter().enumerate() {
+            for (frames, vertices) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                for (k, column) in block8(row, frames, vertices).into_iter().enumerate() {
+                    into[8 * vertices + k][d][frames] = column;
+                }
+            }
         }
     }
     /// `Isa::store`: the tile's rows transposed to frames, each frame's eight-vertex halves joined
@@ -261,22 +261,30 @@ fn join4([x, y, z, w]: [__m256; 4]) -> [__m256; 4] {
 }
 
 /// Column c of `m` (16 rows of 16) as value c: rows 0–7, then 8–15, each 8 × 8 block
-/// transposed on its own.
+/// transposed on its own (built whole, so nothing is zeroed first and copied over).
 #[target_feature(enable = "avx2")]
 fn transpose(m: &Rows) -> [R; 16] {
-    let mut out = [[_mm256_setzero_ps(); 2]; 16];
-    for (rows, cols) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-        // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary, so both halves lie
-        // at 32-byte boundaries.
-        let r: [__m256; 8] = std::array::from_fn(|i| unsafe {
-            _mm256_load_ps(m.0[8 * rows + i].as_ptr().add(8 * cols))
-        });
-        let t = transpose8(r);
-        for (c, column) in t.into_iter().enumerate() {
-            out[8 * cols + c][rows] = column;
+    let (a, b) = (block8(m, 0, 0), block8(m, 1, 0));
+    let (c, d) = (block8(m, 0, 1), block8(m, 1, 1));
+    std::array::from_fn(|col| {
+        if col < 8 {
+            [a[col], b[col]]
+        } else {
+            [c[col - 8], d[col - 8]]
         }
-    }
-    out
+    })
+}
+
+/// The 8 × 8 block of `m` at rows 8·`rows`.., columns 8·`cols`.., transposed: column c of the
+/// block as register c.
+#[target_feature(enable = "avx2")]
+fn block8(m: &Rows, rows: usize, cols: usize) -> [__m256; 8] {
+    // SAFETY: each row of `Rows` is 16 floats at a 64-byte boundary, so both halves lie at
+    // 32-byte boundaries.
+    let r: [__m256; 8] = std::array::from_fn(|i| unsafe {
+        _mm256_load_ps(m.0[8 * rows + i].as_ptr().add(8 * cols))
+    });
+    transpose8(r)
 }
 
 /// Column c of eight rows of eight as register c: unpack pairs, shuffle quads inside the
