@@ -6,7 +6,7 @@
 //! [`register`] (a whole correspondence from six landmarks), [`retarget`] (markers onto the
 //! mesh), [`bind`] (skinning weights), [`deform`] (per-frame work, CPU and GPU), [`wrinkle`]
 //! (compression-driven normal maps), [`render`] and [`experiment`] (stimuli in batches),
-//! [`export`] (glTF, C3D), [`fidelity`] (the chain against a known truth), [`rig`]
+//! [`export`] (glTF, .npy), [`fidelity`] (the chain against a known truth), [`rig`]
 //! (blendshape rigs), [`live`] (marker frames over UDP). [`gpu`] owns the wgpu device,
 //! [`sparse`] the sparse Cholesky, [`picture`] what each stage draws; `cli` is the
 //! command-line edge.
