@@ -5,7 +5,7 @@
 //! and leave as whole streamed cache lines; on AVX-512 machines whole tiles of 16 vertices go
 //! through `avx512::tile`.
 
-use super::frames::{FrameBatch, HeadRig};
+use super::frames::{FrameBatch, HeadPose, HeadRig};
 use super::{Influences, RunOptions};
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
@@ -51,23 +51,64 @@ fn block(batch: &FrameBatch, first: usize, head_motion: bool, pivot: [f32; 3]) -
             b.dz[j * LANES + f] = d[2];
         }
         if head_motion {
-            let pose = batch.head[first + f];
-            let q = glam::Quat::from_array(pose.rotation);
-            let rm = glam::Mat3::from_quat(q).transpose(); // rows as columns
+            let (rotation, shift) = head_transform(batch.head[first + f], pivot);
+            let rm = rotation.transpose(); // rows as columns
             for (i, row) in [rm.x_axis, rm.y_axis, rm.z_axis].iter().enumerate() {
                 b.r[3 * i][f] = row.x;
                 b.r[3 * i + 1][f] = row.y;
                 b.r[3 * i + 2][f] = row.z;
             }
-            let c = glam::Vec3::from(pivot);
-            let shift =
-                c - glam::Mat3::from_quat(q) * c + glam::Vec3::from_slice(&pose.translation[..3]);
             for i in 0..3 {
                 b.t[i][f] = shift[i];
             }
         }
     }
     b
+}
+
+/// A head pose as the rotation and the translation with the pivot folded in:
+/// R(p − c) + c + t = Rp + (c − Rc + t).
+fn head_transform(pose: HeadPose, pivot: [f32; 3]) -> (glam::Mat3, glam::Vec3) {
+    let rotation = glam::Mat3::from_quat(glam::Quat::from_array(pose.rotation));
+    let c = glam::Vec3::from(pivot);
+    let shift = c - rotation * c + glam::Vec3::from_slice(&pose.translation[..3]);
+    (rotation, shift)
+}
+
+/// Batches of fewer frames than this run a frame at a time (`frame_by_frame`): a lane block
+/// computes all sixteen lanes whatever the batch holds, so a frame alone paid for sixteen
+/// (`bench --latency`: 4.0–4.5 ms for the positions of one frame at 143 k vertices, 1.4–1.8 ms
+/// a frame at a time).
+const LANE_FRAMES: usize = 3;
+
+/// Each frame of a short batch on its own (`positions` for a live frame): vertex chunks across
+/// threads, written in place, the formula one vertex at a time.
+fn frame_by_frame(job: &Job, batch: &FrameBatch, pivot: [f32; 3], out: &mut [[f32; 3]]) {
+    let (v_count, m, k) = (job.base.len(), batch.markers, job.k);
+    for (f, frame) in out.chunks_mut(v_count).take(batch.frames()).enumerate() {
+        let deltas = &batch.deltas[f * m..(f + 1) * m];
+        let (rotation, shift) = head_transform(batch.head[f], pivot);
+        frame
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, rows)| {
+                for (i, row) in rows.iter_mut().enumerate() {
+                    let v = c * CHUNK + i;
+                    let mut d = glam::Vec3::ZERO;
+                    for s in v * k..(v + 1) * k {
+                        let marker = job.influences.markers[s] as usize;
+                        d += job.influences.weights[s] * glam::Vec3::from(deltas[marker]);
+                    }
+                    let p = glam::Vec3::from(job.base[v]) + job.amplify * d;
+                    *row = if job.head_motion {
+                        p + job.heads[v] * (rotation * p + shift - p)
+                    } else {
+                        p
+                    }
+                    .to_array();
+                }
+            });
+    }
 }
 
 /// Vertices whose frames are gathered in a stack tile before they are written: one frame's
@@ -131,21 +172,24 @@ pub(super) fn positions_with(
         v_count * batch.frames(),
         "output holds frames × vertices"
     );
-    let k = influences.k;
-    let sink = Out(out.as_mut_ptr().cast());
     let pivot = rig.pivot;
+    let job = Job {
+        base,
+        influences,
+        heads: &rig.weights,
+        amplify,
+        head_motion,
+        k: influences.k,
+    };
+    if batch.frames() < LANE_FRAMES {
+        frame_by_frame(&job, batch, pivot, out);
+        return;
+    }
+    let sink = Out(out.as_mut_ptr().cast());
     let mut first = 0;
     while first < batch.frames() {
         let b = block(batch, first, head_motion, pivot);
         (0..v_count.div_ceil(CHUNK)).into_par_iter().for_each(|c| {
-            let job = Job {
-                base,
-                influences,
-                heads: &rig.weights,
-                amplify,
-                head_motion,
-                k,
-            };
             let chunk = c * CHUNK..((c + 1) * CHUNK).min(v_count);
             STAGING.with_borrow_mut(|rows| {
                 rows.resize(LANES * 3 * CHUNK, 0.0);
@@ -491,18 +535,36 @@ mod tests {
                     p.lerp(moved, rig.weights[i]).to_array()
                 })
                 .collect();
-            for &kernel in &kernels {
-                let out = run(kernel);
-                let worst = out
-                    .iter()
+            // The largest difference from the formula (over the frames `out` holds).
+            let off = |out: &[[f32; 3]]| {
+                out.iter()
                     .flatten()
                     .zip(reference.iter().flatten())
                     .map(|(a, b)| (a - b).abs())
-                    .fold(0.0f32, f32::max);
+                    .fold(0.0f32, f32::max)
+            };
+            for &kernel in &kernels {
+                let worst = off(&run(kernel));
                 assert!(worst < 1e-5, "{kernel:?} head={head_motion}: worst {worst}");
             }
+            // A batch shorter than `LANE_FRAMES` runs a frame at a time, the same formula.
+            for frames in 1..LANE_FRAMES {
+                let short = FrameBatch {
+                    markers: m,
+                    deltas: batch.deltas[..frames * m].to_vec(),
+                    head: batch.head[..frames].to_vec(),
+                };
+                let mut out = vec![[f32::NAN; 3]; v * frames];
+                let opts = RunOptions::positions(1.5, head_motion);
+                positions(&base, &influences, &rig, &short, opts, &mut out);
+                let worst = off(&out);
+                assert!(
+                    worst < 1e-5,
+                    "{frames} frames head={head_motion}: worst {worst}"
+                );
+            }
         }
-        eprintln!("kernels compared with the formula: {kernels:?}");
+        eprintln!("kernels compared with the formula: {kernels:?}, and a frame at a time");
     }
 
     /// A slot naming a marker the batch lacks is caught by the checked loop (the vector tile
