@@ -77,14 +77,17 @@ fn head_transform(pose: HeadPose, pivot: [f32; 3]) -> (glam::Mat3, glam::Vec3) {
 
 /// Batches of fewer frames than this run a frame at a time (`frame_by_frame`): a lane block
 /// computes all sixteen lanes whatever the batch holds, so a frame alone paid for sixteen
-/// (`bench --latency`: 4.0–4.5 ms for the positions of one frame at 143 k vertices, 1.4–1.8 ms
-/// a frame at a time).
+/// (`bench --latency` on AVX2: 4.0–4.8 ms for the positions of one frame at 143 k vertices,
+/// 1.1–1.4 ms a frame at a time).
 const LANE_FRAMES: usize = 3;
 
 /// Each frame of a short batch on its own (`positions` for a live frame): vertex chunks across
 /// threads, written in place, the formula one vertex at a time.
 fn frame_by_frame(job: &Job, batch: &FrameBatch, pivot: [f32; 3], out: &mut [[f32; 3]]) {
     let (v_count, m, k) = (job.base.len(), batch.markers, job.k);
+    if v_count == 0 {
+        return;
+    }
     for (f, frame) in out.chunks_mut(v_count).take(batch.frames()).enumerate() {
         let deltas = &batch.deltas[f * m..(f + 1) * m];
         let (rotation, shift) = head_transform(batch.head[f], pivot);
