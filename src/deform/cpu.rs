@@ -3,7 +3,7 @@
 //! are read once per batch and the frame loop runs in SIMD lanes (deltas and head poses are
 //! transposed to frame-minor arrays for that). A chunk's frames are staged in cache-sized rows
 //! and leave as whole streamed cache lines; on AVX-512 machines whole tiles of 16 vertices go
-//! through `avx512::tile`.
+//! through `avx512::tile`. A batch of one or two frames (a live frame) skips the lanes.
 
 use super::frames::{FrameBatch, HeadPose, HeadRig};
 use super::{Influences, RunOptions};
