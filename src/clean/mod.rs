@@ -16,6 +16,7 @@ mod pattern;
 mod pipeline;
 mod register;
 pub mod rigid;
+pub mod rigidity;
 pub mod spikes;
 
 pub use pipeline::{clean_take, rigid_indices, CleanOptions, CleanReport, CleanResult};

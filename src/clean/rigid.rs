@@ -164,7 +164,7 @@ pub struct HeadTrack {
     pub residual_m: Vec<Option<f64>>,
 }
 
-fn present(take: &Take, frame: usize, marker: usize) -> Option<DVec3> {
+pub(super) fn present(take: &Take, frame: usize, marker: usize) -> Option<DVec3> {
     let p = DVec3::from(take.position(frame, marker));
     (!take.is_missing(frame, marker) && p.is_finite()).then_some(p)
 }
@@ -191,6 +191,23 @@ pub fn estimate_head_motion(
     rigid: &[usize],
     reference_frame: usize,
 ) -> Result<HeadTrack> {
+    let reference = reference_markers(take, rigid, reference_frame)?;
+    Ok(fit_to_reference(
+        take,
+        rigid,
+        &reference,
+        reference_frame,
+        &vec![1.0; rigid.len()],
+    ))
+}
+
+/// The rigid markers at `reference_frame` (None where missing there), once `rigid` is checked:
+/// three or more markers, each once and in range, three of them present at the reference.
+pub(super) fn reference_markers(
+    take: &Take,
+    rigid: &[usize],
+    reference_frame: usize,
+) -> Result<Vec<Option<DVec3>>> {
     if rigid.len() < 3 {
         return Err(Error::invalid(
             "head motion",
@@ -249,6 +266,18 @@ pub fn estimate_head_motion(
             ),
         ));
     }
+    Ok(reference)
+}
+
+/// Every frame's fit of the `reference` rigid markers onto that frame's, marker i weighted by
+/// `weights[i]`; the residual is the plain RMS distance.
+pub(super) fn fit_to_reference(
+    take: &Take,
+    rigid: &[usize],
+    reference: &[Option<DVec3>],
+    reference_frame: usize,
+    weights: &[f64],
+) -> HeadTrack {
     let mut frames = Vec::with_capacity(take.frames());
     let mut residual_m = Vec::with_capacity(take.frames());
     for f in 0..take.frames() {
@@ -258,21 +287,22 @@ pub fn estimate_head_motion(
             residual_m.push(Some(0.0));
             continue;
         }
-        let (from, to): (Vec<DVec3>, Vec<DVec3>) = rigid
+        let ((from, to), w): ((Vec<DVec3>, Vec<DVec3>), Vec<f64>) = rigid
             .iter()
-            .zip(&reference)
-            .filter_map(|(&m, r)| Some(((*r)?, present(take, f, m)?)))
+            .zip(reference)
+            .zip(weights)
+            .filter_map(|((&m, r), &w)| Some((((*r)?, present(take, f, m)?), w)))
             .unzip();
-        let t = kabsch(&from, &to);
+        let t = kabsch_weighted(&from, &to, &w);
         residual_m.push(t.map(|t| t.rms(&from, &to)));
         frames.push(t);
     }
-    Ok(HeadTrack {
+    HeadTrack {
         rate_hz: take.rate_hz,
         reference_frame,
         frames,
         residual_m,
-    })
+    }
 }
 
 /// The take with the head motion removed, `p' = R⁻¹ (p − t)`, which maps every frame back onto

@@ -4,8 +4,9 @@
 
 use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
-use crate::clean::rigid::{estimate_head_motion, stabilise, HeadTrack};
+use crate::clean::rigid::{stabilise, HeadTrack};
 use crate::clean::rigid_indices;
+use crate::clean::rigidity::{estimate_head_motion_by_rigidity, Rigidity};
 use crate::clean::spikes::{remove_spikes, SpikeOptions, SpikeReport};
 use crate::deform::engine::MeshSetup;
 use crate::deform::frames::{frame_batch, head_rig, FrameBatch, HeadRig};
@@ -121,7 +122,8 @@ pub fn prepare_markers(
         let spikes = remove_spikes(&mut despiked, &SpikeOptions::default());
         spike_notes = spike_report_notes(&spikes);
         let rigid = rigid_indices(&despiked, set)?;
-        let head = estimate_head_motion(&despiked, &rigid, rest)?;
+        let (head, rigidity) = estimate_head_motion_by_rigidity(&despiked, &rigid, rest)?;
+        spike_notes.extend(rigidity_notes(&rigidity));
         (stabilise(&despiked, &head), head)
     };
     let mut notes = spike_notes;
@@ -206,6 +208,24 @@ pub fn prepare(
 /// A marker missing in some frames moves there with its neighbours' rigid motion (the gap fill
 /// of cleaning, with no length limit); one note per marker names it and the frames.
 /// One note per marker with spikes taken out (they are then followed like any gap).
+/// A note for each rigid marker that moved with the face enough to count for less than half in
+/// the head pose.
+fn rigidity_notes(rigidity: &Rigidity) -> Vec<String> {
+    rigidity
+        .labels
+        .iter()
+        .zip(&rigidity.motion_m)
+        .zip(&rigidity.weights)
+        .filter(|(_, &w)| w < 0.5)
+        .map(|((label, m), w)| {
+            format!(
+                "rigid marker {label} moves {:.1} mm RMS with the face, not the skull: weighted {w:.2} in the head pose",
+                m * 1000.0
+            )
+        })
+        .collect()
+}
+
 fn spike_report_notes(report: &SpikeReport) -> Vec<String> {
     // The report lists spikes by marker then frame.
     report
