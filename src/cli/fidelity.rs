@@ -262,6 +262,14 @@ fn print_table(r: &FidelityReport) {
             s.lips_open.map_or("-".into(), |l| format!("{l:.3}")),
         );
     }
+    // The head pose is the same for every method: said once.
+    if let Some(h) = r.runs.iter().find_map(|run| run.head_pose.as_ref()) {
+        println!(
+            "head motion estimated where the performance has none: turned {:.3}° on average \
+             (p95 {:.3}°), the markers moved {:.2} mm RMS",
+            h.mean_turn_deg, h.p95_turn_deg, h.rms_shift_mm
+        );
+    }
     for (m, a) in &r.best_amplify {
         println!("lowest error for {m}: amplify {a}");
     }

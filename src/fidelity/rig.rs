@@ -112,6 +112,7 @@ pub(super) fn score_blendshapes(
         amplify: 1.0,
         head_motion: false,
         score,
+        head_pose: None,
     };
     Ok((run, blend, map))
 }

@@ -4,10 +4,12 @@
 
 use super::{sample_take, take_scale, Performance};
 use crate::bind::Method;
+use crate::clean::rigid::HeadTrack;
 use crate::error::{Error, Result};
 use crate::experiment::chain::{prepare, ChainOptions, Prepared};
 use crate::markerset::{Correspondence, MarkerSet};
-use glam::{DVec3, Vec3};
+use crate::mocap::Take;
+use glam::{DQuat, DVec3, Vec3};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -95,6 +97,51 @@ pub struct Run {
     pub head_motion: bool,
     /// How faithful the run was.
     pub score: Score,
+    /// With the head motion on: the head motion estimated off the take, all of it error (the
+    /// performances have none).
+    pub head_pose: Option<HeadPoseError>,
+}
+
+/// The head motion a run estimated where its performance has none (the truth is morph weights
+/// or a synthetic field, never a node's transform), so all of it is expression taken for the
+/// head's.
+#[derive(Clone, Debug, Serialize)]
+pub struct HeadPoseError {
+    /// Mean rotation over the frames, degrees.
+    pub mean_turn_deg: f64,
+    /// Its 95th percentile, degrees.
+    pub p95_turn_deg: f64,
+    /// RMS over the frames and the markers of how far the poses move the take's rest markers,
+    /// millimetres.
+    pub rms_shift_mm: f64,
+}
+
+/// `track`'s poses measured as error against no head motion, at `take`'s markers in the
+/// track's reference frame; None without a pose.
+pub fn head_pose_error(track: &HeadTrack, take: &Take) -> Option<HeadPoseError> {
+    let rest: Vec<DVec3> = (0..take.markers())
+        .map(|m| DVec3::from(take.position(track.reference_frame, m)))
+        .filter(|p| p.is_finite())
+        .collect();
+    let poses: Vec<_> = track.frames.iter().flatten().collect();
+    if poses.is_empty() || rest.is_empty() {
+        return None;
+    }
+    let mut turns: Vec<f64> = poses
+        .iter()
+        .map(|t| t.rotation.angle_between(DQuat::IDENTITY).to_degrees())
+        .collect();
+    let shift: f64 = poses
+        .iter()
+        .flat_map(|t| rest.iter().map(|p| (t.apply(*p) - *p).length_squared()))
+        .sum();
+    let mean_turn_deg = turns.iter().sum::<f64>() / turns.len() as f64;
+    turns.sort_by(f64::total_cmp);
+    Some(HeadPoseError {
+        mean_turn_deg,
+        p95_turn_deg: turns[(turns.len() * 95 / 100).min(turns.len() - 1)],
+        rms_shift_mm: (shift / (poses.len() * rest.len()) as f64).sqrt() * 1e3,
+    })
 }
 
 /// The result of `evaluate`: every run's score on one performance.
@@ -279,6 +326,7 @@ pub fn evaluate(
                 amplify: a,
                 head_motion: false,
                 score,
+                head_pose: None,
             });
         }
         best_amplify.insert(method.name().to_string(), best.1);
@@ -295,6 +343,7 @@ pub fn evaluate(
                 amplify: a,
                 head_motion: true,
                 score,
+                head_pose: head_pose_error(&p.head, &take),
             });
         }
     }

@@ -5,7 +5,9 @@
 
 use markerskin::bind::Method;
 use markerskin::experiment::chain::{prepare, ChainOptions};
-use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport, Run, Score};
+use markerskin::fidelity::score::{
+    evaluate, head_pose_error, FidelityOptions, FidelityReport, Run, Score,
+};
 use markerskin::fidelity::synthetic::{jaw_hinge, performance, with_lower_teeth, Motion};
 use markerskin::fidelity::Performance;
 use markerskin::markerset::{Correspondence, MarkerSet};
@@ -491,26 +493,6 @@ fn the_scalp_above_the_top_markers_stays_on_the_skull() {
     );
 }
 
-/// RMS over the frames and the markers of how far a head track moves the rest markers of
-/// `take`, metres: the synthetic performances have no head motion, so all of it is expression
-/// taken for the head's.
-fn spurious_motion_m(
-    track: &markerskin::clean::rigid::HeadTrack,
-    take: &markerskin::mocap::Take,
-) -> f64 {
-    let rest: Vec<glam::DVec3> = (0..take.markers())
-        .map(|m| glam::DVec3::from(take.position(0, m)))
-        .collect();
-    let (mut sum, mut n) = (0.0, 0usize);
-    for t in track.frames.iter().flatten() {
-        for p in &rest {
-            sum += (t.apply(*p) - *p).length_squared();
-            n += 1;
-        }
-    }
-    (sum / n as f64).sqrt()
-}
-
 #[test]
 fn a_brow_lifting_the_forehead_markers_moves_the_head_less_when_weighted_by_rigidity() {
     use markerskin::clean::rigid::estimate_head_motion;
@@ -518,18 +500,16 @@ fn a_brow_lifting_the_forehead_markers_moves_the_head_less_when_weighted_by_rigi
     let case = lee(&Motion::ASYMMETRIC);
     let take = sample(&case);
     let rigid = markerskin::clean::rigid_indices(&take, &case.set).unwrap();
-    let plain = spurious_motion_m(&estimate_head_motion(&take, &rigid, 0).unwrap(), &take);
+    // The performance has no head motion: all the estimated motion is error.
+    let error = |t: &markerskin::clean::rigid::HeadTrack| head_pose_error(t, &take).unwrap();
+    let plain = error(&estimate_head_motion(&take, &rigid, 0).unwrap()).rms_shift_mm;
     let (track, rigidity) = estimate_head_motion_by_rigidity(&take, &rigid, 0).unwrap();
-    let weighted = spurious_motion_m(&track, &take);
-    eprintln!(
-        "plain {:.3} mm, weighted {:.3} mm, {rigidity:?}",
-        plain * 1e3,
-        weighted * 1e3
-    );
+    let weighted = error(&track).rms_shift_mm;
+    eprintln!("plain {plain:.3} mm, weighted {weighted:.3} mm, {rigidity:?}");
     // Measured 1.79 against 1.89 mm: this performance's smooth fields move all six rigid
     // markers together as well, which no weighting tells from the head's motion; facecap's rig
     // (the test below) moves them apart, and there the weighting gains more.
-    assert!(weighted < 0.97 * plain, "{weighted} m against {plain} m");
+    assert!(weighted < 0.97 * plain, "{weighted} mm against {plain} mm");
 }
 
 #[test]
@@ -543,8 +523,14 @@ fn facecaps_performance_with_its_head_motion_estimated_and_put_back() {
         blendshapes: None,
     };
     let r = evaluate(&case.perf, &case.corr, &case.corr_path, &case.set, &opts).unwrap();
-    let on = &r.runs.iter().find(|x| x.head_motion).unwrap().score;
-    eprintln!("head on: overall {:.4} skin {:.4}", on.overall, on.skin);
-    // Measured 0.234 overall, 0.210 on the skin (the plain fit of the rigid markers: 0.259, 0.246).
+    let run = r.runs.iter().find(|x| x.head_motion).unwrap();
+    let (on, pose) = (&run.score, run.head_pose.as_ref().unwrap());
+    eprintln!(
+        "head on: overall {:.4} skin {:.4}, {pose:?}",
+        on.overall, on.skin
+    );
+    // Measured 0.234 overall, 0.210 on the skin, the head turned 0.85° on average where the
+    // performance has none (the plain fit of the rigid markers: 0.259, 0.246 and 1.36°).
     assert!(on.overall <= 0.245 && on.skin <= 0.225, "{on:?}");
+    assert!(pose.mean_turn_deg <= 1.0, "{pose:?}");
 }
