@@ -185,7 +185,9 @@ fn names(take: &Take, markers: &[usize]) -> String {
 }
 
 /// Estimates the head motion of every frame relative to `reference_frame` from the rigid markers
-/// (indices into the take), computed from the reference frame to all others as the thesis does.
+/// (indices into the take), computed from the reference frame to all others as the thesis does,
+/// every marker weighing the same (the chain weighs them by their rigidity instead:
+/// `clean::rigidity`).
 pub fn estimate_head_motion(
     take: &Take,
     rigid: &[usize],

@@ -12,9 +12,9 @@ use crate::error::Result;
 use crate::mocap::Take;
 use glam::DVec3;
 
-/// Capture noise σ₀, metres: a marker that moves no more than this with expression counts as
-/// fully rigid, so the stillest marker cannot take the whole fit (optical capture's noise is
-/// 0.1–0.5 mm; README, "Head motion in the chain").
+/// Capture noise σ₀, metres: a marker that moves this much with expression weighs half what a
+/// still one does, and the stillest cannot take the whole fit (1 mm measured worse on facecap
+/// and `asymmetric`; README, "Head motion in the chain").
 pub const CAPTURE_NOISE_M: f64 = 0.0005;
 
 /// How rigid each rigid marker proved, and its weight in the head pose.
@@ -22,10 +22,12 @@ pub const CAPTURE_NOISE_M: f64 = 0.0005;
 pub struct Rigidity {
     /// The rigid markers' labels, in the order given.
     pub labels: Vec<String>,
-    /// Each one's RMS distance from where the plain fit carries it, over the take, metres: its
-    /// motion with expression (and noise).
+    /// Each one's RMS distance from where the plain fit carries it, over the frames other than
+    /// the reference, metres: its motion with expression (and noise). NaN for a marker missing
+    /// at the reference frame or in every other frame: not measured.
     pub motion_m: Vec<f64>,
-    /// Each one's weight in the fit, the largest 1.
+    /// Each one's weight in the fit, the largest 1; a marker not measured weighs what the
+    /// median measured motion would (it takes part where a live rest pose has it).
     pub weights: Vec<f64>,
 }
 
@@ -66,8 +68,12 @@ pub fn estimate_head_motion_by_rigidity(
 
 /// 1 / (σᵢ² + σ₀²), scaled so the largest is 1.
 fn weights_of(motion_m: &[f64]) -> Vec<f64> {
+    let mut measured: Vec<f64> = motion_m.iter().copied().filter(|s| s.is_finite()).collect();
+    measured.sort_by(f64::total_cmp);
+    let median = measured.get(measured.len() / 2).copied().unwrap_or(0.0);
     let raw: Vec<f64> = motion_m
         .iter()
+        .map(|&s| if s.is_finite() { s } else { median })
         .map(|s| 1.0 / (s * s + CAPTURE_NOISE_M * CAPTURE_NOISE_M))
         .collect();
     let top = raw.iter().copied().fold(0.0, f64::max);
@@ -75,7 +81,7 @@ fn weights_of(motion_m: &[f64]) -> Vec<f64> {
 }
 
 /// Each rigid marker's RMS distance from where `track` carries its reference position, over the
-/// frames that have both (0 for one seen only at the reference).
+/// frames other than the reference that have both (NaN where there are none).
 fn marker_motion(
     take: &Take,
     rigid: &[usize],
@@ -86,17 +92,18 @@ fn marker_motion(
         .iter()
         .zip(reference)
         .map(|(&m, r)| {
-            let Some(r) = r else { return 0.0 };
+            let Some(r) = r else { return f64::NAN };
             let (sum, n) = track
                 .frames
                 .iter()
                 .enumerate()
+                .filter(|(f, _)| *f != track.reference_frame)
                 .filter_map(|(f, t)| {
                     Some((t.as_ref()?.apply(*r) - present(take, f, m)?).length_squared())
                 })
                 .fold((0.0, 0usize), |(s, n), d| (s + d, n + 1));
             if n == 0 {
-                0.0
+                f64::NAN
             } else {
                 (sum / n as f64).sqrt()
             }

@@ -46,6 +46,11 @@ impl Live {
             ),
             (false, _) => LiveSteadier::new(&labels, set, complete.then_some(reference))?,
         };
+        // The rigid markers weighed as the chain weighed them in the take.
+        let steady = match &p.rigidity {
+            Some(r) => steady.weighted(r)?,
+            None => steady,
+        };
         let columns = p
             .retarget
             .markers

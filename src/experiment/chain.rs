@@ -27,6 +27,9 @@ pub struct Prepared {
     pub take: Take,
     /// The head motion, put back onto the mesh as a whole-head pose (§8.5).
     pub head: HeadTrack,
+    /// How rigid each rigid marker proved, as the head motion weighed it (none when the take
+    /// was kept as it is); a live source is fitted with the same weights.
+    pub rigidity: Option<Rigidity>,
     /// The markers retargeted onto the mesh (computed, or the saved one).
     pub retarget: Retarget,
     /// The mesh bound to the retargeted markers (computed, or the saved one).
@@ -88,6 +91,8 @@ pub struct PreparedMarkers {
     pub take: Take,
     /// The head motion.
     pub head: HeadTrack,
+    /// How rigid each rigid marker proved (none when the take was kept as it is).
+    pub rigidity: Option<Rigidity>,
     /// The markers retargeted onto the mesh (computed, or the saved one).
     pub retarget: Retarget,
     /// What the chain had to make up (markers missing in some frames).
@@ -108,14 +113,14 @@ pub fn prepare_markers(
         None => rest_frame(raw, opts.retarget.rest_frame)?,
     };
     let mut spike_notes = Vec::new();
-    let (mut take, head) = if opts.keep_take_as_is {
+    let (mut take, head, rigidity) = if opts.keep_take_as_is {
         let still = HeadTrack {
             rate_hz: raw.rate_hz,
             reference_frame: rest,
             frames: vec![None; raw.frames()],
             residual_m: vec![None; raw.frames()],
         };
-        (raw.clone(), still)
+        (raw.clone(), still, None)
     } else {
         // Spikes out first: a rigid marker's would turn the whole head.
         let mut despiked = raw.clone();
@@ -124,7 +129,7 @@ pub fn prepare_markers(
         let rigid = rigid_indices(&despiked, set)?;
         let (head, rigidity) = estimate_head_motion_by_rigidity(&despiked, &rigid, rest)?;
         spike_notes.extend(rigidity_notes(&rigidity));
-        (stabilise(&despiked, &head), head)
+        (stabilise(&despiked, &head), head, Some(rigidity))
     };
     let mut notes = spike_notes;
     notes.extend(follow_neighbours(&mut take));
@@ -153,6 +158,7 @@ pub fn prepare_markers(
     Ok(PreparedMarkers {
         take,
         head,
+        rigidity,
         retarget,
         notes,
     })
@@ -170,6 +176,7 @@ pub fn prepare(
     let PreparedMarkers {
         take,
         head,
+        rigidity,
         retarget,
         notes,
     } = prepare_markers(&mesh, raw, correspondence, correspondence_path, set, opts)?;
@@ -198,6 +205,7 @@ pub fn prepare(
         topo,
         take,
         head,
+        rigidity,
         retarget,
         binding,
         rig,
@@ -205,9 +213,6 @@ pub fn prepare(
     })
 }
 
-/// A marker missing in some frames moves there with its neighbours' rigid motion (the gap fill
-/// of cleaning, with no length limit); one note per marker names it and the frames.
-/// One note per marker with spikes taken out (they are then followed like any gap).
 /// A note for each rigid marker that moved with the face enough to count for less than half in
 /// the head pose.
 fn rigidity_notes(rigidity: &Rigidity) -> Vec<String> {
@@ -216,7 +221,7 @@ fn rigidity_notes(rigidity: &Rigidity) -> Vec<String> {
         .iter()
         .zip(&rigidity.motion_m)
         .zip(&rigidity.weights)
-        .filter(|(_, &w)| w < 0.5)
+        .filter(|((_, m), &w)| w < 0.5 && m.is_finite())
         .map(|((label, m), w)| {
             format!(
                 "rigid marker {label} moves {:.1} mm RMS with the face, not the skull: weighted {w:.2} in the head pose",
@@ -226,6 +231,7 @@ fn rigidity_notes(rigidity: &Rigidity) -> Vec<String> {
         .collect()
 }
 
+/// One note per marker with spikes taken out (they are then followed like any gap).
 fn spike_report_notes(report: &SpikeReport) -> Vec<String> {
     // The report lists spikes by marker then frame.
     report
@@ -245,6 +251,8 @@ fn spike_report_notes(report: &SpikeReport) -> Vec<String> {
         .collect()
 }
 
+/// A marker missing in some frames moves there with its neighbours' rigid motion (the gap fill
+/// of cleaning, with no length limit); one note per marker names it and the frames.
 fn follow_neighbours(take: &mut Take) -> Vec<String> {
     let opts = FillOptions {
         max_gap_s: f64::INFINITY,

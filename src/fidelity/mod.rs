@@ -68,7 +68,8 @@ impl Performance {
 
 /// Metres per mesh unit for the sampled take: the correspondence markers' box at rest gets a
 /// diagonal of 0.25 m, an adult face's (the AnimFace takes' box is 0.29 m). The chain is
-/// scale-free except for the RBF length unit, which is set in metres.
+/// scale-free except for what is set in metres: the RBF length unit and the capture noise the
+/// head pose weighs its markers against (`clean::rigidity::CAPTURE_NOISE_M`).
 pub fn take_scale(mesh: &Mesh, corr: &Correspondence) -> f64 {
     let (lo, hi) = corr
         .vertices

@@ -117,8 +117,12 @@ pub struct HeadPoseError {
 }
 
 /// `track`'s poses measured as error against no head motion, at `take`'s markers in the
-/// track's reference frame; None without a pose.
+/// track's reference frame; None without a pose, or for a track of another take (its reference
+/// frame past the take's end).
 pub fn head_pose_error(track: &HeadTrack, take: &Take) -> Option<HeadPoseError> {
+    if track.reference_frame >= take.frames() {
+        return None;
+    }
     let rest: Vec<DVec3> = (0..take.markers())
         .map(|m| DVec3::from(take.position(track.reference_frame, m)))
         .filter(|p| p.is_finite())

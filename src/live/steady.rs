@@ -1,7 +1,8 @@
 //! Live frames made ready for the retarget with no look-ahead, since a live take has no
 //! cleaning pass: the rest pose is the first frame with every marker seen (or a reference
 //! take's), the head pose of each frame is the rigid fit of the rigid markers to the rest
-//! (Arun's method, eq. 7.3–7.10, as `clean::rigid` fits whole takes), and a marker not seen
+//! (Arun's method, eq. 7.3–7.10, as `clean::rigid` fits whole takes; `weighted`, with the
+//! weights `clean::rigidity` learnt from a take, as the chain fits it), and a marker not seen
 //! moves from where it was last with the rigid motion of its nearest seen neighbours since
 //! then, or stays there when fewer than three of them are seen.
 //!
@@ -11,7 +12,8 @@
 //! two rests' rigid markers, so the retarget made from the reference sees the motion and not
 //! the difference between two faces.
 
-use crate::clean::rigid::{kabsch, RigidTransform};
+use crate::clean::rigid::{kabsch, kabsch_weighted, RigidTransform};
+use crate::clean::rigidity::Rigidity;
 use crate::error::{Error, Result};
 use crate::markerset::MarkerSet;
 use glam::DVec3;
@@ -37,6 +39,9 @@ pub struct SteadyFrame {
 pub struct LiveSteadier {
     labels: usize,
     rigid: Vec<usize>,
+    /// Each rigid marker's label and weight in the head pose (1 unless `weighted`).
+    rigid_labels: Vec<String>,
+    weights: Vec<f64>,
     rest: Option<Vec<DVec3>>,
     neighbours: Vec<Vec<usize>>,
     last: Vec<DVec3>,
@@ -72,6 +77,8 @@ impl LiveSteadier {
         }
         let mut s = LiveSteadier {
             labels: labels.len(),
+            rigid_labels: rigid.iter().map(|&i| labels[i].clone()).collect(),
+            weights: vec![1.0; rigid.len()],
             rigid,
             rest: None,
             neighbours: Vec::new(),
@@ -98,6 +105,44 @@ impl LiveSteadier {
         let mut s = LiveSteadier::new(labels, set, None)?;
         s.onto = Some((reference, None));
         Ok(s)
+    }
+
+    /// The head pose fitted with `rigidity`'s weights (a take's, `clean::rigidity`), matched by
+    /// label, as the chain fits that take: a "rigid" marker that moved with the face there
+    /// counts for less live too. A rigid marker it does not name keeps weight 1. Refused: a
+    /// weight per label missing, or one that is not a positive number.
+    pub fn weighted(mut self, rigidity: &Rigidity) -> Result<LiveSteadier> {
+        if rigidity.weights.len() != rigidity.labels.len() {
+            return Err(Error::invalid_field(
+                "live",
+                "rigidity.weights",
+                format!(
+                    "rigidity: {} weights for {} labels",
+                    rigidity.weights.len(),
+                    rigidity.labels.len()
+                ),
+            ));
+        }
+        if let Some(i) = rigidity
+            .weights
+            .iter()
+            .position(|w| !(w.is_finite() && *w > 0.0))
+        {
+            return Err(Error::invalid_field(
+                "live",
+                format!("rigidity.weights[{i}]"),
+                format!(
+                    "rigidity weight {i} ({}) is {}, not a positive number",
+                    rigidity.labels[i], rigidity.weights[i]
+                ),
+            ));
+        }
+        for (w, label) in self.weights.iter_mut().zip(&self.rigid_labels) {
+            if let Some(j) = rigidity.labels.iter().position(|r| r == label) {
+                *w = rigidity.weights[j];
+            }
+        }
+        Ok(self)
     }
 
     /// The rest pose, once known (the live one for `rebased`).
@@ -156,13 +201,14 @@ impl LiveSteadier {
         let Some(rest) = self.rest.as_ref() else {
             return Ok(None);
         };
-        let (from, to): (Vec<DVec3>, Vec<DVec3>) = self
+        let ((from, to), weights): ((Vec<DVec3>, Vec<DVec3>), Vec<f64>) = self
             .rigid
             .iter()
-            .filter(|&&i| seen[i].is_finite())
-            .map(|&i| (rest[i], seen[i]))
+            .zip(&self.weights)
+            .filter(|(&i, _)| seen[i].is_finite())
+            .map(|(&i, &w)| ((rest[i], seen[i]), w))
             .unzip();
-        if let Some(h) = kabsch(&from, &to) {
+        if let Some(h) = kabsch_weighted(&from, &to, &weights) {
             self.head = h;
         }
         let back = self.head.inverse();

@@ -169,24 +169,49 @@ fn the_stream_command_replays_a_take_to_a_live_source() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("udp://HOST:PORT"));
 }
 
+/// CheeksMoCap with the set's rigid markers, its first complete frame, and frame `f` of it as
+/// a live frame would carry it (per label, NaN where missing).
+struct Steadied {
+    take: markerskin::mocap::Take,
+    set: markerskin::markerset::MarkerSet,
+    rigid: Vec<usize>,
+    first: usize,
+}
+
+impl Steadied {
+    fn cheeks() -> Steadied {
+        let take = cheeks();
+        let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
+        let rigid = markerskin::clean::rigid_indices(&take, &set).unwrap();
+        let mut s = Steadied {
+            take,
+            set,
+            rigid,
+            first: 0,
+        };
+        s.first = (0..s.take.frames())
+            .find(|&f| s.at(f).iter().all(|p| p.is_finite()))
+            .unwrap();
+        s
+    }
+
+    fn at(&self, f: usize) -> Vec<glam::DVec3> {
+        (0..self.take.markers())
+            .map(|m| glam::DVec3::from(self.take.position(f, m)))
+            .collect()
+    }
+}
+
 #[test]
 fn a_live_take_is_steadied_frame_by_frame_as_the_whole_take_is() {
     use glam::DVec3;
     use markerskin::clean::rigid::estimate_head_motion;
     use markerskin::live::LiveSteadier;
-    let take = cheeks();
-    let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
-    let rigid = markerskin::clean::rigid_indices(&take, &set).unwrap();
-    let at = |f: usize| -> Vec<DVec3> {
-        (0..take.markers())
-            .map(|m| DVec3::from(take.position(f, m)))
-            .collect()
-    };
-    let first = (0..take.frames())
-        .find(|&f| at(f).iter().all(|p| p.is_finite()))
-        .unwrap();
-    let track = estimate_head_motion(&take, &rigid, first).unwrap();
-    let mut steady = LiveSteadier::new(&take.labels, &set, None).unwrap();
+    let c = Steadied::cheeks();
+    let (take, set, rigid, first) = (&c.take, &c.set, &c.rigid, c.first);
+    let at = |f: usize| c.at(f);
+    let track = estimate_head_motion(take, rigid, first).unwrap();
+    let mut steady = LiveSteadier::new(&take.labels, set, None).unwrap();
     let hidden = take.marker_index("Mouth_Lend").unwrap();
     let (mut worst_head, mut worst_fill, mut fills) = (0.0f64, 0.0f64, 0);
     // The fill against holding the last position seen, summed.
@@ -203,7 +228,7 @@ fn a_live_take_is_steadied_frame_by_frame_as_the_whole_take_is() {
             continue;
         };
         let Some(t) = track.frames[f] else { continue };
-        for &r in &rigid {
+        for &r in rigid {
             let p = steady.rest().unwrap()[r];
             worst_head = worst_head.max((out.head.apply(p) - t.apply(p)).length());
         }
@@ -238,6 +263,52 @@ fn a_live_take_is_steadied_frame_by_frame_as_the_whole_take_is() {
         "the neighbours' motion beats holding still"
     );
     assert!(steady.frame(&at(0)[1..]).is_err());
+}
+
+/// With the weights the chain learnt from a take, the live head pose of that take's frames is
+/// the chain's, frame by frame.
+#[test]
+fn a_live_take_weighted_by_rigidity_is_fitted_as_the_chain_fits_it() {
+    use markerskin::clean::rigidity::estimate_head_motion_by_rigidity;
+    use markerskin::live::LiveSteadier;
+    let c = Steadied::cheeks();
+    let (take, set, rigid, first) = (&c.take, &c.set, &c.rigid, c.first);
+    let at = |f: usize| c.at(f);
+    let (track, rigidity) = estimate_head_motion_by_rigidity(take, rigid, first).unwrap();
+    let mut steady = LiveSteadier::new(&take.labels, set, None)
+        .unwrap()
+        .weighted(&rigidity)
+        .unwrap();
+    let mut plain = LiveSteadier::new(&take.labels, set, None).unwrap();
+    let (mut worst, mut apart) = (0.0f64, 0.0f64);
+    for f in first..take.frames() {
+        let (Some(out), Some(base)) = (steady.frame(&at(f)).unwrap(), plain.frame(&at(f)).unwrap())
+        else {
+            continue;
+        };
+        let Some(t) = track.frames[f] else { continue };
+        for &r in rigid {
+            let p = steady.rest().unwrap()[r];
+            worst = worst.max((out.head.apply(p) - t.apply(p)).length());
+            apart = apart.max((out.head.apply(p) - base.head.apply(p)).length());
+        }
+    }
+    eprintln!(
+        "{rigidity:?}: within {worst:.2e} m of the chain's, {apart:.2e} m from the plain fit"
+    );
+    assert!(worst < 1e-6, "{worst}");
+    // The weights are not all 1 on this take, so the check can tell the two fits apart.
+    assert!(apart > 1e-5, "{apart}");
+    // Weights that are not one per label, or not positive, are refused by field.
+    let fresh = || LiveSteadier::new(&take.labels, set, None).unwrap();
+    let mut short = rigidity.clone();
+    short.weights.pop();
+    let err = fresh().weighted(&short).err().unwrap();
+    assert_eq!(err.field(), Some("rigidity.weights"), "{err}");
+    let mut zero = rigidity.clone();
+    zero.weights[2] = 0.0;
+    let err = fresh().weighted(&zero).err().unwrap();
+    assert_eq!(err.field(), Some("rigidity.weights[2]"), "{err}");
 }
 
 #[test]
