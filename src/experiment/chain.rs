@@ -112,7 +112,8 @@ pub fn prepare_markers(
         Some(r) => r.rest_frame(),
         None => rest_frame(raw, opts.retarget.rest_frame)?,
     };
-    let mut spike_notes = Vec::new();
+    // What the chain made up or found, in the order it did it.
+    let mut notes = Vec::new();
     let (mut take, head, rigidity) = if opts.keep_take_as_is {
         let still = HeadTrack {
             rate_hz: raw.rate_hz,
@@ -125,13 +126,12 @@ pub fn prepare_markers(
         // Spikes out first: a rigid marker's would turn the whole head.
         let mut despiked = raw.clone();
         let spikes = remove_spikes(&mut despiked, &SpikeOptions::default());
-        spike_notes = spike_report_notes(&spikes);
+        notes = spike_report_notes(&spikes);
         let rigid = rigid_indices(&despiked, set)?;
         let (head, rigidity) = estimate_head_motion_by_rigidity(&despiked, &rigid, rest)?;
-        spike_notes.extend(rigidity_notes(&rigidity));
+        notes.extend(rigidity_notes(&rigidity));
         (stabilise(&despiked, &head), head, Some(rigidity))
     };
-    let mut notes = spike_notes;
     notes.extend(follow_neighbours(&mut take));
     let retarget = match &opts.saved_retarget {
         Some(r) => {
