@@ -88,9 +88,15 @@ fn c3d_round_trip(bytes: &[u8]) -> bool {
     let Ok(take) = c3d::parse_c3d(bytes, path) else {
         return false;
     };
-    // A take the writer cannot represent (no markers) is refused by it, not mangled.
-    let Ok(bytes) = crate::mocap::c3d::encode_c3d(&take) else {
-        return true;
+    // A take the writer cannot represent (no markers, or more than POINT:USED counts) is
+    // refused by it, not mangled; any other take it must write.
+    let bytes = match crate::mocap::c3d::encode_c3d(&take) {
+        Ok(bytes) => bytes,
+        Err(e) => {
+            let markers = take.markers();
+            assert!(markers == 0 || markers > usize::from(u16::MAX), "{e}");
+            return true;
+        }
     };
     let again = c3d::parse_c3d(&bytes, path).expect("the C3D writer's output reads");
     assert_round_trip("c3d", &take, &again);

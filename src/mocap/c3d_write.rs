@@ -9,14 +9,19 @@ use std::path::Path;
 
 /// Writes `take` as an Intel float C3D in millimetres (atomically).
 pub fn write_c3d(take: &Take, path: &Path) -> Result<()> {
-    let bytes = encode_c3d(take).map_err(|m| Error::format(path, "POINT:USED", m))?;
+    let bytes = encode(take).map_err(|m| Error::format(path, "POINT:USED", m))?;
     crate::io::write_atomic(path, &bytes)
 }
 
 /// Encodes `take` as an Intel float C3D file (POINT:SCALE -1, millimetres, residual -1 for
 /// missing samples, an empty ANALOG group). Frame numbers past 65535 are clamped in the header.
-/// Fails for a take with no markers or more than POINT:USED can count (65535).
-pub fn encode_c3d(take: &Take) -> std::result::Result<Vec<u8>, String> {
+/// Fails for a take with no markers or more than POINT:USED can count (65535), naming the field.
+pub fn encode_c3d(take: &Take) -> Result<Vec<u8>> {
+    encode(take).map_err(|m| Error::invalid_field("the take for C3D", "POINT:USED", m))
+}
+
+/// `encode_c3d`, with what is wrong as a message for the caller to place.
+fn encode(take: &Take) -> std::result::Result<Vec<u8>, String> {
     let markers = take.markers();
     if markers == 0 {
         return Err("take has no markers to write".into());
