@@ -127,43 +127,16 @@ pub fn clean_take(
     }));
 
     let labels = match reference {
-        Some(r) => {
-            let labelling = label_take(&take, r, set, &opts.label)?;
-            // A take of another marker set (a body take against a face reference) still names
-            // a few trajectories that happen to sit where face markers would; fewer than half
-            // of the reference's markers found is not this set's take.
-            if 2 * labelling.hits.len() < r.labels.len() {
-                return Err(Error::invalid_field(
-                    "clean",
-                    "reference",
-                    format!(
-                        "only {} of the reference's {} markers were found in the take ({}): it \
-                         does not look like a take of this marker set",
-                        labelling.hits.len(),
-                        r.labels.len(),
-                        labelling
-                            .hits
-                            .iter()
-                            .map(|h| format!("{} as {}", h.marker, h.label))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                ));
-            }
-            rename_reports(&mut fill, &mut spikes, &take.labels, &labelling);
-            take = apply_labels(&take, &labelling, r);
-            unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
-            Some(labelling)
-        }
+        Some(r) => Some(relabel(
+            &mut take,
+            r,
+            set,
+            opts,
+            (&mut fill, &mut spikes),
+            &mut unresolved,
+        )?),
         None => {
-            let missing = set.missing_from(&take);
-            if !missing.is_empty() {
-                return Err(Error::invalid("clean", format!(
-                    "the take lacks markers of set '{}' ({}); give a neutral --reference to label it",
-                    set.name,
-                    missing.join(", ")
-                )));
-            }
+            named_as_set(&take, set)?;
             None
         }
     };
@@ -174,21 +147,8 @@ pub fn clean_take(
         .map(|(order, wn)| lowpass_take(&mut take, order, wn));
 
     let (head_track, reference_frame, residual) = if opts.remove_head_motion {
-        let rigid = rigid_indices(&take, set)?;
-        let (track, reference_frame) = head_motion(
-            &labelled,
-            &rigid,
-            reference,
-            opts.reference_search_every.max(1),
-            opts.lowpass,
-        )?;
-        take = stabilise(&take, &track);
-        let missing = track.frames.iter().filter(|t| t.is_none()).count();
-        if missing > 0 {
-            unresolved.push(format!(
-                "head motion: {missing} frames lack 3 rigid markers and were not stabilised"
-            ));
-        }
+        let (track, reference_frame) =
+            remove_head_motion(&mut take, &labelled, set, reference, opts, &mut unresolved)?;
         let residual = track.residual_m.clone();
         (Some(track), Some(reference_frame), residual)
     } else {
@@ -214,6 +174,88 @@ pub fn clean_take(
         head_track,
         report,
     })
+}
+
+/// The labelling step: the take's trajectories named after the reference's markers (the
+/// reports renamed with them), refused when fewer than half of them are found.
+fn relabel(
+    take: &mut Take,
+    r: &Reference,
+    set: &MarkerSet,
+    opts: &CleanOptions,
+    (fill, spikes): (&mut FillReport, &mut SpikeReport),
+    unresolved: &mut Vec<String>,
+) -> Result<Labelling> {
+    let labelling = label_take(take, r, set, &opts.label)?;
+    // A take of another marker set (a body take against a face reference) still names a few
+    // trajectories that happen to sit where face markers would; fewer than half of the
+    // reference's markers found is not this set's take.
+    if 2 * labelling.hits.len() < r.labels.len() {
+        return Err(Error::invalid_field(
+            "clean",
+            "reference",
+            format!(
+                "only {} of the reference's {} markers were found in the take ({}): it does \
+                 not look like a take of this marker set",
+                labelling.hits.len(),
+                r.labels.len(),
+                labelling
+                    .hits
+                    .iter()
+                    .map(|h| format!("{} as {}", h.marker, h.label))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ));
+    }
+    rename_reports(fill, spikes, &take.labels, &labelling);
+    *take = apply_labels(take, &labelling, r);
+    unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
+    Ok(labelling)
+}
+
+/// Without a reference the take must already carry the set's names.
+fn named_as_set(take: &Take, set: &MarkerSet) -> Result<()> {
+    let missing = set.missing_from(take);
+    if missing.is_empty() {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "clean",
+        format!(
+            "the take lacks markers of set '{}' ({}); give a neutral --reference to label it",
+            set.name,
+            missing.join(", ")
+        ),
+    ))
+}
+
+/// The stabilisation step: the head motion estimated from the labelled take's rigid markers
+/// and removed from `take`; the track and its reference frame.
+fn remove_head_motion(
+    take: &mut Take,
+    labelled: &Take,
+    set: &MarkerSet,
+    reference: Option<&Reference>,
+    opts: &CleanOptions,
+    unresolved: &mut Vec<String>,
+) -> Result<(HeadTrack, usize)> {
+    let rigid = rigid_indices(take, set)?;
+    let (track, reference_frame) = head_motion(
+        labelled,
+        &rigid,
+        reference,
+        opts.reference_search_every.max(1),
+        opts.lowpass,
+    )?;
+    *take = stabilise(take, &track);
+    let missing = track.frames.iter().filter(|t| t.is_none()).count();
+    if missing > 0 {
+        unresolved.push(format!(
+            "head motion: {missing} frames lack 3 rigid markers and were not stabilised"
+        ));
+    }
+    Ok((track, reference_frame))
 }
 
 /// Fills and spikes were recorded under the raw names; report them under the labels given
