@@ -37,6 +37,13 @@ fn adapter_name_is_honoured_and_a_missing_adapter_falls_back_or_fails() {
     let adapters = list_adapters();
     if adapters.is_empty() {
         assert!(!required, "{REQUIRE_GPU_ENV}=1 but wgpu lists no adapter");
+        // Said past the harness' capture, so a green run says what it left out.
+        use std::io::Write;
+        writeln!(
+            std::io::stderr(),
+            "SKIPPED choosing a real adapter by name: wgpu lists none"
+        )
+        .ok();
         return;
     }
     // Naming a real adapter (case-insensitively, by part of its name) selects it.

@@ -1,5 +1,6 @@
 //! The built `markerskin` command, for the tests that run it.
 
+use std::path::PathBuf;
 use std::process::{Command, Output};
 
 /// The built command, to run in the crate's root.
@@ -27,4 +28,12 @@ pub fn outcome(o: &Output) -> (i32, String, String) {
         String::from_utf8_lossy(&o.stdout).into_owned(),
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
+}
+
+/// A scratch folder for test files, `markerskin-<name>-<pid>` in the system's temp folder
+/// (created if need be; one per process, so parallel runs never share one).
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
 }

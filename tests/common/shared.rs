@@ -16,6 +16,11 @@ pub fn take_asset(name: &str) -> PathBuf {
     repo(&format!("assets/takes/{name}"))
 }
 
+/// One of the embedded takes, read (the library's own loader, as the commands use).
+pub fn embedded_take(name: &str) -> markerskin::mocap::Take {
+    markerskin::defaults::take(name).unwrap()
+}
+
 /// `../shared/data/<rel>` when it is there; `None` (said on stderr) or a panic under
 /// `MARKERSKIN_REQUIRE_SHARED=1` when not.
 pub fn shared_data(rel: &str) -> Option<PathBuf> {

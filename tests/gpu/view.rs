@@ -1,6 +1,7 @@
 //! `markerskin view` in a real window: under Xvfb (Debian's `xvfb-run`) on the adapter wgpu
 //! finds, it plays a take, and the pictures it presented show the face, moving.
 
+use crate::command::scratch_dir;
 use std::path::Path;
 use std::process::Command;
 
@@ -16,6 +17,14 @@ fn xvfb(what: &str) -> bool {
         writeln!(std::io::stderr(), "SKIPPED {what}: no xvfb-run").ok();
     }
     found
+}
+
+/// Pixels of two pictures of one size that differ by more than 8 in a channel.
+fn changed_pixels(a: &image::RgbImage, b: &image::RgbImage) -> usize {
+    a.pixels()
+        .zip(b.pixels())
+        .filter(|(p, q)| p.0.iter().zip(q.0).any(|(x, y)| x.abs_diff(y) > 8))
+        .count()
 }
 
 /// The picture presented as frame `after`, playing every take frame from 600.
@@ -57,8 +66,7 @@ fn view_plays_a_take_in_a_window_and_the_face_moves() {
     if !xvfb("view_plays_a_take_in_a_window_and_the_face_moves") {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("markerskin-view-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("view");
     let (a, b) = (dir.join("first.png"), dir.join("later.png"));
     let said = screenshot(&a, 1);
     assert!(said.contains("take frame 600"), "{said}");
@@ -74,11 +82,7 @@ fn view_plays_a_take_in_a_window_and_the_face_moves() {
     let background = *a.get_pixel(0, 0);
     let face = a.pixels().filter(|p| **p != background).count();
     assert!(face > 640 * 360 / 5, "{face} face pixels");
-    let changed = a
-        .pixels()
-        .zip(b.pixels())
-        .filter(|(p, q)| p.0.iter().zip(q.0).any(|(x, y)| x.abs_diff(y) > 8))
-        .count();
+    let changed = changed_pixels(&a, &b);
     eprintln!("{face} face pixels, {changed} changed between take frames 600 and 639");
     assert!(
         changed > 500,
@@ -154,6 +158,21 @@ fn view_live_shows_the_frames_a_stream_sends() {
     let picture = image::open(&out).unwrap().to_rgb8();
     let background = *picture.get_pixel(0, 0);
     assert!(picture.pixels().filter(|p| **p != background).count() > 640 * 360 / 5);
+    // The live frames moved the face: the same view still (amplify 0, no head motion) differs.
+    let still = out.with_extension("still.png");
+    let args: [&std::ffi::OsStr; 3] = [
+        "--amplify".as_ref(),
+        "0".as_ref(),
+        "--no-head-motion".as_ref(),
+    ];
+    screenshot_of(&args, &still, 1);
+    let still = image::open(&still).unwrap().to_rgb8();
+    let changed = changed_pixels(&picture, &still);
+    eprintln!("{changed} pixels changed between the live frame and the face held still");
+    assert!(
+        changed > 500,
+        "the live frames did not move the face: {changed} pixels changed"
+    );
 }
 
 #[test]
@@ -177,8 +196,7 @@ fn view_rig_plays_a_meshs_own_blendshapes() {
         })
         .collect();
     let times: Vec<f32> = (0..shapes).map(|s| s as f32).collect();
-    let dir = std::env::temp_dir().join(format!("markerskin-view-rig-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("view-rig");
     let rig_path = dir.join("rig.glb");
     markerskin::export::glb::write_animated_glb(&rig_path, &rigged, &keyed, &times).unwrap();
     let out = dir.join("rig.png");

@@ -1,6 +1,7 @@
 //! Wrinkles: the compression CSV against an independent reading of the TRC file, and the GPU
 //! blend (shaders/wrinkle.wgsl) against its CPU reference on the head's default region maps.
 
+use crate::command::scratch_dir;
 use markerskin::markerset::MarkerSet;
 use markerskin::wrinkle::blend::blend;
 use markerskin::wrinkle::gpu::WrinkleBlender;
@@ -40,8 +41,7 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 fn compression_csv_matches_an_independent_reading_of_the_take() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let take = root.join("assets/takes/CheeksMoCap.trc");
-    let dir = std::env::temp_dir().join(format!("markerskin-compression-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("compression");
     let csv = dir.join("p.csv");
     for amplify in [1.0, 1.7] {
         let out = crate::command::markerskin()

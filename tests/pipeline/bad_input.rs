@@ -2,6 +2,7 @@
 //! error that names the file, or a take/mesh, never a panic. (The C3D reader has its own, finer
 //! suite in tests/c3d_real.rs and src/mocap/c3d.rs.)
 
+use crate::command::scratch_dir;
 use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::load_mesh;
 use markerskin::mocap::read_take;
@@ -11,8 +12,7 @@ struct Scratch(PathBuf);
 
 impl Scratch {
     fn new(tag: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("markerskin-bad-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch_dir(&format!("bad-{tag}"));
         Scratch(dir)
     }
     fn file(&self, name: &str, bytes: &[u8]) -> PathBuf {
@@ -64,7 +64,7 @@ fn torture(name: &str, good: &[u8], step: usize, reader: impl Fn(&Path) -> Resul
 }
 
 fn repo(p: &str) -> Vec<u8> {
-    std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join(p)).unwrap()
+    std::fs::read(crate::shared::repo(p)).unwrap()
 }
 
 #[test]

@@ -3,11 +3,8 @@
 //! result had to be adapted) or exit 2 with one line naming the file; never a panic, and never
 //! an output file from a failed run.
 
+use crate::command::scratch_dir;
 use std::path::{Path, PathBuf};
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
 
 struct Case {
     dir: PathBuf,
@@ -15,10 +12,7 @@ struct Case {
 
 impl Case {
     fn new(tag: &str) -> Case {
-        let dir =
-            std::env::temp_dir().join(format!("markerskin-badcli-{tag}-{}", std::process::id()));
-        std::fs::remove_dir_all(&dir).ok();
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch_dir(&format!("badcli-{tag}"));
         Case { dir }
     }
     fn write(&self, name: &str, text: &str) -> PathBuf {
@@ -62,7 +56,8 @@ impl Case {
 /// The CheeksMoCap TRC with `edit` applied to its lines (header lines 0-4, a blank line, data
 /// from line 6).
 fn trc_with(edit: impl Fn(&mut Vec<String>)) -> String {
-    let text = std::fs::read_to_string(root().join("assets/takes/CheeksMoCap.trc")).unwrap();
+    let text =
+        std::fs::read_to_string(crate::shared::repo("assets/takes/CheeksMoCap.trc")).unwrap();
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
     edit(&mut lines);
     lines.join("\n") + "\n"
@@ -185,7 +180,8 @@ fn damaged_takes_are_refused_or_repaired_through_the_chain() {
 /// LeePerrySmith's positions as OBJ (same vertex order, so the correspondence holds), without
 /// UVs, with `extra` faces appended.
 fn lee_obj(extra: &str, duplicate_vertex: bool) -> String {
-    let mesh = markerskin::mesh::load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mesh = markerskin::mesh::load_mesh(&crate::shared::repo("assets/LeePerrySmith.glb"), None)
+        .unwrap();
     let mut s = String::new();
     for p in &mesh.positions {
         s.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
@@ -204,10 +200,11 @@ fn lee_obj(extra: &str, duplicate_vertex: bool) -> String {
 /// of the way towards the triangle's third corner, and a triangle from the edge's ends through
 /// it (OBJ lines after the head's): of no area at `lift` 0.
 fn collinear_beside(marker: &str, lift: f32) -> String {
-    let mesh = markerskin::mesh::load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
-    let corr = markerskin::markerset::Correspondence::load(
-        &root().join("assets/correspondences/LeePerrySmith.toml"),
-    )
+    let mesh = markerskin::mesh::load_mesh(&crate::shared::repo("assets/LeePerrySmith.glb"), None)
+        .unwrap();
+    let corr = markerskin::markerset::Correspondence::load(&crate::shared::repo(
+        "assets/correspondences/LeePerrySmith.toml",
+    ))
     .unwrap();
     let v = corr.vertices[marker];
     let t = mesh.triangles.iter().find(|t| t.contains(&v)).unwrap();
@@ -291,18 +288,20 @@ fn a_marker_the_mesh_does_not_reach_is_left_out_with_a_warning() {
         }
     });
     let take = case.write("lifted.trc", &take);
-    let corr = std::fs::read_to_string(root().join("assets/correspondences/LeePerrySmith.toml"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.starts_with("ForeHead_M"))
-        .map(|l| {
-            l.replace(
-                "\"LeePerrySmith.glb\"",
-                "\"../../assets/LeePerrySmith.glb\"",
-            )
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
+    let corr = std::fs::read_to_string(crate::shared::repo(
+        "assets/correspondences/LeePerrySmith.toml",
+    ))
+    .unwrap()
+    .lines()
+    .filter(|l| !l.starts_with("ForeHead_M"))
+    .map(|l| {
+        l.replace(
+            "\"LeePerrySmith.glb\"",
+            "\"../../assets/LeePerrySmith.glb\"",
+        )
+    })
+    .collect::<Vec<_>>()
+    .join("\n");
     let corr = case.write("no_forehead_m.toml", &corr);
     let out = case.dir.join("lifted.glb");
     let (code, err) = case.run(
@@ -382,7 +381,7 @@ fn a_missing_file_is_named_once_with_the_reason_once() {
 fn spikes_are_taken_out_and_a_take_of_another_set_is_refused() {
     use markerskin::clean::{clean_take, label::Reference, CleanOptions};
     use markerskin::mocap::{read_take, Provenance};
-    let truth = read_take(&root().join("assets/takes/CheeksMoCap.trc")).unwrap();
+    let truth = read_take(&crate::shared::repo("assets/takes/CheeksMoCap.trc")).unwrap();
     let set = markerskin::markerset::MarkerSet::resolve("animface41").unwrap();
     let m = truth.marker_index("Mouth_Up").unwrap();
     let mut raw = truth.clone();
@@ -411,7 +410,7 @@ fn spikes_are_taken_out_and_a_take_of_another_set_is_refused() {
     assert!(clean.report.spikes.spikes.is_empty());
 
     let reference = Reference::from_take_frame(&truth, 0).unwrap();
-    let body = read_take(&root().join("tests/data/c3d/Vicon.c3d")).unwrap();
+    let body = read_take(&crate::shared::repo("tests/data/c3d/Vicon.c3d")).unwrap();
     let err = clean_take(&body, &set, Some(&reference), &CleanOptions::default())
         .err()
         .map(|e| e.to_string())

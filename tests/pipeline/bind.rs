@@ -2,6 +2,7 @@
 //! with linear precision, a marker owns its vertex, nothing pulls across the mouth or the eyes,
 //! Σw ≤ 1 everywhere, and the binding file round-trips and rejects damage.
 
+use crate::command::scratch_dir;
 use glam::{DVec3, Vec3};
 use markerskin::bind::{bind, BindOptions, Binding, Method};
 use markerskin::markerset::MarkerSet;
@@ -255,8 +256,7 @@ fn nothing_pulls_across_the_mouth_or_the_eyes() {
 fn the_binding_file_round_trips_and_rejects_damage() {
     let (mesh, topo, r, set) = setup();
     let b = bind(&mesh, &topo, &r, &set, &BindOptions::default()).unwrap();
-    let dir = std::env::temp_dir().join(format!("markerskin-bind-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("bind");
     let path = dir.join("BINDING.bin");
     b.save(&path).unwrap();
     let back = Binding::load(&path).unwrap();

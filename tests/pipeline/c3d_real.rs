@@ -6,9 +6,7 @@ use markerskin::mocap::{Take, Units};
 use std::path::{Path, PathBuf};
 
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/c3d")
-        .join(name)
+    crate::shared::repo("tests/data/c3d").join(name)
 }
 
 fn check(take: &Take, markers: usize, frames: usize, rate: f64, missing: f64, tolerance: f64) {

@@ -1,16 +1,13 @@
 //! Gap filling measured on the bundled real takes (41 markers, 60 Hz, no gaps): drop ~10 % of
 //! the samples as gaps of 3–60 frames, fill, and compare with the original (thesis §7.3.1).
 
+use crate::shared::embedded_take;
 use markerskin::clean::corrupt::{corrupt, CorruptionSpec, Truth};
 use markerskin::clean::gaps::{fill_gaps, FillOptions};
 use markerskin::mocap::{Provenance, Take};
 
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 const BUCKETS: [&str; 3] = ["<=250ms", "250-500ms", ">500ms"];
-
-fn take(name: &str) -> Take {
-    markerskin::defaults::take(name).unwrap()
-}
 
 /// Dropouts only: no jitter, head motion, re-registration or shuffling, so raw indices are
 /// clean indices.
@@ -63,7 +60,7 @@ fn fill_error_on_real_takes() {
     let opts = FillOptions::default();
     let mut all = [(0.0, 0); 3];
     for name in TAKES {
-        let clean = take(name);
+        let clean = embedded_take(name);
         let mut per_take = [(0.0, 0); 3];
         let mut methods = std::collections::BTreeMap::<String, usize>::new();
         for seed in 0..4 {
@@ -142,7 +139,7 @@ fn fill_error_on_real_takes() {
 
 #[test]
 fn long_gaps_stay_missing_and_are_reported() {
-    let mut t = take("NoseMoCap.trc");
+    let mut t = embedded_take("NoseMoCap.trc");
     for f in 100..=200 {
         t.set(f, 3, None, Provenance::Missing); // 101 frames = 1.68 s > 1 s
     }
@@ -167,7 +164,7 @@ fn long_gaps_stay_missing_and_are_reported() {
 
 #[test]
 fn no_neighbours_means_linear() {
-    let clean = take("NoseMoCap.trc");
+    let clean = embedded_take("NoseMoCap.trc");
     let (mut raw, truth) = corrupt(&clean, &gaps_only(7));
     let lonely = FillOptions {
         radius_m: 1e-6,
@@ -197,8 +194,8 @@ fn no_neighbours_means_linear() {
 /// 3000 frames × 80 markers (two takes side by side, shifted apart so they do not mix).
 #[test]
 fn fill_is_fast() {
-    let a = take("CheeksMoCap.trc");
-    let b = take("EyebrowsMoCap.trc");
+    let a = embedded_take("CheeksMoCap.trc");
+    let b = embedded_take("EyebrowsMoCap.trc");
     let (frames, per) = (3000, 40);
     let mut labels = Vec::new();
     for i in 0..2 * per {

@@ -2,6 +2,7 @@
 //! of samples dropped (zeros re-registered under new names, jitter, rigid head motion, shuffled
 //! names), cleaned with another take's first frame as the neutral reference, and scored.
 
+use crate::shared::embedded_take;
 use markerskin::clean::corrupt::{corrupt, rigid_head, CorruptionSpec};
 use markerskin::clean::evaluate::{evaluate, Evaluation};
 use markerskin::clean::label::Reference;
@@ -10,19 +11,15 @@ use markerskin::markerset::MarkerSet;
 
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 
-fn take(name: &str) -> markerskin::mocap::Take {
-    markerskin::defaults::take(name).unwrap()
-}
-
 /// Corrupts, cleans and scores one take; `rigid` first makes its rigid markers exactly rigid.
 fn score(i: usize, rigid: bool) -> (String, Evaluation) {
     let set = MarkerSet::preset("animface41").unwrap();
     let name = TAKES[i];
-    let mut clean = take(name);
+    let mut clean = embedded_take(name);
     if rigid {
         clean = rigid_head(&clean, &rigid_indices(&clean, &set).unwrap());
     }
-    let reference = Reference::from_take_frame(&take(TAKES[(i + 1) % 3]), 0).unwrap();
+    let reference = Reference::from_take_frame(&embedded_take(TAKES[(i + 1) % 3]), 0).unwrap();
     let spec = CorruptionSpec {
         seed: 11 + i as u64,
         ..CorruptionSpec::default()
@@ -110,7 +107,7 @@ fn head_rotation_error_is_under_0_2_degrees_on_a_rigid_head() {
 #[test]
 fn bad_input_names_what_is_missing() {
     let set = MarkerSet::preset("animface41").unwrap();
-    let clean = take("NoseMoCap.trc");
+    let clean = embedded_take("NoseMoCap.trc");
     // Too few rigid markers: drop four of the six.
     let keep: Vec<usize> = (0..clean.markers())
         .filter(|&m| {

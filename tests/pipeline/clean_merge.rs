@@ -2,15 +2,12 @@
 //! the way a Vicon-like system records them: gaps of 3-60 frames (~10 % of samples), every
 //! post-gap segment under a new name, 0.2 mm jitter, a small rigid head motion, shuffled order.
 
+use crate::shared::embedded_take;
 use markerskin::clean::corrupt::Rng;
 use markerskin::clean::merge::{merge_trajectories, MergeOptions};
 use markerskin::mocap::{Provenance, Take};
 use std::collections::HashMap;
 use std::time::Instant;
-
-fn asset(name: &str) -> Take {
-    markerskin::defaults::take(name).unwrap()
-}
 
 /// The corrupted take and, per raw marker, the index of the true marker it holds.
 fn corrupt(clean: &Take, seed: u64) -> (Take, Vec<usize>) {
@@ -132,7 +129,7 @@ fn animface_takes_merge_back_to_41_markers() {
         .iter()
         .enumerate()
     {
-        let clean = asset(name);
+        let clean = embedded_take(name);
         for seed in [7, 100, 700] {
             let (raw, truth) = corrupt(&clean, seed + i as u64);
             let count = |t: &Take| {
@@ -181,7 +178,7 @@ fn animface_takes_merge_back_to_41_markers() {
 
 #[test]
 fn a_take_with_nothing_to_merge_is_unchanged() {
-    let clean = asset("CheeksMoCap.trc");
+    let clean = embedded_take("CheeksMoCap.trc");
     for expected in [0, 41] {
         let opts = MergeOptions {
             expected_markers: expected,

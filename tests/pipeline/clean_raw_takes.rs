@@ -4,6 +4,7 @@
 //! samples as 0 0 0 and as C3D, read back, cleaned, scored against the truth, animated and (one)
 //! rendered.
 
+use crate::command::scratch_dir;
 use glam::DVec3;
 use markerskin::clean::corrupt::{corrupt, rigid_head, CorruptionSpec, Truth};
 use markerskin::clean::evaluate::evaluate;
@@ -11,17 +12,11 @@ use markerskin::clean::label::Reference;
 use markerskin::clean::{clean_take, rigid_indices, CleanOptions, CleanResult};
 use markerskin::markerset::MarkerSet;
 use markerskin::mocap::{read_take, write_take, Provenance, Take};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const TAKES: [&str; 3] = ["CheeksMoCap.trc", "EyebrowsMoCap.trc", "NoseMoCap.trc"];
 
 use crate::shared::take_asset as asset;
-
-fn dir() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("markerskin-raw-takes-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// RMS (m) of the samples of gaps longer than a second against the truth (as `evaluate`
 /// scores fills: the labelled take, before the head motion comes off), and how many.
@@ -103,7 +98,7 @@ fn on_the_embedded_head(command: &str, take: &Path, extra: &[&str], output: &Pat
 #[test]
 fn raw_takes_with_zeros_or_residuals_clean_into_takes_the_chain_accepts() {
     let set = MarkerSet::preset("animface41").unwrap();
-    let out = dir();
+    let out = scratch_dir("raw-takes");
     for (i, name) in TAKES.iter().enumerate() {
         let original = read_take(&asset(name)).unwrap();
         let clean = rigid_head(&original, &rigid_indices(&original, &set).unwrap());

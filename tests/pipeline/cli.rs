@@ -1,5 +1,6 @@
 //! The CLI contract: JSON keys, exit codes and one-line errors naming the file.
 
+use crate::command::scratch_dir;
 use std::path::Path;
 
 /// Runs the built command in the crate's root: its exit code, stdout and stderr.
@@ -37,8 +38,7 @@ fn inspect_mesh_json_has_the_contract_keys() {
 
 #[test]
 fn bad_input_exits_2_with_one_line_naming_the_file() {
-    let dir = std::env::temp_dir().join(format!("markerskin-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("cli");
     let bad = dir.join("broken.trc");
     std::fs::write(&bad, "PathFileType\t4\n").unwrap();
     for file in [
@@ -77,8 +77,7 @@ fn take_picture_is_written() {
 
 #[test]
 fn corrupt_then_clean_end_to_end() {
-    let dir = std::env::temp_dir().join(format!("markerskin-clean-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("clean");
     let p = |n: &str| dir.join(n).to_str().unwrap().to_string();
     let (code, _, stderr) = markerskin(&[
         "corrupt",
@@ -156,8 +155,7 @@ fn corrupt_then_clean_end_to_end() {
 
 #[test]
 fn retarget_writes_the_artifact_and_the_holdout_table() {
-    let dir = std::env::temp_dir().join(format!("markerskin-retarget-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("retarget");
     let out = dir.join("RETARGET.json");
     let pic = dir.join("retarget.png");
     let (code, stdout, stderr) = markerskin(&[
@@ -315,8 +313,7 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
 
 #[test]
 fn bind_writes_a_binding_weight_maps_and_a_coloured_glb() {
-    let dir = std::env::temp_dir().join(format!("markerskin-bind-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("bind-cli");
     let r = dir.join("RETARGET.json");
     let (code, _, stderr) = markerskin(&[
         "retarget",
@@ -447,8 +444,7 @@ fn bench_prints_one_line_per_run() {
 
 #[test]
 fn inspect_counts_zeros_as_missing_and_says_so_unless_kept() {
-    let dir = std::env::temp_dir().join(format!("markerskin-zeros-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("zeros");
     let mut take =
         markerskin::mocap::read_take(std::path::Path::new("assets/takes/NoseMoCap.trc")).unwrap();
     for f in 10..20 {

@@ -2,12 +2,12 @@
 //! off, the wrinkle map, and saved stages reproducing `animate` (refused on another mesh).
 
 use super::cli::markerskin;
+use crate::command::scratch_dir;
 use std::path::Path;
 
 #[test]
 fn animate_writes_npy_and_an_animated_glb_and_cpu_matches_gpu() {
-    let dir = std::env::temp_dir().join(format!("markerskin-animate-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("animate");
     let mut arrays = Vec::new();
     for engine in ["--cpu", "--gpu"] {
         let npy = dir.join(format!("p{engine}.npy"));
@@ -32,8 +32,11 @@ fn animate_writes_npy_and_an_animated_glb_and_cpu_matches_gpu() {
             "-o",
             glb.to_str().unwrap(),
         ]);
-        if engine == "--gpu" && code != 0 && !markerskin::gpu::gpu_required() {
-            eprintln!("no GPU here: {stderr}");
+        // Only a missing adapter (the GPU-fault exit code) is skipped, and only where the GPU
+        // is not required; said past the harness' capture, so a green run says what it left out.
+        if engine == "--gpu" && code == 3 && !markerskin::gpu::gpu_required() {
+            use std::io::Write;
+            writeln!(std::io::stderr(), "SKIPPED animate --gpu: {stderr}").ok();
             continue;
         }
         assert_eq!(code, 0, "{engine}: {stderr}");
@@ -66,8 +69,7 @@ fn animate_writes_npy_and_an_animated_glb_and_cpu_matches_gpu() {
 
 #[test]
 fn animate_switches_wrinkles_on_and_off() {
-    let dir = std::env::temp_dir().join(format!("markerskin-wrinkles-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("wrinkles");
     let mut sheets = Vec::new();
     for (i, on) in [true, false].into_iter().enumerate() {
         let out = dir.join(format!("w{i}"));
@@ -130,8 +132,7 @@ fn animate_switches_wrinkles_on_and_off() {
 
 #[test]
 fn wrinkle_map_turns_lines_into_normals() {
-    let dir = std::env::temp_dir().join(format!("markerskin-wrinkle-map-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("wrinkle-map");
     let lines = dir.join("lines.png");
     image::RgbImage::from_fn(96, 48, |x, _| {
         image::Rgb(if (47..=48).contains(&x) {
@@ -173,8 +174,7 @@ fn wrinkle_map_turns_lines_into_normals() {
 
 #[test]
 fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
-    let dir = std::env::temp_dir().join(format!("markerskin-saved-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("saved");
     let path = |n: &str| dir.join(n).to_str().unwrap().to_string();
     let base = [
         "--mesh",

@@ -3,6 +3,7 @@
 //! CI's case is the embedded head with a synthetic jaw/brow/smile performance; the facecap
 //! head's own recorded blendshape performance runs when `../shared/data` is beside the checkout.
 
+use crate::command::scratch_dir;
 use markerskin::bind::Method;
 use markerskin::experiment::chain::{prepare, ChainOptions};
 use markerskin::fidelity::score::{
@@ -14,11 +15,7 @@ use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::gltf_animation::load_morph_animation;
 use markerskin::mesh::load_mesh;
 use markerskin::retarget::motion::MotionScaling;
-use std::path::{Path, PathBuf};
-
-pub(crate) fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use std::path::PathBuf;
 
 /// A performance with its correspondence (shared with the rig tests).
 pub(crate) struct Case {
@@ -34,10 +31,10 @@ fn lee(motion: &Motion) -> Case {
 
 /// The embedded head, with a lower-teeth part inside its mouth when `teeth`.
 fn lee_with(motion: &Motion, teeth: bool) -> Case {
-    let corr_path = root().join("assets/correspondences/LeePerrySmith.toml");
+    let corr_path = crate::shared::repo("assets/correspondences/LeePerrySmith.toml");
     let corr = Correspondence::load(&corr_path).unwrap();
     let set = MarkerSet::resolve("animface41").unwrap();
-    let mut mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mut mesh = load_mesh(&crate::shared::repo("assets/LeePerrySmith.glb"), None).unwrap();
     if teeth {
         mesh = with_lower_teeth(&mesh, &corr, &set).unwrap();
     }
@@ -52,7 +49,7 @@ fn lee_with(motion: &Motion, teeth: bool) -> Case {
 
 pub(crate) fn facecap() -> Option<Case> {
     let mesh_path = crate::shared::shared_data("meshes/facecap/facecap_decoded.glb")?;
-    let corr_path = root().join("assets/correspondences/facecap_head.toml");
+    let corr_path = crate::shared::repo("assets/correspondences/facecap_head.toml");
     let corr = Correspondence::load(&corr_path).unwrap();
     let set = MarkerSet::resolve("animface41").unwrap();
     let mesh = load_mesh(&mesh_path, corr.mesh_node.as_deref()).unwrap();
@@ -371,7 +368,7 @@ fn sample(case: &Case) -> markerskin::mocap::Take {
 
 #[test]
 fn a_morph_target_glb_written_by_the_exporter_reads_back_as_its_animation() {
-    let mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mesh = load_mesh(&crate::shared::repo("assets/LeePerrySmith.glb"), None).unwrap();
     let v = mesh.vertex_count();
     let keys = 3;
     let positions: Vec<[f32; 3]> = (0..keys)
@@ -381,7 +378,7 @@ fn a_morph_target_glb_written_by_the_exporter_reads_back_as_its_animation() {
                 .map(move |p| [p[0], p[1] + 0.01 * k as f32, p[2]])
         })
         .collect();
-    let dir = tempdir();
+    let dir = scratch_dir("fidelity");
     let path = dir.join("morph.glb");
     markerskin::export::glb::write_animated_glb(&path, &mesh, &positions, &[0.0, 0.5, 1.0])
         .unwrap();
@@ -399,14 +396,9 @@ fn a_morph_target_glb_written_by_the_exporter_reads_back_as_its_animation() {
         assert!(worst < 1e-5, "key {k}: {worst}");
     }
     // A mesh with no morph-weight animation is refused by name.
-    let err = load_morph_animation(&root().join("assets/LeePerrySmith.glb"), None).unwrap_err();
+    let err =
+        load_morph_animation(&crate::shared::repo("assets/LeePerrySmith.glb"), None).unwrap_err();
     assert!(err.to_string().contains("LeePerrySmith.glb"), "{err}");
-}
-
-fn tempdir() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("markerskin-fidelity-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 /// The binding's notes on the mouth and both eyes.

@@ -1,6 +1,7 @@
 //! Mesh input on real files. LeePerrySmith.glb ships in assets/; facecap has no licence to ship,
 //! so its checks read ../shared when that is beside the checkout (as in CI) and skip otherwise.
 
+use crate::command::scratch_dir;
 use markerskin::mesh::subdivide::{edge_count, subdivide_to, subdivided_vertex_count};
 use markerskin::mesh::topology::Topology;
 use markerskin::mesh::{load_mesh, Mesh};
@@ -111,8 +112,7 @@ fn lee_subdivision() {
 #[test]
 fn truncated_and_corrupt_lee_are_errors() {
     let bytes = std::fs::read(asset("LeePerrySmith.glb")).unwrap();
-    let dir = std::env::temp_dir().join(format!("markerskin-mesh-real-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("mesh-real");
     let p = dir.join("cut.glb");
     let step = bytes.len() / 97;
     for len in (0..bytes.len()).step_by(step).chain(1..64) {

@@ -2,6 +2,7 @@
 //! the last bit, the displacements match an independent evaluation of the formula, and a
 //! morphed head animates end to end.
 
+use crate::command::scratch_dir;
 use markerskin::mesh::morph::{mesh_face_frame, morph, MorphParams, Term};
 use std::path::Path;
 
@@ -88,8 +89,7 @@ fn displacements_match_an_independent_evaluation_of_eq_8_4() {
 
 #[test]
 fn a_morphed_head_animates_end_to_end() {
-    let dir = std::env::temp_dir().join(format!("markerskin-morph-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("morph");
     let run = |args: &[&str]| {
         let o = crate::command::markerskin().args(args).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -151,8 +151,7 @@ fn a_rigs_blendshapes_are_morphed_with_its_head() {
     let s = lee();
     let rig = markerskin::fidelity::synthetic::rig(&s.mesh, &s.correspondence, &s.set).unwrap();
     assert_eq!(rig.morph_targets.len(), 6);
-    let dir = std::env::temp_dir().join(format!("markerskin-morph-rig-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("morph-rig");
     let (input, output) = (dir.join("rig.glb"), dir.join("long.glb"));
     markerskin::export::glb::write_glb(&input, &rig, None).unwrap();
     let o = crate::command::markerskin()

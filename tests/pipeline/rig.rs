@@ -4,6 +4,7 @@
 //! CLI's `fidelity --synthetic rig`, seed 1); facecap's own 52-shape rig and performance run
 //! when `../shared/data` is beside the checkout.
 
+use crate::command::scratch_dir;
 use markerskin::bind::{BindOptions, Binding, Method};
 use markerskin::experiment::chain::{prepare_markers, ChainOptions};
 use markerskin::fidelity::score::{evaluate, FidelityOptions, FidelityReport};
@@ -13,16 +14,15 @@ use markerskin::markerset::{Correspondence, MarkerSet};
 use markerskin::mesh::gltf_animation::load_morph_animation;
 use markerskin::mesh::load_mesh;
 use markerskin::rig::{solve_take, RestPose, RigBasis, SolveOptions};
-use std::path::PathBuf;
 
-use super::fidelity::{facecap, root, Case};
+use super::fidelity::{facecap, Case};
 
 /// The embedded head as a six-target rig, played with curves of `seed`.
 fn lee_rig(seed: u64) -> Case {
-    let corr_path = root().join("assets/correspondences/LeePerrySmith.toml");
+    let corr_path = crate::shared::repo("assets/correspondences/LeePerrySmith.toml");
     let corr = Correspondence::load(&corr_path).unwrap();
     let set = MarkerSet::resolve("animface41").unwrap();
-    let mesh = load_mesh(&root().join("assets/LeePerrySmith.glb"), None).unwrap();
+    let mesh = load_mesh(&crate::shared::repo("assets/LeePerrySmith.glb"), None).unwrap();
     let rigged = rig(&mesh, &corr, &set).unwrap();
     let perf = rig_performance(&rigged, 120, 30.0, seed).unwrap();
     Case {
@@ -168,7 +168,7 @@ fn a_rig_fitted_binding_saves_and_loads_with_its_negative_weights() {
         "{:?}",
         b.report.notes
     );
-    let dir = tempdir();
+    let dir = scratch_dir("rig");
     let path = dir.join("rig.bin");
     b.save(&path).unwrap();
     assert_eq!(Binding::load(&path).unwrap().influences, b.influences);
@@ -227,16 +227,10 @@ fn markerskin(args: &[&str]) -> (i32, String) {
     (code, err)
 }
 
-fn tempdir() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("markerskin-rig-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 #[test]
 fn solve_blendshapes_writes_the_rig_back_with_its_curves_as_the_first_animation() {
     let case = lee_rig(11);
-    let dir = tempdir();
+    let dir = scratch_dir("rig");
     // The rig as a GLB: its targets as keys of the exporter's morph animation.
     let mesh = &case.perf.mesh;
     let keyed: Vec<[f32; 3]> = (0..mesh.morph_targets.len())
@@ -315,7 +309,9 @@ fn solve_blendshapes_writes_the_rig_back_with_its_curves_as_the_first_animation(
     let (code, err) = markerskin(&[
         "solve-blendshapes",
         "--mesh",
-        root().join("assets/LeePerrySmith.glb").to_str().unwrap(),
+        crate::shared::repo("assets/LeePerrySmith.glb")
+            .to_str()
+            .unwrap(),
         "--take",
         take_path.to_str().unwrap(),
         "--correspondence",
