@@ -61,17 +61,20 @@ impl<'a> Input<'a> {
 }
 
 /// Median and 99th percentile of `times`, milliseconds.
-fn percentiles(mut times: Vec<Duration>) -> (f64, f64) {
-    times.sort_unstable();
+/// The median and the 99th percentile of times in ms (the nearest rank); NaN for none.
+pub(super) fn median_p99(ms: &[f64]) -> (f64, f64) {
+    let mut sorted = ms.to_vec();
+    sorted.sort_by(f64::total_cmp);
     let at = |q: f64| {
-        let i = ((times.len() as f64 - 1.0) * q).round() as usize;
-        times.get(i).map_or(f64::NAN, |d| d.as_secs_f64() * 1e3)
+        let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+        sorted.get(i).copied().unwrap_or(f64::NAN)
     };
     (at(0.5), at(0.99))
 }
 
 fn print(engine: &str, v: usize, normals: bool, frames: usize, times: Vec<Duration>, json: bool) {
-    let (median, p99) = percentiles(times);
+    let ms: Vec<f64> = times.iter().map(|d| d.as_secs_f64() * 1e3).collect();
+    let (median, p99) = median_p99(&ms);
     if json {
         println!(
             "{}",

@@ -14,7 +14,7 @@ use crate::markerset::{Correspondence, MarkerSet};
 use crate::mesh::load_mesh;
 use crate::render::camera::Framing;
 use crate::render::gpu::StimulusRenderer;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -114,6 +114,9 @@ struct App {
     cursor: (f64, f64),
     rebind: Option<std::sync::mpsc::Receiver<Result<Prepared>>>,
     frame_ms: f64,
+    /// The latest frames' times from the redraw's start (the marker frame taken) to the
+    /// picture presented, in ms, for the median and p99 printed with a screenshot.
+    frame_times: Vec<f64>,
     live: Option<super::view_live::Live>,
 }
 
@@ -132,6 +135,15 @@ pub fn run_view(args: ViewArgs) -> Result<()> {
     let corr = Correspondence::load(&corr_path)?;
     let set = super::marker_set_for(None, &corr)?;
     let take = super::read_take(&take_path, false)?;
+    if args.start >= take.frames() {
+        bail!(
+            "--start {}: {} has {} frames (0 to {})",
+            args.start,
+            take_path.display(),
+            take.frames(),
+            take.frames().saturating_sub(1)
+        );
+    }
     let event_loop = EventLoop::new()
         .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("view: no window system ({e})")))?;
     let mut app = App {
@@ -153,6 +165,7 @@ pub fn run_view(args: ViewArgs) -> Result<()> {
         cursor: (0.0, 0.0),
         rebind: None,
         frame_ms: 0.0,
+        frame_times: Vec::new(),
         live: None,
     };
     event_loop.run_app(&mut app)?;
@@ -188,7 +201,11 @@ impl App {
                 self.args.width,
                 self.args.height,
             ));
-        let window = Arc::new(event_loop.create_window(attrs)?);
+        let window = Arc::new(
+            event_loop
+                .create_window(attrs)
+                .map_err(|e| Error::gpu(GpuFault::NoDevice, format!("view: no window ({e})")))?,
+        );
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let surface = instance.create_surface(window.clone()).map_err(|e| {
@@ -287,8 +304,10 @@ impl App {
             } else {
                 dt * rate
             };
-            self.frame = (self.frame + step) % n as f64;
+            self.frame += step;
         }
+        // Playing, stepping and paging all wrap at the end of the take, as playback loops.
+        self.frame = self.frame.rem_euclid(n as f64);
         let f = (self.frame as usize).min(n - 1);
         let m = s.batch.markers;
         let opts = RunOptions {
@@ -355,6 +374,10 @@ impl App {
         w.ctx.queue.present(frame);
         self.presented += 1;
         let ms = start.elapsed().as_secs_f64() * 1e3;
+        if self.frame_times.len() >= 10_000 {
+            self.frame_times.drain(..5_000);
+        }
+        self.frame_times.push(ms);
         self.frame_ms = if self.presented == 1 {
             ms
         } else {
@@ -386,8 +409,10 @@ impl App {
             if self.presented >= after.max(1) {
                 let shot = image::DynamicImage::ImageRgba8(s.renderer.read(&w.ctx)?);
                 crate::io::write_png(path, &shot)?;
+                let (median, p99) = super::latency::median_p99(&self.frame_times);
                 println!(
-                    "saved presented frame {} ({}) to {}; {:.1} ms per frame",
+                    "saved presented frame {} ({}) to {}; {:.1} ms per frame (marker frame to \
+                     presented: median {median:.1} ms, p99 {p99:.1} ms over {} frames)",
                     self.presented,
                     if self.live.is_some() {
                         source
@@ -395,7 +420,8 @@ impl App {
                         format!("take frame {f}")
                     },
                     path.display(),
-                    self.frame_ms
+                    self.frame_ms,
+                    self.frame_times.len()
                 );
                 event_loop.exit();
             }

@@ -35,6 +35,10 @@ pub struct StimulusRenderer {
     sampler: wgpu::Sampler,
     flat: wgpu::Texture,
     parts: Vec<PartDraw>,
+    resolved_view: wgpu::TextureView,
+    /// Bind groups made so far, by the wrinkle map they sample (the flat one and the last
+    /// other): a viewer drawing every frame with the same map makes none per frame.
+    groups: std::sync::Mutex<Vec<(wgpu::Texture, wgpu::BindGroup)>>,
 }
 
 fn target(
@@ -248,6 +252,7 @@ impl StimulusRenderer {
                 height,
                 colour: colour.create_view(&Default::default()),
                 depth: depth.create_view(&Default::default()),
+                resolved_view: resolved.create_view(&Default::default()),
                 resolved,
                 uniform: d.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("scene"),
@@ -262,8 +267,41 @@ impl StimulusRenderer {
                 }),
                 flat,
                 parts,
+                groups: std::sync::Mutex::new(Vec::new()),
             }
         })
+    }
+
+    /// The bind group sampling `map`: made once per map and kept (the flat map and the last
+    /// other one).
+    fn group_for(&self, ctx: &GpuContext, map: &wgpu::Texture) -> wgpu::BindGroup {
+        // A poisoned lock only means another draw panicked; the cache itself stays valid.
+        let mut groups = self.groups.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, g)) = groups.iter().find(|(t, _)| t == map) {
+            return g.clone();
+        }
+        let view = map.create_view(&Default::default());
+        let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("stimulus map"),
+            layout: &self.pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: self.uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&self.sampler),
+                },
+            ],
+        });
+        groups.retain(|(t, _)| *t == self.flat);
+        groups.push((map.clone(), group.clone()));
+        group
     }
 
     /// Draws frame `frame` of the engine's last run (normals included) with `wrinkles` (the
@@ -288,29 +326,9 @@ impl StimulusRenderer {
         }
         ctx.queue
             .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&framing.uniform()));
-        let map = wrinkles
-            .unwrap_or(&self.flat)
-            .create_view(&Default::default());
         let encoder = ctx.checked("render", || {
-            let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: None,
-                layout: &self.pipeline.get_bind_group_layout(0),
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: self.uniform.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&map),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Sampler(&self.sampler),
-                    },
-                ],
-            });
-            let resolved = self.resolved.create_view(&Default::default());
+            let group = self.group_for(ctx, wrinkles.unwrap_or(&self.flat));
+            let resolved = &self.resolved_view;
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -318,7 +336,7 @@ impl StimulusRenderer {
                     color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                         view: &self.colour,
                         depth_slice: None,
-                        resolve_target: Some(&resolved),
+                        resolve_target: Some(resolved),
                         ops: wgpu::Operations {
                             load: wgpu::LoadOp::Clear(wgpu::Color {
                                 r: 0.5,
