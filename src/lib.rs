@@ -12,10 +12,9 @@
 //! command-line edge.
 //!
 //! Features: `cli` (default) builds the `markerskin` command and brings clap, indicatif,
-//! anyhow and winit (the viewer's window); the library needs none of them
-//! (`default-features = false`). `test-support` compiles
-//! in fault injection (`MARKERSKIN_INJECT_FAULT`) for the fault tests, which turn it on
-//! themselves.
+//! anyhow, winit (the viewer's window) and libc (SIGPIPE's default); the library needs none
+//! of them (`default-features = false`). `test-support` compiles in fault injection
+//! (`MARKERSKIN_INJECT_FAULT`) for the fault tests, which turn it on themselves.
 
 pub mod bind;
 pub mod clean;
