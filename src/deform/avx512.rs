@@ -11,9 +11,13 @@ use std::arch::x86_64::*;
 /// Vertices per tile: one per lane.
 pub const TILE16: usize = 16;
 
-/// Whether the running processor can take this path.
+/// Whether the running processor can take this path: AVX-512F, and the AVX2 and FMA its
+/// callers run the remainder with (every AVX-512 processor has them, but a hypervisor may
+/// hide features one by one).
 pub fn available() -> bool {
     is_x86_feature_detected!("avx512f")
+        && is_x86_feature_detected!("avx2")
+        && is_x86_feature_detected!("fma")
 }
 
 /// Sixteen vertices' rows of sixteen frames, one 64-byte line each.

@@ -188,6 +188,7 @@ pub(super) fn positions_with(
         frame_by_frame(&job, batch, pivot, out);
         return;
     }
+    let out_floats = out.len() * 3;
     let sink = Out(out.as_mut_ptr().cast());
     let mut first = 0;
     while first < batch.frames() {
@@ -204,6 +205,7 @@ pub(super) fn positions_with(
                 }
                 let len = 3 * chunk.len();
                 for f in 0..b.frames {
+                    debug_assert!(3 * ((first + f) * v_count + chunk.end) <= out_floats);
                     // SAFETY: the chunk's rows are this task's alone (see `Out`), f < frames.
                     unsafe {
                         let dst = sink.at(3 * ((first + f) * v_count + chunk.start));
@@ -333,7 +335,7 @@ impl Job<'_> {
                     unsafe { super::avx512::tile(self, b, v, at, 3 * CHUNK, rows) };
                     v += TILE16;
                 }
-                // SAFETY: AVX-512F implies AVX2 and FMA.
+                // SAFETY: `avx512::available()` found AVX2 and FMA with AVX-512F.
                 unsafe { self.run_avx2(b, v..vs.end, at, rows) };
             }
             #[cfg(target_arch = "x86_64")]
