@@ -1,7 +1,7 @@
 //! Byte-level entry points of the readers that take a path, for the fuzz targets in `fuzz/`
 //! and the regression test over their corpus (`tests/pipeline/fuzz_corpus.rs`). Each returns whether
-//! the input was accepted; none may panic, and a take that reads must come back the same
-//! through the writer of its format.
+//! the input was accepted; none may panic, and a take, binding or correspondence that reads
+//! must come back the same through the writer of its format.
 
 use std::path::Path;
 
@@ -18,8 +18,45 @@ pub fn experiment(text: &str) -> bool {
     crate::experiment::Experiment::from_toml(text, Path::new("/nonexistent/fuzz.toml")).is_ok()
 }
 
+/// A BINDING.bin that reads is written again, and writing what that reads gives the same
+/// bytes (compared as bytes, so a NaN weight compares as itself).
 pub fn binding(bytes: &[u8]) -> bool {
-    crate::bind::Binding::from_bytes(Path::new("fuzz.bin"), bytes).is_ok()
+    let path = Path::new("fuzz.bin");
+    let Ok(read) = crate::bind::Binding::from_bytes(path, bytes) else {
+        return false;
+    };
+    let written = read
+        .to_bytes()
+        .expect("a binding that reads can be written");
+    let again = crate::bind::Binding::from_bytes(path, &written)
+        .expect("the binding writer's output reads");
+    assert_eq!(
+        written,
+        again.to_bytes().unwrap(),
+        "binding: changed through the writer"
+    );
+    true
+}
+
+/// A correspondence that reads is written as TOML and read again; writing that gives the
+/// same text.
+fn correspondence_round_trip(text: &str) -> bool {
+    use crate::markerset::Correspondence;
+    let path = Path::new("fuzz.toml");
+    let Ok(read) = Correspondence::from_toml(text, path) else {
+        return false;
+    };
+    let written = read
+        .to_toml()
+        .expect("a correspondence that reads can be written");
+    let again = Correspondence::from_toml(&written, path)
+        .unwrap_or_else(|e| panic!("the correspondence writer's output reads: {e}\n{written}"));
+    assert_eq!(
+        written,
+        again.to_toml().unwrap(),
+        "correspondence: changed through the writer"
+    );
+    true
 }
 
 /// Every reader on `bytes`, by the corpus folder's name.
@@ -33,7 +70,7 @@ pub fn reader(name: &str, bytes: &[u8]) -> bool {
         "gltf" => gltf(bytes),
         "obj" => obj(&text),
         "markerset" => crate::markerset::MarkerSet::from_toml(&text, path).is_ok(),
-        "correspondence" => crate::markerset::Correspondence::from_toml(&text, path).is_ok(),
+        "correspondence" => correspondence_round_trip(&text),
         "experiment" => experiment(&text),
         "binding" => binding(bytes),
         _ => false,

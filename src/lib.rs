@@ -14,7 +14,8 @@
 //! Features: `cli` (default) builds the `markerskin` command and brings clap, indicatif,
 //! anyhow, winit (the viewer's window) and libc (SIGPIPE's default); the library needs none
 //! of them (`default-features = false`). `test-support` compiles in fault injection
-//! (`MARKERSKIN_INJECT_FAULT`) for the fault tests, which turn it on themselves.
+//! (`MARKERSKIN_INJECT_FAULT`) for the fault tests and the fuzz targets' entry points
+//! (`fuzzing`), for the tests and `fuzz/`, which turn it on themselves.
 
 pub mod bind;
 pub mod clean;
@@ -28,6 +29,8 @@ pub mod experiment;
 pub mod export;
 pub mod face_frame;
 pub mod fidelity;
+// The fuzz targets' entry points: test scaffolding, compiled in only for the tests and `fuzz/`.
+#[cfg(feature = "test-support")]
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod gpu;

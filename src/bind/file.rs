@@ -27,7 +27,21 @@ struct Header {
 impl Binding {
     /// Writes the binding as BINDING.bin (replaced atomically).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let header = serde_json::to_vec(&Header {
+        let header = self.header()?;
+        crate::io::write_atomic_with(path, |w| self.write_parts(&header, w))
+    }
+
+    /// The bytes `save` writes, in memory (what `from_bytes` reads).
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let header = self.header()?;
+        let mut bytes = Vec::new();
+        self.write_parts(&header, &mut bytes)
+            .map_err(|e| Error::invalid("binding", format!("cannot encode: {e}")))?;
+        Ok(bytes)
+    }
+
+    fn header(&self) -> Result<Vec<u8>> {
+        serde_json::to_vec(&Header {
             options: self.options.clone(),
             marker_names: self.marker_names.clone(),
             mesh: self.mesh.clone(),
@@ -35,16 +49,16 @@ impl Binding {
             report: self.report.clone(),
             mesh_hash: self.mesh_hash.clone(),
         })
-        .map_err(|e| Error::invalid("binding", format!("cannot serialise: {e}")))?;
-        crate::io::write_atomic_with(path, |w| {
-            w.write_all(MAGIC)?;
-            w.write_all(&VERSION.to_le_bytes())?;
-            w.write_all(&(header.len() as u32).to_le_bytes())?;
-            w.write_all(&header)?;
-            w.write_all(bytemuck::cast_slice(&self.influences.markers))?;
-            w.write_all(bytemuck::cast_slice(&self.influences.weights))?;
-            Ok(())
-        })
+        .map_err(|e| Error::invalid("binding", format!("cannot serialise: {e}")))
+    }
+
+    fn write_parts(&self, header: &[u8], w: &mut impl Write) -> std::io::Result<()> {
+        w.write_all(MAGIC)?;
+        w.write_all(&VERSION.to_le_bytes())?;
+        w.write_all(&(header.len() as u32).to_le_bytes())?;
+        w.write_all(header)?;
+        w.write_all(bytemuck::cast_slice(&self.influences.markers))?;
+        w.write_all(bytemuck::cast_slice(&self.influences.weights))
     }
 
     /// Reads a binding saved by `save`.

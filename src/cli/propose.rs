@@ -72,7 +72,7 @@ pub fn run(args: ProposeArgs) -> Result<()> {
     if proposal.mesh.is_empty() {
         proposal.mesh = args.mesh.display().to_string();
     }
-    crate::io::write_atomic(&args.output, proposal.to_toml().as_bytes())?;
+    crate::io::write_atomic(&args.output, proposal.to_toml()?.as_bytes())?;
     if let Some(path) = &args.picture {
         let names: Vec<String> = proposal.vertices.keys().cloned().collect();
         let points: Vec<[f64; 3]> = proposal

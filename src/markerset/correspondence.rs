@@ -50,8 +50,9 @@ impl Correspondence {
     }
 
     /// The correspondence as TOML text, as [`Correspondence::load`] reads it.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self)
+            .map_err(|e| Error::invalid("correspondence", format!("cannot write as TOML: {e}")))
     }
 
     /// Checks every index is a vertex of a mesh with `vertex_count` vertices and, given a
@@ -117,7 +118,7 @@ mod tests {
             .to_string()
             .contains("Elbow"));
         assert!(Correspondence::from_toml("[vertices]\nChin = -1\n", p).is_err());
-        let back = Correspondence::from_toml(&c.to_toml(), p).unwrap();
+        let back = Correspondence::from_toml(&c.to_toml().unwrap(), p).unwrap();
         assert_eq!(back, c);
     }
 }
