@@ -387,8 +387,8 @@ impl App {
             Some(l) => {
                 let st = l.stats();
                 format!(
-                    "live {} (late {}, dropped {}, malformed {}, restarts {})",
-                    l.frames, st.late, st.dropped, st.malformed, st.restarts
+                    "live {} (late {}, of them reordered {}, dropped {}, malformed {}, restarts {})",
+                    l.frames, st.late, st.reordered, st.dropped, st.malformed, st.restarts
                 )
             }
             None => format!("frame {f}/{n}"),

@@ -1,6 +1,6 @@
 //! Live marker input over UDP: one datagram per frame, in a small binary format any capture
 //! bridge can write, and a `LiveSource` that hands over each frame newer than the last and
-//! counts what it could not use (late or repeated, skipped, malformed), never failing on a bad
+//! counts what it could not use (late: reordered or repeated; skipped; malformed), never failing on a bad
 //! packet. `send_take` replays a recorded take in the same format (`markerskin stream`).
 //! `LiveSteadier` makes each frame ready for the retarget with no look-ahead (`steady`).
 //!
@@ -127,7 +127,10 @@ pub struct LiveStats {
     pub delivered: u64,
     /// Frames that came after a newer one, or twice (reordered or repeated): not handed over.
     pub late: u64,
-    /// Frame numbers skipped between two handed over (lost on the way, or never sent).
+    /// Of `late`, frames that had not come before: sent in order, delivered out of it.
+    pub reordered: u64,
+    /// Frame numbers skipped between two handed over that have not come since (lost on the
+    /// way, or never sent); one that comes late after all is `reordered` instead.
     pub dropped: u64,
     /// Datagrams that were not a frame.
     pub malformed: u64,
@@ -143,6 +146,10 @@ pub const RESTART_JUMP: u32 = 4096;
 /// Frame 0 after this frame number is a new stream (a sender numbering from 0 again); before
 /// it, frame 0 may still be a datagram of the first frames arriving late.
 pub const RESTART_AFTER: u32 = 16;
+
+/// Frames back from the newest that a source remembers having received, to tell a reordered
+/// frame from a repeated one (at 120 Hz, 8.5 s).
+pub const REORDER_WINDOW: u32 = 1024;
 
 /// Whether `frame`, arriving after `last`, begins a new stream.
 fn restarts(last: u32, frame: u32) -> bool {
@@ -167,6 +174,11 @@ pub struct LiveSource {
     socket: UdpSocket,
     labels: Vec<String>,
     last: Option<u32>,
+    /// The first frame handed over since the stream (re)started: numbers before it were never
+    /// counted as dropped.
+    first: Option<u32>,
+    /// Slot `frame % REORDER_WINDOW` holds the last frame number received there.
+    arrived: Vec<u32>,
     stats: LiveStats,
     buf: Vec<u8>,
 }
@@ -190,6 +202,8 @@ impl LiveSource {
             socket,
             labels,
             last: None,
+            first: None,
+            arrived: vec![u32::MAX; REORDER_WINDOW as usize],
             stats: LiveStats::default(),
             buf: vec![0; MAX_PACKET],
         })
@@ -230,6 +244,18 @@ impl LiveSource {
                 {
                     return Ok(None)
                 }
+                // A signal, or an ICMP error a sender's host reported for an earlier datagram:
+                // nothing wrong with the socket itself.
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::Interrupted
+                            | std::io::ErrorKind::ConnectionRefused
+                            | std::io::ErrorKind::ConnectionReset
+                    ) =>
+                {
+                    continue
+                }
                 Err(e) => return Err(Error::io("udp socket", e)),
             };
             let Ok(packet) = LivePacket::decode(&self.buf[..n]) else {
@@ -239,11 +265,24 @@ impl LiveSource {
             if self.last.is_some_and(|l| restarts(l, packet.frame)) {
                 self.stats.restarts += 1;
                 self.last = None;
+                self.first = None;
+                self.arrived.fill(u32::MAX);
             }
-            if self.last.is_some_and(|l| packet.frame <= l) {
+            let slot = (packet.frame % REORDER_WINDOW) as usize;
+            if let Some(l) = self.last.filter(|&l| packet.frame <= l) {
                 self.stats.late += 1;
+                let passed = self.first.is_some_and(|f| packet.frame > f);
+                if passed && l - packet.frame < REORDER_WINDOW && self.arrived[slot] != packet.frame
+                {
+                    // Its number was passed as dropped: it came after all.
+                    self.arrived[slot] = packet.frame;
+                    self.stats.reordered += 1;
+                    self.stats.dropped = self.stats.dropped.saturating_sub(1);
+                }
                 continue;
             }
+            self.arrived[slot] = packet.frame;
+            self.first = self.first.or(Some(packet.frame));
             if let Some(l) = self.last {
                 self.stats.dropped += u64::from(packet.frame - l - 1);
             }

@@ -57,7 +57,8 @@ fn a_streamed_take_arrives_in_order_and_bad_datagrams_are_counted() {
         (120, 1, 0, 0)
     );
 
-    // A repeated frame and an older one come late; a jump counts the frames skipped.
+    // A repeated frame and a reordered one come late; a jump counts the frames skipped, less
+    // the one that came after all.
     let s = UdpSocket::bind("127.0.0.1:0").unwrap();
     let packet = |frame: u32| {
         LivePacket {
@@ -88,7 +89,18 @@ fn a_streamed_take_arrives_in_order_and_bad_datagrams_are_counted() {
         .unwrap()
         .is_none());
     let stats = source.stats();
-    assert_eq!((stats.delivered, stats.late, stats.dropped), (121, 2, 5));
+    assert_eq!(
+        (stats.delivered, stats.late, stats.reordered, stats.dropped),
+        (121, 2, 1, 4)
+    );
+    // Again, now repeated: late, not reordered twice.
+    s.send_to(&packet(124), to).unwrap();
+    assert!(source
+        .next_frame(Duration::from_millis(300))
+        .unwrap()
+        .is_none());
+    let stats = source.stats();
+    assert_eq!((stats.late, stats.reordered, stats.dropped), (3, 1, 4));
 
     // The sender numbers from 0 again (a second replay, a restarted bridge): a new stream,
     // followed from its first frame instead of waiting out the old numbers as late.
@@ -101,7 +113,7 @@ fn a_streamed_take_arrives_in_order_and_bad_datagrams_are_counted() {
     let stats = source.stats();
     assert_eq!(
         (stats.delivered, stats.late, stats.dropped, stats.restarts),
-        (124, 2, 5, 1)
+        (124, 3, 4, 1)
     );
 }
 
