@@ -81,7 +81,15 @@ impl Live {
         let Some(frame) = newest else {
             return Ok(false);
         };
-        let Some(steady) = self.steady.frame(&frame.positions)? else {
+        let refused = self.steady.refused_rests();
+        let steady = self.steady.frame(&frame.positions)?;
+        if self.steady.refused_rests() > refused && refused == 0 {
+            eprintln!(
+                "warning: view --live: a complete frame's rigid markers could not be fitted to \
+                 the reference's; waiting for another as the performer's rest"
+            );
+        }
+        let Some(steady) = steady else {
             return Ok(false);
         };
         for (s, c) in self.seen.iter_mut().zip(&self.columns) {

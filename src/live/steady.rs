@@ -49,6 +49,7 @@ pub struct LiveSteadier {
     /// `rebased`: the reference the motion is carried onto, and once the live rest is known,
     /// the rigid map of it onto the reference.
     onto: Option<(Vec<DVec3>, Option<RigidTransform>)>,
+    refused_rests: usize,
 }
 
 impl LiveSteadier {
@@ -85,6 +86,7 @@ impl LiveSteadier {
             last: Vec::new(),
             head: RigidTransform::IDENTITY,
             onto: None,
+            refused_rests: 0,
         };
         if let Some(r) = reference {
             s.set_rest(r);
@@ -167,6 +169,12 @@ impl LiveSteadier {
         self.rest = Some(rest);
     }
 
+    /// Complete frames refused as the live rest pose (`rebased`): their rigid markers could not
+    /// be fitted to the reference's.
+    pub fn refused_rests(&self) -> usize {
+        self.refused_rests
+    }
+
     /// Frame `seen` (per label, metres, NaN where not seen), ready; `None` until the rest
     /// pose is known (no reference and no complete frame yet).
     /// A frame of another length than the labels' is refused.
@@ -185,18 +193,18 @@ impl LiveSteadier {
             if seen.iter().any(|p| !p.is_finite()) {
                 return Ok(None);
             }
-            self.set_rest(seen.to_vec());
             if let Some((reference, align)) = &mut self.onto {
                 let (from, to): (Vec<DVec3>, Vec<DVec3>) =
                     self.rigid.iter().map(|&i| (seen[i], reference[i])).unzip();
                 *align = kabsch(&from, &to);
                 if align.is_none() {
-                    return Err(Error::invalid(
-                        "live",
-                        "the first complete frame's rigid markers cannot be fitted to the reference's",
-                    ));
+                    // Rigid markers in a line or on one point (a bridge's placeholder frame):
+                    // not a rest pose; the next complete frame is tried instead.
+                    self.refused_rests += 1;
+                    return Ok(None);
                 }
             }
+            self.set_rest(seen.to_vec());
         }
         let Some(rest) = self.rest.as_ref() else {
             return Ok(None);

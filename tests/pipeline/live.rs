@@ -395,4 +395,18 @@ fn a_performer_in_another_volume_is_rebased_onto_the_reference_rest() {
         "{off} m off, the motion {motion} m"
     );
     assert!(LiveSteadier::rebased(&take.labels, &set, reference[1..].to_vec()).is_err());
+    // A complete frame whose markers all sit on one point (a bridge's placeholder) is no rest
+    // pose: refused and counted, and the next complete frame becomes the rest.
+    let mut wary = LiveSteadier::rebased(&take.labels, &set, reference.clone()).unwrap();
+    let placeholder = vec![DVec3::new(0.1, 0.2, 0.3); take.markers()];
+    assert!(wary.frame(&placeholder).unwrap().is_none());
+    assert_eq!(wary.refused_rests(), 1);
+    let first = wary.frame(&moved(600)).unwrap().unwrap();
+    let off = first
+        .markers
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0, f64::max);
+    assert!(off < 1e-9 && wary.refused_rests() == 1, "{off} m");
 }
