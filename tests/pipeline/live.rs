@@ -366,14 +366,16 @@ fn a_performer_in_another_volume_is_rebased_onto_the_reference_rest() {
     assert!(worst.0 < 1e-9 && worst.1 < 1e-9, "{worst:?} m");
     // A performer whose first frame is not the reference's rest: that frame is their rest,
     // so it comes out as the reference, with no head motion.
+    let off_reference = |markers: &[DVec3]| {
+        markers
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f64::max)
+    };
     let mut later = LiveSteadier::rebased(&take.labels, &set, reference.clone()).unwrap();
     let first = later.frame(&moved(600)).unwrap().unwrap();
-    let off = first
-        .markers
-        .iter()
-        .zip(&reference)
-        .map(|(a, b)| (*a - *b).length())
-        .fold(0.0, f64::max);
+    let off = off_reference(&first.markers);
     assert!(off < 1e-9 && first.head.angle() < 1e-9, "{off} m");
     // After it, the performer's motion from frame 600 (steadied against frame 600 in the
     // take's own volume), turned onto the reference by the fit of 600's rigid markers to it.
@@ -402,11 +404,6 @@ fn a_performer_in_another_volume_is_rebased_onto_the_reference_rest() {
     assert!(wary.frame(&placeholder).unwrap().is_none());
     assert_eq!(wary.refused_rests(), 1);
     let first = wary.frame(&moved(600)).unwrap().unwrap();
-    let off = first
-        .markers
-        .iter()
-        .zip(&reference)
-        .map(|(a, b)| (*a - *b).length())
-        .fold(0.0, f64::max);
+    let off = off_reference(&first.markers);
     assert!(off < 1e-9 && wary.refused_rests() == 1, "{off} m");
 }
