@@ -74,7 +74,8 @@ pub struct ViewArgs {
     /// (the performer's own first complete frame with `--rest-from-live`).
     #[arg(long)]
     live: Option<String>,
-    /// With `--live`: the performer's own first complete frame is their rest pose, and their
+    /// With `--live`: the performer's own first complete frame (the first whose rigid markers
+    /// fit the reference's) is their rest pose, and their
     /// motion from it is carried onto the reference's rest (another performer, another
     /// capture volume), instead of measuring every frame against the reference's rest.
     #[arg(long, requires = "live")]
@@ -306,7 +307,8 @@ impl App {
             };
             self.frame += step;
         }
-        // Playing, stepping and paging all wrap at the end of the take, as playback loops.
+        // Playing, stepping and paging on wrap at the end of the take, as playback loops
+        // (stepping and paging back stop at its start).
         self.frame = self.frame.rem_euclid(n as f64);
         let f = (self.frame as usize).min(n - 1);
         let m = s.batch.markers;

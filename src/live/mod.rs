@@ -127,7 +127,9 @@ pub struct LiveStats {
     pub delivered: u64,
     /// Frames that came after a newer one, or twice (reordered or repeated): not handed over.
     pub late: u64,
-    /// Of `late`, frames that had not come before: sent in order, delivered out of it.
+    /// Of `late`, frames whose number had been passed as dropped and that came after all
+    /// (sent in order, delivered out of it); one older than the first frame handed over is
+    /// only late, as it was never counted as dropped.
     pub reordered: u64,
     /// Frame numbers skipped between two handed over that have not come since (lost on the
     /// way, or never sent); one that comes late after all is `reordered` instead.

@@ -94,7 +94,8 @@ impl LiveSteadier {
         Ok(s)
     }
 
-    /// For frames of `labels` whose rest is their own first complete frame, carried onto
+    /// For frames of `labels` whose rest is their own first complete frame (the first whose
+    /// rigid markers fit the reference's), carried onto
     /// `reference` (per label, metres; a reference take's rest): each frame's markers come out
     /// as the reference plus the performer's motion from their rest, turned into the
     /// reference's frame, and the head pose in that frame (module notes).
@@ -105,6 +106,16 @@ impl LiveSteadier {
     ) -> Result<LiveSteadier> {
         check_reference(&reference, labels)?;
         let mut s = LiveSteadier::new(labels, set, None)?;
+        // A reference whose rigid markers lie on a line or a point fits no live rest: refused
+        // here, or every complete frame would be turned down as a rest.
+        let rigid: Vec<DVec3> = s.rigid.iter().map(|&i| reference[i]).collect();
+        if kabsch(&rigid, &rigid).is_none() {
+            return Err(Error::invalid_field(
+                "live",
+                "reference",
+                "the reference's rigid markers lie on a line or a point: no rest can be fitted to them",
+            ));
+        }
         s.onto = Some((reference, None));
         Ok(s)
     }

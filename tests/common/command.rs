@@ -31,9 +31,18 @@ pub fn outcome(o: &Output) -> (i32, String, String) {
 }
 
 /// A scratch folder for test files, `markerskin-<name>-<pid>` in the system's temp folder
-/// (created if need be; one per process, so parallel runs never share one).
+/// (created if need be; one per process, so parallel runs never share one). Each test names
+/// its own: `fresh_dir` empties it.
 pub fn scratch_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// `scratch_dir`, emptied first, for a test that counts what it finds there (a folder left by
+/// an earlier run under the same process id must not count).
+pub fn fresh_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    scratch_dir(name)
 }

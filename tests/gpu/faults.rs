@@ -2,7 +2,7 @@
 //! destroyed) or out of memory mid-stimulus fails that stimulus alone, the batch goes on (on a
 //! new device after a loss), nothing half-written is left, and a rerun renders what failed.
 
-use crate::command::scratch_dir;
+use crate::command::fresh_dir;
 use crate::common;
 
 use std::path::{Path, PathBuf};
@@ -32,7 +32,7 @@ const VICTIM: &str = "lee_brows_biharmonic_amp1.50_wrinkles-on_head-on_morph-non
 const LAST: &str = "lee_brows_biharmonic_amp1.50_wrinkles-off_head-on_morph-none";
 
 fn setup(name: &str) -> (PathBuf, PathBuf) {
-    let dir = scratch_dir(&format!("fault-{name}"));
+    let dir = fresh_dir(&format!("fault-{name}"));
     let spec = common::four_stimulus_spec(&dir, "10.0, 10.15", (96, 64));
     (spec, dir.join("out"))
 }

@@ -1,7 +1,7 @@
 //! Stimulus rendering end to end through the CLI: the demo on the embedded data, experiment
 //! batches (shards, resuming, a killed run), and the CPU fallback without an adapter.
 
-use crate::command::scratch_dir;
+use crate::command::fresh_dir;
 use crate::common;
 
 use std::path::{Path, PathBuf};
@@ -67,7 +67,7 @@ fn manifest_rows(path: &Path) -> Vec<Vec<String>> {
 
 #[test]
 fn demo_renders_non_blank_frames_that_the_face_fills() {
-    let dir = scratch_dir("demo");
+    let dir = fresh_dir("demo");
     let out = markerskin(
         &[
             "demo",
@@ -135,7 +135,7 @@ fn spec(dir: &Path, span: &str) -> PathBuf {
 
 #[test]
 fn experiment_batches_shard_and_resume() {
-    let dir = scratch_dir("batch");
+    let dir = fresh_dir("batch");
     let spec = spec(&dir, "10.0, 10.3");
     let out = dir.join("out");
     let run = |extra: &[&str]| {
@@ -230,7 +230,7 @@ fn experiment_batches_shard_and_resume() {
 
 #[test]
 fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
-    let dir = scratch_dir("kill");
+    let dir = fresh_dir("kill");
     // Two seconds (60 frames): long enough to be killed after its third frame; the test takes
     // 6.3 s on lavapipe where eight seconds of stimulus took 26.7 s.
     let spec = spec(&dir, "0.0, 2.0");
@@ -295,7 +295,7 @@ fn a_killed_render_leaves_no_stimulus_and_a_rerun_completes_it() {
 
 #[test]
 fn without_an_adapter_rendering_falls_back_to_the_cpu_and_says_so() {
-    let dir = scratch_dir("fallback");
+    let dir = fresh_dir("fallback");
     let out = dir.join("out");
     let o = markerskin(
         &[
@@ -363,7 +363,7 @@ fn an_experiment_carries_the_chain_knobs_and_saved_stages() {
     use markerskin::bind::Method;
     use markerskin::experiment::Experiment;
     let root = env!("CARGO_MANIFEST_DIR");
-    let dir = scratch_dir("chain");
+    let dir = fresh_dir("chain");
     let spec = |extra_mesh: &str, takes: usize, chain: &str| {
         let mut text = format!(
             "name = \"chain\"\n[[meshes]]\nname = \"lee\"\nmesh = \"{root}/assets/LeePerrySmith.glb\"\n\

@@ -3,7 +3,7 @@
 //! result had to be adapted) or exit 2 with one line naming the file; never a panic, and never
 //! an output file from a failed run.
 
-use crate::command::scratch_dir;
+use crate::command::fresh_dir;
 use std::path::{Path, PathBuf};
 
 struct Case {
@@ -12,7 +12,7 @@ struct Case {
 
 impl Case {
     fn new(tag: &str) -> Case {
-        let dir = scratch_dir(&format!("badcli-{tag}"));
+        let dir = fresh_dir(&format!("badcli-{tag}"));
         Case { dir }
     }
     fn write(&self, name: &str, text: &str) -> PathBuf {

@@ -406,4 +406,7 @@ fn a_performer_in_another_volume_is_rebased_onto_the_reference_rest() {
     let first = wary.frame(&moved(600)).unwrap().unwrap();
     let off = off_reference(&first.markers);
     assert!(off < 1e-9 && wary.refused_rests() == 1, "{off} m");
+    // A reference whose own rigid markers sit on one point is refused at once.
+    let flat = vec![DVec3::new(0.1, 0.2, 0.3); take.markers()];
+    assert!(LiveSteadier::rebased(&take.labels, &set, flat).is_err());
 }

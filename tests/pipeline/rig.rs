@@ -230,7 +230,7 @@ fn markerskin(args: &[&str]) -> (i32, String) {
 #[test]
 fn solve_blendshapes_writes_the_rig_back_with_its_curves_as_the_first_animation() {
     let case = lee_rig(11);
-    let dir = scratch_dir("rig");
+    let dir = scratch_dir("rig-solve");
     // The rig as a GLB: its targets as keys of the exporter's morph animation.
     let mesh = &case.perf.mesh;
     let keyed: Vec<[f32; 3]> = (0..mesh.morph_targets.len())
