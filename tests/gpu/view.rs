@@ -106,6 +106,24 @@ fn view_without_a_display_exits_with_the_gpu_fault_code() {
 }
 
 #[test]
+fn view_with_no_matching_adapter_exits_with_the_gpu_fault_code() {
+    if !xvfb("view_with_no_matching_adapter_exits_with_the_gpu_fault_code") {
+        return;
+    }
+    // A window system but no adapter of that name: a machine without a usable GPU.
+    let run = crate::command::markerskin_under_xvfb()
+        .arg("view")
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(3), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("no-such-adapter-anywhere"), "{err}");
+}
+
+#[test]
 fn view_live_shows_the_frames_a_stream_sends() {
     if !xvfb("view_live_shows_the_frames_a_stream_sends") {
         return;
