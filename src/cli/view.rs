@@ -2,6 +2,8 @@
 //! engine (`run_frame`, one frame per presented picture) and the stimulus renderer's shading
 //! with the wrinkle map; the resolved picture is copied onto the window's surface.
 
+mod input;
+
 use super::chain_args::ChainArgs;
 use super::view_scene::{framing, orbited, Scene};
 use crate::bind::Method;
@@ -19,15 +21,15 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 use winit::application::ApplicationHandler;
-use winit::event::{ElementState, MouseButton, WindowEvent};
+use winit::event::{ElementState, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, EventLoop};
-use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 /// The keys, for `?` and `--help`.
 pub const KEYS: &str = "space play/pause · ←/→ step a frame · PgUp/PgDn a second back/on · \
+Home/End first/last frame · 0–9 that tenth of the take · right-drag scrub (across the window) · \
 ↑/↓ amplify ±0.1 · h head motion · w wrinkles · m next method (rebinds in the background) · \
-drag orbit · r reset view · ? keys · q/Esc quit";
+left-drag orbit · r reset view · ? keys · q/Esc quit";
 
 #[derive(clap::Args)]
 #[command(after_help = format!("Keys: {KEYS}"))]
@@ -112,6 +114,8 @@ struct App {
     wrinkles: bool,
     presented: u64,
     drag: Option<(f64, f64)>,
+    /// The right button held: how far across the window the cursor is picks the frame.
+    scrubbing: bool,
     cursor: (f64, f64),
     rebind: Option<std::sync::mpsc::Receiver<Result<Prepared>>>,
     frame_ms: f64,
@@ -163,6 +167,7 @@ pub fn run_view(args: ViewArgs) -> Result<()> {
         clock: Instant::now(),
         presented: 0,
         drag: None,
+        scrubbing: false,
         cursor: (0.0, 0.0),
         rebind: None,
         frame_ms: 0.0,
@@ -431,40 +436,6 @@ impl App {
         Ok(())
     }
 
-    fn key(&mut self, key: &Key, event_loop: &ActiveEventLoop) {
-        let rate = self.take.rate_hz;
-        match key {
-            Key::Named(NamedKey::Space) => self.playing = !self.playing,
-            Key::Named(NamedKey::ArrowRight) => {
-                self.playing = false;
-                self.frame = self.frame.floor() + 1.0;
-            }
-            Key::Named(NamedKey::ArrowLeft) => {
-                self.playing = false;
-                self.frame = (self.frame.floor() - 1.0).max(0.0);
-            }
-            Key::Named(NamedKey::PageUp) => self.frame = (self.frame - rate).max(0.0),
-            Key::Named(NamedKey::PageDown) => self.frame += rate,
-            Key::Named(NamedKey::ArrowUp) => self.amplify = (self.amplify + 0.1).min(5.0),
-            Key::Named(NamedKey::ArrowDown) => self.amplify = (self.amplify - 0.1).max(0.0),
-            Key::Named(NamedKey::Escape) => event_loop.exit(),
-            Key::Character(c) => match c.as_str() {
-                "q" => event_loop.exit(),
-                "h" => self.head_motion = !self.head_motion,
-                "w" => self.wrinkles = !self.wrinkles,
-                "r" => {
-                    if let Some(w) = self.state.as_mut() {
-                        w.orbit = (0.0, 0.0);
-                    }
-                }
-                "?" => eprintln!("keys: {KEYS}"),
-                "m" => self.rebind_next(),
-                _ => {}
-            },
-            _ => {}
-        }
-    }
-
     /// Binds the next method on a thread; the scene switches when it is done.
     fn rebind_next(&mut self) {
         let (Some(w), None) = (&self.state, &self.rebind) else {
@@ -570,21 +541,12 @@ impl ApplicationHandler for App {
                 self.key(&event.logical_key, event_loop);
                 Ok(())
             }
-            WindowEvent::MouseInput {
-                state,
-                button: MouseButton::Left,
-                ..
-            } => {
-                self.drag = (state == ElementState::Pressed).then_some(self.cursor);
+            WindowEvent::MouseInput { state, button, .. } => {
+                self.button(button, state);
                 Ok(())
             }
             WindowEvent::CursorMoved { position, .. } => {
-                self.cursor = (position.x, position.y);
-                if let (Some((x0, y0)), Some(w)) = (self.drag, self.state.as_mut()) {
-                    w.orbit.0 -= ((position.x - x0) * 0.01) as f32;
-                    w.orbit.1 = (w.orbit.1 - ((position.y - y0) * 0.01) as f32).clamp(-1.4, 1.4);
-                    self.drag = Some((position.x, position.y));
-                }
+                self.moved_to(position.x, position.y);
                 Ok(())
             }
             _ => Ok(()),
