@@ -56,8 +56,16 @@ fn main() -> anyhow::Result<()> {
         .map(|m| glam::DVec3::from(m.position).as_vec3());
     let face = crop_around(&mesh, markers, 0.35);
     let view = View::facing(&r.mesh_frame);
+    let v = mesh.vertex_count();
+    let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
+    markerskin::deform::normals::Normals::new(&mesh, &topo).frame(
+        &positions,
+        &mut normals,
+        &mut tangents,
+    );
     let tile = |map: Option<&NormalMap>, label: &str| {
-        let mut c = wpic::render_deformed(&mesh, &topo, &face, &positions, map, view, 560, 560);
+        let mut c =
+            wpic::render_deformed(&face, &positions, &normals, &tangents, map, view, 560, 560);
         c.text(8, 8, label, 2, [0, 0, 0], [255, 255, 255]);
         c
     };

@@ -423,6 +423,16 @@ impl Sheet<'_> {
             _ => None,
         };
         let mut tiles = Vec::new();
+        // The sheet's frames' normals and tangents in one batched pass.
+        let (mut normals, mut tangents) = (
+            vec![[0.0f32; 3]; self.positions.len()],
+            vec![[0.0f32; 4]; self.positions.len()],
+        );
+        crate::deform::normals::Normals::new(self.mesh, self.topo).frames(
+            self.positions,
+            &mut normals,
+            &mut tangents,
+        );
         for (k, at) in self.positions.chunks_exact(v).enumerate() {
             let map = match wrinkles {
                 None => None,
@@ -437,11 +447,12 @@ impl Sheet<'_> {
                     })
                 }
             };
+            let one = k * v..(k + 1) * v;
             let mut c = render_deformed(
-                self.mesh,
-                self.topo,
                 &face,
                 at,
+                &normals[one.clone()],
+                &tangents[one],
                 map.as_ref(),
                 view,
                 360,

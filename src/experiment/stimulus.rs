@@ -335,6 +335,9 @@ fn cpu_frames(w: &Work, out: &mut Output, progress: &dyn Progress) -> Result<()>
     // Chunks of frames, so memory stays at a chunk's positions whatever the take's length.
     const CHUNK: usize = 16;
     let mut positions = vec![[0.0f32; 3]; v * CHUNK];
+    // Prepared once; each chunk's normals and tangents in one batched pass.
+    let mut shading = crate::deform::normals::Normals::new(&p.mesh, &p.topo);
+    let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v * CHUNK], vec![[0.0f32; 4]; v * CHUNK]);
     let mut first = 0;
     while first < batch.frames() {
         let part = batch.slice(first..(first + CHUNK).min(batch.frames()));
@@ -347,6 +350,8 @@ fn cpu_frames(w: &Work, out: &mut Output, progress: &dyn Progress) -> Result<()>
             RunOptions::positions(job.stimulus.amplify as f32, job.stimulus.head_motion),
             at,
         );
+        let len = at.len();
+        shading.frames(at, &mut normals[..len], &mut tangents[..len]);
         for i in 0..part.frames() {
             let map = match (wrinkles, &base) {
                 (Some((track, regions)), Some(base)) => Some(crate::wrinkle::blend::blend(
@@ -356,12 +361,12 @@ fn cpu_frames(w: &Work, out: &mut Output, progress: &dyn Progress) -> Result<()>
                 )?),
                 _ => None,
             };
-            let frame = &at[i * v..(i + 1) * v];
+            let one = i * v..(i + 1) * v;
             let picture = crate::wrinkle::picture::render_deformed(
-                &p.mesh,
-                &p.topo,
                 &face,
-                frame,
+                &at[one.clone()],
+                &normals[one.clone()],
+                &tangents[one],
                 map.as_ref(),
                 view,
                 job.settings.width,

@@ -121,23 +121,21 @@ pub fn draw_region_masks(mesh: &Mesh, maps: &RegionMaps, size: u32) -> Canvas {
     c
 }
 
-/// One frame of a deformed mesh as `render_skin` draws it: normals and tangents recomputed
-/// from `positions` over the whole mesh, drawn for the triangles of `face` (a crop of `mesh`).
+/// One frame of a deformed mesh as `render_skin` draws it, with the frame's `normals` and
+/// `tangents` over the whole mesh (`deform::normals::Normals`, prepared once per mesh), drawn
+/// for the triangles of `face` (a crop of the mesh).
 #[allow(clippy::too_many_arguments)]
 pub fn render_deformed(
-    mesh: &Mesh,
-    topo: &crate::mesh::topology::Topology,
     face: &Mesh,
     positions: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    tangents: &[[f32; 4]],
     map: Option<&NormalMap>,
     view: View,
     width: u32,
     height: u32,
 ) -> Canvas {
-    let v = mesh.vertex_count();
-    let (mut normals, mut tangents) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
-    crate::deform::cpu::normals(mesh, topo, positions, &mut normals, &mut tangents);
     let mut frame = face.clone();
     frame.positions = positions.to_vec();
-    render_skin(&frame, &normals, &tangents, map, view, width, height)
+    render_skin(&frame, normals, tangents, map, view, width, height)
 }
