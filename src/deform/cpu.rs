@@ -188,7 +188,6 @@ pub(super) fn positions_with(
         frame_by_frame(&job, batch, pivot, out);
         return;
     }
-    let out_floats = out.len() * 3;
     let sink = Out(out.as_mut_ptr().cast());
     let mut first = 0;
     while first < batch.frames() {
@@ -205,7 +204,7 @@ pub(super) fn positions_with(
                 }
                 let len = 3 * chunk.len();
                 for f in 0..b.frames {
-                    debug_assert!(3 * ((first + f) * v_count + chunk.end) <= out_floats);
+                    debug_assert!(first + f < batch.frames() && chunk.end <= v_count);
                     // SAFETY: the chunk's rows are this task's alone (see `Out`), f < frames.
                     unsafe {
                         let dst = sink.at(3 * ((first + f) * v_count + chunk.start));

@@ -299,7 +299,8 @@ impl StimulusRenderer {
                 },
             ],
         });
-        groups.retain(|(t, _)| *t == self.flat);
+        // Keep the flat map's group and, adding the flat one, the last wrinkle map's too.
+        groups.retain(|(t, _)| *t == self.flat || *map == self.flat);
         groups.push((map.clone(), group.clone()));
         group
     }

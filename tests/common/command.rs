@@ -34,7 +34,7 @@ pub fn outcome(o: &Output) -> (i32, String, String) {
 /// (created if need be; one per process, so parallel runs never share one). Each test names
 /// its own: `fresh_dir` empties it.
 pub fn scratch_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()));
+    let dir = scratch_path(name);
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
@@ -42,7 +42,10 @@ pub fn scratch_dir(name: &str) -> PathBuf {
 /// `scratch_dir`, emptied first, for a test that counts what it finds there (a folder left by
 /// an earlier run under the same process id must not count).
 pub fn fresh_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(scratch_path(name)).ok();
     scratch_dir(name)
+}
+
+fn scratch_path(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("markerskin-{name}-{}", std::process::id()))
 }
