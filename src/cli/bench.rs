@@ -127,7 +127,7 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
                 rig: &rig,
                 retarget: r,
                 take,
-                track: &track,
+                set,
             };
             if do_cpu {
                 super::latency::cpu(&case, args.frames.max(1), args.json)?;

@@ -1,20 +1,24 @@
 //! `markerskin bench --latency`: one marker frame in → positions (and normals and tangents)
-//! ready in the engine's buffers, frame after frame, as a viewer or a live source drives the
-//! engine: the take's markers mapped by `FrameMapper`, the head pose carried onto the mesh,
-//! then the CPU path or `DeformEngine::run_frame` and a wait for the device.
+//! ready in the engine's buffers, frame after frame, as `view --live` drives the engine: the
+//! take's raw frames steadied as live frames are (`live::LiveSteadier`: the head pose fitted
+//! to the rigid markers, causal, against the take's rest frame), mapped by `FrameMapper`, the
+//! pose carried onto the mesh, then the CPU path or `DeformEngine::run_frame` and a wait for
+//! the device.
 
 use crate::bind::Binding;
-use crate::clean::rigid::HeadTrack;
 use crate::deform::cpu;
 use crate::deform::engine::{DeformEngine, MeshSetup, RunOptions};
 use crate::deform::frames::{mesh_pose, FrameBatch, FrameMapper, HeadPose, HeadRig};
 use crate::deform::normals::Normals;
 use crate::gpu::GpuContext;
+use crate::live::LiveSteadier;
+use crate::markerset::MarkerSet;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use crate::mocap::Take;
-use crate::retarget::{Retarget, TakeReader};
+use crate::retarget::Retarget;
 use anyhow::Result;
+use glam::DVec3;
 use std::time::{Duration, Instant};
 
 /// Frames run before timing: caches, the device's first submissions.
@@ -28,35 +32,63 @@ pub(super) struct Case<'a> {
     pub rig: &'a HeadRig,
     pub retarget: &'a Retarget,
     pub take: &'a Take,
-    pub track: &'a HeadTrack,
+    pub set: &'a MarkerSet,
 }
 
-/// The take's frames one at a time, mapped onto the mesh: the input side of a live frame.
+/// The take's raw frames one at a time, made ready as live frames are and mapped onto the
+/// mesh: the input side of a live frame, the socket aside.
 struct Input<'a> {
     case: &'a Case<'a>,
+    steady: LiveSteadier,
     mapper: FrameMapper<'a>,
-    reader: TakeReader,
+    /// Per retarget marker, its column in the take (none: the take lacks it).
+    columns: Vec<Option<usize>>,
+    raw: Vec<DVec3>,
+    seen: Vec<DVec3>,
 }
 
 impl<'a> Input<'a> {
     fn new(case: &'a Case<'a>) -> Result<Input<'a>> {
-        let r = case.retarget;
+        let (r, take) = (case.retarget, case.take);
+        // The rest pose the viewer steadies live frames against: the take's rest frame
+        // where it is complete, else the first complete frame (`view_live::Live::new`).
+        let rest = r.rest_frame().min(take.frames().saturating_sub(1));
+        let reference: Vec<DVec3> = (0..take.labels.len())
+            .map(|m| DVec3::from(take.position(rest, m)))
+            .collect();
+        let complete = reference.iter().all(|q| q.is_finite());
         Ok(Input {
             case,
+            steady: LiveSteadier::new(&take.labels, case.set, complete.then_some(reference))?,
             mapper: FrameMapper::new(r, &case.binding.marker_names)?,
-            reader: TakeReader::new(r, case.take),
+            columns: r
+                .markers
+                .iter()
+                .map(|m| take.marker_index(&m.name))
+                .collect(),
+            raw: vec![DVec3::NAN; take.labels.len()],
+            seen: vec![DVec3::NAN; r.markers.len()],
         })
     }
 
-    /// Frame `i` (wrapping) into `deltas`; its head pose.
+    /// Frame `i` (wrapping) steadied and mapped into `deltas`; its head pose on the mesh
+    /// (before the rest pose is known, no displacement and no head motion).
     fn frame(&mut self, i: usize, deltas: &mut [[f32; 3]]) -> Result<HeadPose> {
         let take = self.case.take;
         let f = i % take.frames();
-        self.mapper.map(self.reader.frame(take, f)?, deltas)?;
-        Ok(match self.case.track.frames.get(f).copied().flatten() {
-            Some(t) => mesh_pose(self.case.retarget, t.rotation, t.translation),
-            None => HeadPose::IDENTITY,
-        })
+        for (m, p) in self.raw.iter_mut().enumerate() {
+            *p = DVec3::from(take.position(f, m));
+        }
+        let Some(steady) = self.steady.frame(&self.raw)? else {
+            deltas.fill([0.0; 3]);
+            return Ok(HeadPose::IDENTITY);
+        };
+        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
+            *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
+        }
+        self.mapper.map(&self.seen, deltas)?;
+        let h = steady.head;
+        Ok(mesh_pose(self.case.retarget, h.rotation, h.translation))
     }
 }
 

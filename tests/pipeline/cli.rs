@@ -442,6 +442,39 @@ fn bench_prints_one_line_per_run() {
     assert!(last["of_positions"].as_f64().unwrap() > 0.0, "{last}");
 }
 
+/// `bench --latency --json`: one object per case, positions alone then with normals, each a
+/// median no larger than its 99th percentile.
+#[test]
+fn bench_latency_prints_one_object_per_case() {
+    let (code, stdout, stderr) = markerskin(&[
+        "bench",
+        "--latency",
+        "--vertices",
+        "9000",
+        "--frames",
+        "20",
+        "--cpu",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let cases: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    assert_eq!(cases.len(), 2, "{stdout}");
+    for (case, normals) in cases.iter().zip([false, true]) {
+        assert_eq!(case["engine"], "cpu", "{case}");
+        assert_eq!(case["V"], 9279, "{case}");
+        assert_eq!(case["normals"], normals, "{case}");
+        assert_eq!(case["frames"], 20, "{case}");
+        let (median, p99) = (
+            case["median_ms"].as_f64().unwrap(),
+            case["p99_ms"].as_f64().unwrap(),
+        );
+        assert!(median > 0.0 && median <= p99, "{case}");
+    }
+}
+
 #[test]
 fn inspect_counts_zeros_as_missing_and_says_so_unless_kept() {
     let dir = scratch_dir("zeros");
