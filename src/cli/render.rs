@@ -173,28 +173,38 @@ fn check(exp: &Experiment, out: &Path) -> Result<()> {
         println!("missing {id}");
     }
     for (id, why) in &r.corrupt {
-        println!("corrupt {id}: {why}");
+        // A run skips a finished stimulus without reading its frames, so it is never
+        // rendered again by itself.
+        println!(
+            "corrupt {id}: {why} (remove {} and render again to replace it)",
+            out.join(id).display()
+        );
+    }
+    for id in &r.stale {
+        println!("stale {id}: rendered with other settings or inputs (a render run replaces it)");
     }
     for id in &r.partial {
         println!("left half-written in .partial/: {id}");
     }
     println!(
-        "{}: {} of {} stimuli finished and intact, {} missing, {} corrupt; manifest {}",
+        "{}: {} of {} stimuli finished and intact, {} missing, {} corrupt, {} stale; manifest {}",
         exp.name,
         r.intact.len(),
-        r.intact.len() + r.missing.len() + r.corrupt.len(),
+        r.intact.len() + r.missing.len() + r.corrupt.len() + r.stale.len(),
         r.missing.len(),
         r.corrupt.len(),
+        r.stale.len(),
         out.join(crate::experiment::batch::MANIFEST).display()
     );
     if r.complete() {
         Ok(())
     } else {
         Err(anyhow::Error::new(Incomplete(format!(
-            "{}: {} missing, {} corrupt",
+            "{}: {} missing, {} corrupt, {} stale",
             out.display(),
             r.missing.len(),
-            r.corrupt.len()
+            r.corrupt.len(),
+            r.stale.len()
         ))))
     }
 }
@@ -214,9 +224,13 @@ pub fn render_batch(
         0.0
     };
     eprintln!(
-        "{}: {} rendered, {} already there, {} failed; {} frames at {}×{} on the {} in {:.1} s ({fps:.2} frames/s); manifest {}",
+        "{}: {} rendered{}, {} already there, {} failed; {} frames at {}×{} on the {} in {:.1} s ({fps:.2} frames/s); manifest {}",
         exp.name,
         summary.rendered.len(),
+        match summary.again.len() {
+            0 => String::new(),
+            n => format!(" ({n} again: rendered before with other settings or inputs)"),
+        },
         summary.skipped.len(),
         summary.failed.len(),
         summary.frames,

@@ -29,8 +29,12 @@ pub const RECORD: &str = "stimulus.json";
 pub struct Summary {
     /// Stimuli rendered by this run.
     pub rendered: Vec<String>,
-    /// Stimuli already finished by an earlier run, left as they were.
+    /// Stimuli already finished by an earlier run with the same settings and inputs, left as
+    /// they were.
     pub skipped: Vec<String>,
+    /// Stimuli an earlier run had finished with other settings or inputs, rendered again by
+    /// this one (they are among `rendered` when they succeeded).
+    pub again: Vec<String>,
     /// Stimuli that failed, with the error (a GPU fault says which: `Error::gpu_fault`).
     pub failed: Vec<(String, Error)>,
     /// Frames rendered, for a frames-per-second figure.
@@ -66,16 +70,37 @@ pub fn run_experiment(
     let mut prepared: HashMap<Key, (Prepared, MarkerSet)> = HashMap::new();
     let mut regions: HashMap<Key, Option<RegionMaps>> = HashMap::new();
     let mut summary = Summary::default();
+    let mut file_digests = HashMap::new();
     for s in owned {
         progress.stimulus(&s.id);
         let done = out.join(&s.id);
-        if done.join(RECORD).is_file() {
-            summary.skipped.push(s.id.clone());
-            continue;
+        let digest = settings_digest(exp, s, &mut file_digests);
+        if let Ok(digest) = &digest {
+            match finished(&done) {
+                Some(r) if r.settings == *digest => {
+                    summary.skipped.push(s.id.clone());
+                    continue;
+                }
+                Some(r) => {
+                    progress.say(&format!(
+                        "stimulus {} in {} was rendered with other settings or inputs ({} frames \
+                         at {}×{}, {} fps); rendering it again",
+                        s.id,
+                        out.display(),
+                        r.frames,
+                        r.width,
+                        r.height,
+                        r.fps
+                    ));
+                    summary.again.push(s.id.clone());
+                }
+                None => {}
+            }
         }
         let work = partial.join(&s.id);
         remove_dir(&work)?;
         let result = (|| -> Result<StimulusRecord> {
+            let digest = digest?;
             let key = (s.mesh, s.take, s.method, s.morph.clone());
             if !prepared.contains_key(&key) {
                 let entry = prepare_entry(exp, s)?;
@@ -107,6 +132,7 @@ pub fn run_experiment(
                 seconds: exp.takes[s.take].seconds,
                 settings: &exp.render,
                 regions: regions.get(&key).and_then(|r| r.as_ref()),
+                digest: &digest,
             };
             let ctx = match &*engine {
                 Engine::Gpu(ctx) => Some(ctx),
@@ -242,6 +268,53 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
         log::warn!("{}: {note}", take_path.display());
     }
     Ok((prepared, set))
+}
+
+/// The record of a stimulus finished in `dir`, if one is there and readable (an unreadable
+/// one is rendered again, as a missing one is).
+fn finished(dir: &Path) -> Option<StimulusRecord> {
+    let bytes = std::fs::read(dir.join(RECORD)).ok()?;
+    serde_json::from_slice(&bytes).ok()
+}
+
+/// What decides stimulus `s`'s pictures, as a SHA-256: its mesh and take entries with the
+/// content of every file they name, the chain and render settings and its conditions.
+/// `files` keeps each file's digest for the run. The settings go in as their Debug text, with
+/// the crate's version: a new version renders everything again, the safe side.
+pub(super) fn settings_digest(
+    exp: &Experiment,
+    s: &Stimulus,
+    files: &mut HashMap<PathBuf, String>,
+) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    let (m, t) = (&exp.meshes[s.mesh], &exp.takes[s.take]);
+    let mut h = Sha256::new();
+    h.update(env!("CARGO_PKG_VERSION"));
+    h.update(format!(
+        "{m:?}|{t:?}|{:?}|{:?}|{}|{}|{}|{}|{}|{}",
+        exp.chain,
+        exp.render,
+        s.id,
+        s.method.name(),
+        s.amplify,
+        s.wrinkles,
+        s.head_motion,
+        s.morph
+    ));
+    let named = [
+        Some(&m.mesh),
+        Some(&m.correspondence),
+        m.retarget.as_ref(),
+        m.binding.as_ref(),
+    ];
+    for path in named.into_iter().flatten().chain([&t.take]) {
+        if !files.contains_key(path) {
+            let bytes = crate::io::read(path)?;
+            files.insert(path.clone(), format!("{:x}", Sha256::digest(&bytes)));
+        }
+        h.update(&files[path]);
+    }
+    Ok(format!("{:x}", h.finalize()))
 }
 
 fn remove_dir(dir: &Path) -> Result<()> {

@@ -2,9 +2,10 @@
 //! finished one's frames and contact sheet still hashing to the SHA-256 its record holds (the
 //! renderer hashes the frame PNGs in order, then the contact sheet). What a cluster's final job
 //! runs after the shards (`render --check`): it rebuilds the manifest from the finished
-//! stimuli, so the shards' manifests merge into one.
+//! stimuli, so the shards' manifests merge into one. A finished stimulus rendered with other
+//! settings or inputs than the experiment's now is stale, not finished.
 
-use super::batch::{write_manifest, RECORD};
+use super::batch::{settings_digest, write_manifest, RECORD};
 use super::spec::Experiment;
 use super::stimulus::StimulusRecord;
 use crate::error::Result;
@@ -21,6 +22,9 @@ pub struct CheckReport {
     pub missing: Vec<String>,
     /// Finished stimuli whose files do not hash to their record's SHA-256, each with why.
     pub corrupt: Vec<(String, String)>,
+    /// Intact stimuli rendered with other settings or inputs than the experiment's now (a
+    /// render run renders them again).
+    pub stale: Vec<String>,
     /// Folders left half-written under `.partial/` (a killed or requeued task's).
     pub partial: Vec<String>,
 }
@@ -28,7 +32,7 @@ pub struct CheckReport {
 impl CheckReport {
     /// Whether every stimulus is there and intact.
     pub fn complete(&self) -> bool {
-        self.missing.is_empty() && self.corrupt.is_empty()
+        self.missing.is_empty() && self.corrupt.is_empty() && self.stale.is_empty()
     }
 }
 
@@ -36,6 +40,7 @@ impl CheckReport {
 pub fn check(exp: &Experiment, out: &Path) -> Result<CheckReport> {
     let all = exp.stimuli();
     let mut report = CheckReport::default();
+    let mut files = std::collections::HashMap::new();
     for s in &all {
         let dir = out.join(&s.id);
         let Ok(bytes) = std::fs::read(dir.join(RECORD)) else {
@@ -43,7 +48,10 @@ pub fn check(exp: &Experiment, out: &Path) -> Result<CheckReport> {
             continue;
         };
         match verify(&dir, &bytes) {
-            Ok(()) => report.intact.push(s.id.clone()),
+            Ok(r) if r.settings == settings_digest(exp, s, &mut files)? => {
+                report.intact.push(s.id.clone())
+            }
+            Ok(_) => report.stale.push(s.id.clone()),
             Err(why) => report.corrupt.push((s.id.clone(), why)),
         }
     }
@@ -58,8 +66,9 @@ pub fn check(exp: &Experiment, out: &Path) -> Result<CheckReport> {
     Ok(report)
 }
 
-/// Whether the stimulus in `dir` hashes to its record (`record`, the bytes of stimulus.json).
-fn verify(dir: &Path, record: &[u8]) -> std::result::Result<(), String> {
+/// The record of the stimulus in `dir` (`record`, the bytes of stimulus.json) when its files
+/// hash to it, else why not.
+fn verify(dir: &Path, record: &[u8]) -> std::result::Result<StimulusRecord, String> {
     let r: StimulusRecord = serde_json::from_slice(record).map_err(|e| format!("{RECORD}: {e}"))?;
     let mut hash = Sha256::new();
     let frames = dir.join(&r.frames_dir);
@@ -72,7 +81,7 @@ fn verify(dir: &Path, record: &[u8]) -> std::result::Result<(), String> {
     hash.update(std::fs::read(&sheet).map_err(|e| format!("{}: {e}", sheet.display()))?);
     let got = format!("{:x}", hash.finalize());
     if got == r.sha256 {
-        Ok(())
+        Ok(r)
     } else {
         Err(format!("files hash to {got}, the record says {}", r.sha256))
     }

@@ -63,6 +63,11 @@ pub struct StimulusRecord {
     pub sha256: String,
     /// Wall-clock seconds the rendering took.
     pub render_seconds: f64,
+    /// SHA-256 of what decided these pictures (`batch::settings_digest`): a later run asking
+    /// for anything else renders the stimulus again instead of keeping it. Empty in records
+    /// written before it was kept, which are rendered again too.
+    #[serde(default)]
+    pub settings: String,
 }
 
 /// Everything one stimulus needs besides its conditions.
@@ -83,6 +88,8 @@ pub struct Job<'a> {
     pub settings: &'a RenderSettings,
     /// The default region maps of this mesh and take (when wrinkles are on and it has UVs).
     pub regions: Option<&'a RegionMaps>,
+    /// What decided the stimulus' pictures, for its record (`StimulusRecord::settings`).
+    pub digest: &'a str,
 }
 
 /// Take frames of the stimulus: its span stepped to the stimulus frame rate.
@@ -242,6 +249,7 @@ pub fn render_stimulus(
         video_note,
         sha256: format!("{:x}", out.hash.finalize()),
         render_seconds: started.elapsed().as_secs_f64(),
+        settings: job.digest.into(),
     })
 }
 

@@ -210,6 +210,22 @@ fn experiment_batches_shard_and_resume() {
     assert!(said.contains(&format!("corrupt {}", ids[1])), "{said}");
     assert!(said.contains(&format!("missing {}", ids[2])), "{said}");
     assert_eq!(manifest_rows(&out.join("manifest.csv")).len(), 3);
+    // The same experiment at another size: what is there was rendered with other settings, so
+    // `--check` calls it stale and a run renders it again instead of keeping it.
+    common::four_stimulus_spec(&dir, "10.0, 10.3", (128, 80));
+    let said = check(1);
+    for id in [ids[0], ids[3]] {
+        assert!(said.contains(&format!("stale {id}")), "{said}");
+    }
+    assert!(said.contains(&format!("corrupt {}", ids[1])), "{said}");
+    let resized = run(&[]);
+    assert!(resized.contains("4 rendered (3 again"), "{resized}");
+    assert!(check(0).contains("4 of 4 stimuli finished and intact"));
+    let rows = manifest_rows(&out.join("manifest.csv"));
+    assert!(
+        rows.iter().all(|r| r[11] == "128" && r[12] == "80"),
+        "{rows:?}"
+    );
     // A bad experiment is one line naming the file.
     std::fs::write(dir.join("bad.toml"), "name = \"x\"\nwidth = 3\n").unwrap();
     let bad = markerskin(
