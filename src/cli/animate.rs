@@ -102,7 +102,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     super::outputs_ready(&[
         ("-o", Some(&args.output), "glb"),
         ("--positions", args.positions.as_deref(), "npy"),
-        ("--contact-sheet", args.contact_sheet.as_deref(), ""),
+        ("--contact-sheet", args.contact_sheet.as_deref(), "png"),
         ("--skin-positions", args.skin_positions.as_deref(), "npy"),
     ])?;
     let (p, set) = prepared(&args)?;

@@ -50,6 +50,19 @@ pub struct BindArgs {
 }
 
 pub fn run_bind(args: BindArgs) -> Result<()> {
+    super::outputs_ready(&[
+        ("-o", Some(&args.output), "bin"),
+        ("--report", args.report.as_deref(), "json"),
+        // A folder: probed as a file inside it.
+        (
+            "--weight-maps",
+            args.weight_maps
+                .as_ref()
+                .map(|d| d.join("binding.glb"))
+                .as_deref(),
+            "glb",
+        ),
+    ])?;
     let retarget = Retarget::load(&args.retarget)?;
     let mesh = load_mesh(&args.mesh, retarget.mesh_node.as_deref())?;
     let set = MarkerSet::resolve(args.markerset.as_deref().unwrap_or(&retarget.markerset))?;

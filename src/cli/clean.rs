@@ -58,7 +58,23 @@ pub struct CleanArgs {
 }
 
 pub fn run_clean(args: CleanArgs) -> Result<()> {
+    super::outputs_ready(&[
+        ("-o", Some(&args.output), ""),
+        ("--head-track", args.head_track.as_deref(), "csv"),
+        ("--report", args.report.as_deref(), "json"),
+        ("--plot", args.plot.as_deref(), "png"),
+    ])?;
     let set = MarkerSet::resolve(&args.markerset)?;
+    // The clean take is labelled with the set's names: a name outside it is refused before
+    // the work, not after the outputs are written.
+    if let Some(name) = &args.plot_marker {
+        if !set.markers.iter().any(|m| m.name == *name) {
+            bail!(
+                "--plot-marker {name}: marker set '{}' has no such marker",
+                set.name
+            );
+        }
+    }
     let raw = read_take(&args.raw, args.keep_zeros)?;
     let reference = match &args.reference {
         Some(path) => {

@@ -9,7 +9,8 @@ use std::path::PathBuf;
 pub struct InspectArgs {
     /// A take (.c3d, .trc, .csv) or a mesh (.glb, .gltf, .obj).
     file: Option<PathBuf>,
-    /// Print one JSON object instead of text.
+    /// Print JSON instead of text: one object per line, the adapters' (--gpu) then the file's
+    /// (with the vertex --nearest finds as its `nearest`).
     #[arg(long)]
     json: bool,
     /// For glTF: the node whose mesh to describe (default: the mesh with most vertices).
@@ -45,8 +46,8 @@ pub struct InspectArgs {
     /// Draw a mesh with a grid of vertex indices to read landmarks from (with --window to zoom).
     #[arg(long, value_name = "OUT.png")]
     grid_picture: Option<PathBuf>,
-    /// Grid spacing of --grid-picture in pixels.
-    #[arg(long, default_value_t = 40)]
+    /// Grid spacing of --grid-picture in pixels (16…1024: closer, the labels overlap).
+    #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u32).range(16..=1024))]
     grid_step: u32,
     /// Keep exact 0 0 0 samples of a TRC or CSV take as positions (by default they are missing).
     #[arg(long)]
@@ -163,6 +164,10 @@ fn draw(args: &InspectArgs, file: &std::path::Path, out: &std::path::Path) -> Re
 }
 
 pub fn run(args: InspectArgs) -> Result<()> {
+    super::outputs_ready(&[
+        ("--picture", args.picture.as_deref(), "png"),
+        ("--grid-picture", args.grid_picture.as_deref(), "png"),
+    ])?;
     let mut reports = Vec::new();
     if args.gpu {
         let adapters = crate::gpu::list_adapters();
@@ -172,18 +177,31 @@ pub fn run(args: InspectArgs) -> Result<()> {
         reports.push(json!({ "kind": "gpu", "adapters": adapters }));
     }
     if let Some(file) = &args.file {
-        reports.push(describe(file, args.mesh_node.as_deref(), args.keep_zeros)?);
+        let mut report = describe(file, args.mesh_node.as_deref(), args.keep_zeros)?;
+        let near = match &args.nearest {
+            Some(p) => Some(nearest(file, args.mesh_node.as_deref(), p)?),
+            None => None,
+        };
         if let Some(out) = &args.picture {
             draw(&args, file, out)?;
+            eprintln!("picture: {}", out.display());
         }
         if let Some(out) = &args.grid_picture {
             let mesh = windowed_mesh(&args, file)?;
             crate::picture::draw_vertex_grid(&mesh, view(&args)?, args.size, args.grid_step)
                 .save_png(out)?;
+            eprintln!("grid picture: {}", out.display());
         }
-        if let Some(p) = &args.nearest {
-            reports.push(nearest(file, args.mesh_node.as_deref(), p)?);
+        match near {
+            // JSON: one object for the file, the vertex found inside it.
+            Some(n) if args.json => report["nearest"] = n,
+            Some(n) => {
+                reports.push(report);
+                report = n;
+            }
+            None => {}
         }
+        reports.push(report);
     } else if !args.gpu {
         bail!("inspect needs a FILE (or --gpu)");
     }

@@ -94,6 +94,11 @@ pub(super) fn load_inputs(
 }
 
 pub fn run_retarget(args: RetargetArgs) -> Result<()> {
+    super::outputs_ready(&[
+        ("-o", Some(&args.output), "json"),
+        ("--holdout-report", args.holdout_report.as_deref(), "json"),
+        ("--picture", args.picture.as_deref(), "png"),
+    ])?;
     let n = &args.network;
     let inputs = load_inputs(
         &args.take,

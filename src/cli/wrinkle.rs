@@ -26,6 +26,7 @@ pub struct WrinkleMapArgs {
 }
 
 pub fn run_wrinkle_map(args: WrinkleMapArgs) -> Result<()> {
+    super::outputs_ready(&[("-o", Some(&args.output), "png")])?;
     if !(args.width.is_finite() && args.width >= 0.0) {
         bail!(
             "--width {} must be a non-negative number of pixels",
@@ -74,6 +75,7 @@ pub struct CompressionArgs {
 }
 
 pub fn run_compression(args: CompressionArgs) -> Result<()> {
+    super::outputs_ready(&[("-o", Some(&args.output), "csv")])?;
     let set = MarkerSet::resolve(&args.markerset)?;
     let raw = super::read_take(&args.take, false)?;
     let context = || args.take.display().to_string();

@@ -374,6 +374,85 @@ fn a_missing_file_is_named_once_with_the_reason_once() {
     assert!(err.contains("--mesh"), "{err}");
 }
 
+/// Each stage's side outputs (reports, pictures, the marker to plot) are checked before the
+/// work, so a bad one leaves no main output behind it; a picture not named .png is refused
+/// rather than written as PNG under another name.
+#[test]
+fn stage_outputs_are_checked_before_the_work() {
+    let case = Case::new("outputs");
+    let path = |name: &str| case.dir.join(name);
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let (clean, retarget, binding) = (path("CLEAN.trc"), path("R.json"), path("B.bin"));
+    let take = "assets/takes/NoseMoCap.trc";
+    let clean_args = |extra: &[&str]| {
+        let mut a: Vec<String> = ["clean", take, "-o"].map(String::from).to_vec();
+        a.push(s(&clean));
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a
+    };
+    let run = |args: &[String], names: &str, outputs: &[&Path]| {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        case.run(&args, names, outputs)
+    };
+    for (extra, names) in [
+        (vec!["--plot-marker", "NoSuch"], "--plot-marker NoSuch"),
+        (vec!["--report", "/proc/markerskin/r.json"], "--report"),
+        (vec!["--plot", "p.jpg"], "--plot"),
+    ] {
+        let (code, err) = run(&clean_args(&extra), names, &[&clean]);
+        assert_eq!(code, 2, "{extra:?}: {err}");
+    }
+    let lee = "assets/LeePerrySmith.glb";
+    let corr = "assets/correspondences/LeePerrySmith.toml";
+    let retarget_args = |extra: &[&str]| {
+        let mut a: Vec<String> = [
+            "retarget",
+            "--take",
+            take,
+            "--mesh",
+            lee,
+            "--correspondence",
+            corr,
+            "-o",
+        ]
+        .map(String::from)
+        .to_vec();
+        a.push(s(&retarget));
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a
+    };
+    let (code, err) = run(
+        &retarget_args(&["--picture", "/proc/markerskin/x.png"]),
+        "--picture",
+        &[&retarget],
+    );
+    assert_eq!(code, 2, "{err}");
+    let (code, err) = run(&retarget_args(&[]), "", &[]);
+    assert_eq!(code, 0, "{err}");
+    let bind_args = [
+        "bind".to_string(),
+        "--mesh".into(),
+        lee.into(),
+        "--retarget".into(),
+        s(&retarget),
+        "-o".into(),
+        s(&binding),
+        "--report".into(),
+        "/proc/markerskin/b.json".into(),
+    ];
+    let (code, err) = run(&bind_args, "--report", &[&binding]);
+    assert_eq!(code, 2, "{err}");
+    let grid = path("grid.jpg");
+    let inspect = [
+        "inspect".to_string(),
+        lee.into(),
+        "--grid-picture".into(),
+        s(&grid),
+    ];
+    let (code, err) = run(&inspect, ".png", &[&grid]);
+    assert_eq!(code, 2, "{err}");
+}
+
 /// One marker of CheeksMoCap thrown 30 cm off for three frames: cleaning takes the three
 /// samples out as spikes and fills them near the truth; and a body take cleaned against the face
 /// reference is refused rather than named after face markers.
