@@ -252,6 +252,55 @@ fn check_handedness(
     Ok(())
 }
 
+/// Sum of squared distances from `fit(from)` to `to`.
+fn residual(fit: &Similarity, from: &[DVec3], to: &[DVec3]) -> f64 {
+    from.iter()
+        .zip(to)
+        .map(|(a, b)| fit.apply(*a).distance_squared(*b))
+        .sum()
+}
+
+/// Refuses two landmarks whose vertices look exchanged (one pair of left and right swapped, or
+/// the nose tip given as the chin): with the two exchanged, the similarity fits the template
+/// `SWAP_GAIN` times better than as given. Landmarks picked right gain nothing from an
+/// exchange, which moves two points by the distance between them (on facecap and the embedded
+/// head an exchange fits 80 times worse; one swapped pair, 84–188 times better once exchanged
+/// back); `check_handedness` sees a whole mirror image, this a single pair of it.
+fn check_swapped_pairs(
+    names: &[&str],
+    from: &[DVec3],
+    to: &[DVec3],
+    fit: &Similarity,
+    landmarks_path: &Path,
+) -> Result<()> {
+    let given = residual(fit, from, to);
+    let mut exchanged = to.to_vec();
+    for i in 0..to.len() {
+        for j in i + 1..to.len() {
+            exchanged.swap(i, j);
+            let better = Similarity::fit(from, &exchanged)
+                .map(|f| given / residual(&f, from, &exchanged).max(f64::MIN_POSITIVE));
+            exchanged.swap(i, j);
+            if let Some(gain) = better.filter(|&g| g > SWAP_GAIN) {
+                return Err(Error::format(
+                    landmarks_path,
+                    format!("vertices.{}", names[i]),
+                    format!(
+                        "{} and {} look swapped: with their vertices exchanged the landmarks fit \
+                         the template's {gain:.0} times better",
+                        names[i], names[j]
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// How much better an exchange of two landmarks must fit for `check_swapped_pairs` to refuse
+/// them.
+const SWAP_GAIN: f64 = 4.0;
+
 /// Fits `template` onto `target` from `landmarks` (target vertices by marker name) and carries
 /// every marker of the template's correspondence that `set` names onto the target. Landmarks
 /// keep their vertices.
@@ -276,6 +325,8 @@ pub fn register(
         )
     })?;
     check_handedness(&from, &to, &similarity, landmarks_path)?;
+    let names: Vec<&str> = pairs.iter().map(|p| p.0.as_str()).collect();
+    check_swapped_pairs(&names, &from, &to, &similarity, landmarks_path)?;
     // Normalised space: the target's landmarks centred, RMS radius 1.
     let centre = to.iter().copied().sum::<DVec3>() / to.len() as f64;
     let radius = (to.iter().map(|p| p.distance_squared(centre)).sum::<f64>() / to.len() as f64)

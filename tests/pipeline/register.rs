@@ -340,6 +340,21 @@ fn swapped_or_shared_landmarks_are_refused() {
         err.contains("six.toml") && err.contains("mirrored"),
         "{err}"
     );
+    // One pair alone exchanged is no mirror image, and is named by its field.
+    for pair in [
+        ("Mouth_Lend", "Mouth_Rend"),
+        ("Leye_Outside", "Reye_Outside"),
+        ("NoseHead", "Chin"),
+    ] {
+        let Err(err) = fit(&landmarks(&[pair])) else {
+            panic!("{pair:?} exchanged were fitted")
+        };
+        let err = err.to_string();
+        assert!(
+            err.contains("six.toml") && err.contains("look swapped") && err.contains(pair.1),
+            "{pair:?}: {err}"
+        );
+    }
     let mut shared = landmarks(&[]);
     let chin = shared.vertices["Chin"];
     shared.vertices.insert("NoseHead".into(), chin);
