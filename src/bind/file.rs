@@ -22,6 +22,10 @@ struct Header {
     report: BindReport,
     #[serde(default)]
     mesh_hash: Option<String>,
+    /// Absent in files written before it was kept: such a binding is not checked against its
+    /// retarget.
+    #[serde(default)]
+    markers_hash: Option<String>,
 }
 
 impl Binding {
@@ -48,6 +52,7 @@ impl Binding {
             vertex_count: self.vertex_count(),
             report: self.report.clone(),
             mesh_hash: self.mesh_hash.clone(),
+            markers_hash: self.markers_hash.clone(),
         })
         .map_err(|e| Error::invalid("binding", format!("cannot serialise: {e}")))
     }
@@ -150,6 +155,7 @@ impl Binding {
             influences,
             report: header.report,
             mesh_hash: header.mesh_hash,
+            markers_hash: header.markers_hash,
         })
     }
 }

@@ -98,6 +98,9 @@ pub struct Binding {
     /// `mesh::content_hash` of the mesh it was made for (`bind` records it), so a saved
     /// binding is never applied to another mesh.
     pub mesh_hash: Option<String>,
+    /// `Retarget::marker_layout_hash` of the retarget it was made from (`bind` records it), so
+    /// a saved binding is never applied with markers placed elsewhere on the same mesh.
+    pub markers_hash: Option<String>,
 }
 
 impl Binding {
@@ -119,7 +122,34 @@ impl Binding {
                 ),
             ));
         }
-        crate::mesh::check_recorded_hash("the binding", self.mesh_hash.as_deref(), mesh, hash)
+        crate::mesh::check_recorded_hash(
+            "the binding",
+            &self.mesh,
+            self.mesh_hash.as_deref(),
+            mesh,
+            hash,
+        )
+    }
+
+    /// Refuses a retarget that places the markers elsewhere than the one this binding was
+    /// made from (another correspondence, or network-placed markers of another take): its
+    /// weights would pull each vertex towards markers that are not where they were bound.
+    pub fn check_retarget(&self, retarget: &Retarget) -> Result<()> {
+        match &self.markers_hash {
+            Some(recorded) if *recorded != retarget.marker_layout_hash() => {
+                Err(Error::invalid_field(
+                    "bind",
+                    "markers_hash",
+                    format!(
+                        "the binding was made for markers placed elsewhere on the mesh than this \
+                         retarget places them (markers {recorded}, the retarget's {}): made from \
+                         another correspondence or take; bind again with this one",
+                        retarget.marker_layout_hash()
+                    ),
+                ))
+            }
+            _ => Ok(()),
+        }
     }
 
     /// Σw of vertex `v`; `1 − Σw` is its rigid share.
@@ -394,6 +424,7 @@ pub fn bind(
             notes,
         },
         mesh_hash: Some(mesh_hash),
+        markers_hash: Some(retarget.marker_layout_hash()),
     })
 }
 

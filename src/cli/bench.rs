@@ -11,7 +11,7 @@ use crate::deform::frames::{frame_batch, head_rig, FrameBatch};
 use crate::deform::normals::Normals;
 use crate::gpu::GpuContext;
 use crate::mesh::topology::Topology;
-use anyhow::{bail, Result};
+use anyhow::Result;
 use std::time::Instant;
 
 #[derive(clap::Args)]
@@ -92,7 +92,8 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
     let ctx = if do_gpu {
         match GpuContext::new() {
             Ok(c) => Some(c),
-            Err(e) if args.gpu || crate::gpu::gpu_required() => bail!("{e}"),
+            // The typed error, so the exit code says a device failed (3), not the input.
+            Err(e) if args.gpu || crate::gpu::gpu_required() => return Err(e.into()),
             Err(e) => {
                 eprintln!("warning: no GPU run: {e}");
                 None

@@ -136,6 +136,7 @@ pub fn prepare_markers(
     let retarget = match &opts.saved_retarget {
         Some(r) => {
             r.check_mesh(mesh, &crate::mesh::content_hash(mesh))?;
+            check_rest_in_take(r, &take, rest)?;
             r.clone()
         }
         None => {
@@ -164,6 +165,52 @@ pub fn prepare_markers(
     })
 }
 
+/// A saved retarget's rest pose in the take that is further than this from the take's own
+/// rest frame (RMS over the markers, metres) was made from another take: capture noise is
+/// about half a millimetre, another take's rest a head's position in the volume away.
+const REST_TOLERANCE_M: f64 = 1e-3;
+
+/// Refuses a saved retarget made from another take: it measures each marker's motion from its
+/// own take's rest pose, so this take's would come out offset by the difference between the
+/// two rests in every frame.
+fn check_rest_in_take(r: &Retarget, take: &Take, rest: usize) -> Result<()> {
+    if rest >= take.frames() {
+        return Err(Error::invalid_field(
+            "chain",
+            "retarget.options.rest_frame",
+            format!(
+                "the saved retarget's rest frame {rest} is past the take's {} frames",
+                take.frames()
+            ),
+        ));
+    }
+    let (mut sum, mut n) = (0.0, 0usize);
+    for m in &r.markers {
+        let Some(c) = take.marker_index(&m.name) else {
+            continue;
+        };
+        let p = glam::DVec3::from(take.position(rest, c));
+        if p.is_finite() {
+            sum += p.distance_squared(glam::DVec3::from(m.rest_in_take));
+            n += 1;
+        }
+    }
+    let rms = (sum / n.max(1) as f64).sqrt();
+    if rms > REST_TOLERANCE_M {
+        return Err(Error::invalid_field(
+            "chain",
+            "retarget.markers.rest_in_take",
+            format!(
+                "the saved retarget was made from take '{}', whose rest pose lies {:.1} mm (RMS \
+                 over {n} markers) from this take's at frame {rest}: retarget this take instead",
+                r.take,
+                rms * 1e3
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Prepares `mesh` for `raw` (a labelled take with the head's own motion in it).
 pub fn prepare(
     mesh: Mesh,
@@ -184,6 +231,7 @@ pub fn prepare(
     let binding = match &opts.saved_binding {
         Some(b) => {
             b.check_mesh(&mesh, &crate::mesh::content_hash(&mesh))?;
+            b.check_retarget(&retarget)?;
             if let Some(missing) = b
                 .marker_names
                 .iter()

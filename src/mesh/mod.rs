@@ -34,16 +34,20 @@ pub fn content_hash(mesh: &Mesh) -> String {
 /// mesh's content hash.
 pub fn check_recorded_hash(
     what: &str,
+    made_for: &str,
     recorded: Option<&str>,
     mesh: &Mesh,
     hash: &str,
 ) -> Result<()> {
     match recorded {
+        // The mesh's own name is what its file calls it inside, which a reshaped copy keeps:
+        // the file it was made for, and both hashes, say which is which.
         Some(h) if h != hash => Err(Error::invalid_field(
             "mesh",
             "content_hash",
             format!(
-                "{what} was made for another mesh (content hash {h}, '{}' has {hash})",
+                "{what} was made for another mesh than the one given ({made_for}, content hash \
+                 {h}; the mesh given, named '{}' inside its file, hashes to {hash})",
                 mesh.name
             ),
         )),

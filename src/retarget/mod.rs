@@ -547,6 +547,24 @@ impl Retarget {
         self.options.rest_frame.unwrap_or(0)
     }
 
+    /// SHA-256 of where the markers sit on the mesh (each one's name and rest position, and
+    /// the jaw's hinge and virtual markers): what a binding is computed from, so that a saved
+    /// binding is never applied with markers placed elsewhere (`Binding::check_retarget`).
+    pub fn marker_layout_hash(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        for m in &self.markers {
+            h.update(m.name.as_bytes());
+            h.update([0]);
+            for x in m.position {
+                h.update(x.to_le_bytes());
+            }
+        }
+        // The jaw is placed from the markers and the mesh; its JSON is its whole state.
+        h.update(serde_json::to_vec(&self.jaw).unwrap_or_default());
+        format!("{:x}", h.finalize())[..16].to_string()
+    }
+
     /// Refuses a mesh other than the one this retarget was made for.
     pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
         if let Some(m) = self
@@ -566,7 +584,13 @@ impl Retarget {
                 ),
             ));
         }
-        crate::mesh::check_recorded_hash("the retarget", self.mesh_hash.as_deref(), mesh, hash)
+        crate::mesh::check_recorded_hash(
+            "the retarget",
+            &self.mesh,
+            self.mesh_hash.as_deref(),
+            mesh,
+            hash,
+        )
     }
 
     /// Writes the retarget as pretty JSON (RETARGET.json), atomically.

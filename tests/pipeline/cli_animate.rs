@@ -197,9 +197,18 @@ fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
         &path("B.bin"),
     ]);
     assert_eq!(code, 0, "{stderr}");
+    // `base` with each of `extra`'s flags given there in its place, then the rest of `extra`.
     let animate = |extra: &[&str], npy: &str| {
         let out = path(&format!("{npy}.glb"));
         let positions = path(npy);
+        let mut inputs: Vec<&str> = base.to_vec();
+        let mut rest = Vec::new();
+        for pair in extra.chunks(2) {
+            match inputs.iter().position(|a| *a == pair[0]) {
+                Some(i) if pair.len() == 2 => inputs[i + 1] = pair[1],
+                _ => rest.extend_from_slice(pair),
+            }
+        }
         let args = [
             &[
                 "animate",
@@ -210,9 +219,9 @@ fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
                 "--gltf",
                 "morph",
             ][..],
-            &base[..],
+            &inputs[..],
             &["-o", &out, "--positions", &positions][..],
-            extra,
+            &rest[..],
         ]
         .concat();
         markerskin(&args)
@@ -248,5 +257,39 @@ fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
         assert!(named && why, "{stderr}");
         assert_eq!(stderr.lines().count(), 1, "{stderr}");
     }
+
+    // Made from NoseMoCap, refused for another take: its rest pose is another's.
+    let other_take = [
+        "--take",
+        "assets/takes/CheeksMoCap.trc",
+        "--retarget",
+        &path("R.json"),
+    ];
+    let (code, _, stderr) = animate(&other_take, "z.npy");
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("rest pose") && stderr.contains("NoseMoCap.trc"),
+        "{stderr}"
+    );
+    // Bound with the shipped correspondence, refused beside one that puts the chin elsewhere
+    // on the same mesh (a retarget made from it places that marker elsewhere).
+    let shipped = std::fs::read_to_string("assets/correspondences/LeePerrySmith.toml").unwrap();
+    let chin = markerskin::markerset::Correspondence::from_toml(&shipped, Path::new("c.toml"))
+        .unwrap()
+        .vertices["Chin"];
+    let moved = shipped.replace(&format!("Chin = {chin}"), &format!("Chin = {}", chin + 1));
+    assert_ne!(moved, shipped, "the chin's line is written as 'Chin = N'");
+    std::fs::write(dir.join("moved.toml"), moved).unwrap();
+    let (code, _, stderr) = animate(
+        &[
+            "--correspondence",
+            &path("moved.toml"),
+            "--binding",
+            &path("B.bin"),
+        ],
+        "w.npy",
+    );
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("placed elsewhere"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
