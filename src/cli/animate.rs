@@ -79,8 +79,8 @@ pub struct AnimateArgs {
     output: PathBuf,
     #[arg(long, value_enum, default_value_t = GltfKind::Skinned)]
     gltf: GltfKind,
-    /// Influences per vertex in the skinned glTF: 8 (two sets, Blender) or 4 (three.js reads
-    /// only the first set); the binding is re-fitted and the error reported.
+    /// Influences per vertex in the skinned glTF, 1…8: 8 fills two sets (Blender), 4 or fewer
+    /// one (three.js reads only the first set); the binding is re-fitted and the error reported.
     #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u8).range(1..=8))]
     max_influences: u8,
     /// The skinned glTF's own positions ([frames, vertices, 3], linear blend skinning of what

@@ -17,14 +17,15 @@ use std::time::Instant;
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// Vertex counts to run: the head itself (9 279) for sizes up to twice that, else subdivided
-    /// to the first size at or above.
-    #[arg(long, value_delimiter = ',', default_values_t = [10_000usize, 100_000, 1_000_000])]
+    /// to the first size at or above; several as `--vertices 10000,100000` or the flag again.
+    #[arg(long, value_delimiter = ',', default_values_t = [10_000usize, 100_000, 1_000_000],
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     vertices: Vec<usize>,
-    /// Frames deformed per run.
-    #[arg(long, default_value_t = 256)]
+    /// Frames deformed per run (or timed, with --latency).
+    #[arg(long, default_value_t = 256, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     frames: usize,
-    /// Influences per vertex.
-    #[arg(long, default_value_t = 8)]
+    /// Influences per vertex (1…41: no more than the embedded take's markers).
+    #[arg(long, default_value_t = 8, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=41))]
     influences: usize,
     #[arg(long)]
     cpu: bool,

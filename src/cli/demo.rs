@@ -35,11 +35,20 @@ pub struct DemoArgs {
     output: PathBuf,
 }
 
+/// Where in the embedded take the demo's stimulus starts, seconds.
+const DEMO_START: f64 = 4.0;
+
 pub fn run_demo(args: DemoArgs) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
         bail!("--seconds {} must be a positive number", args.seconds);
     }
     let out = &args.output;
+    if out.exists() && !out.is_dir() {
+        bail!(
+            "-o {}: a file is there; the demo writes a folder",
+            out.display()
+        );
+    }
     let set = MarkerSet::resolve("animface41")?;
     // 1. Clean: gaps filled, low-passed; the head motion stays in, the chain splits it off.
     let raw = read_take(&asset("assets/takes/CheeksMoCap.trc"))?;
@@ -47,14 +56,22 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         remove_head_motion: false,
         ..CleanOptions::default()
     };
+    // The stimulus starts DEMO_START s in; a longer one than the take holds is refused, not cut.
+    let available = raw.frames() as f64 / raw.rate_hz - DEMO_START;
+    if args.seconds > available + 1e-9 {
+        bail!(
+            "--seconds {}: the embedded take holds {available:.2} s after the demo's start at \
+             {DEMO_START} s",
+            args.seconds
+        );
+    }
     let cleaned = clean_take(&raw, &set, None, &opts)?;
     let clean_path = out.join("CheeksMoCap_clean.trc");
-    write_take(&cleaned.take, &clean_path)?;
     // 2. A short stimulus through the experiment machinery: retarget, bind, deform, wrinkles,
     // render, manifest, contact sheet.
     let mesh_path = asset("assets/LeePerrySmith.glb");
     let corr_path = asset("assets/correspondences/LeePerrySmith.toml");
-    let span = [4.0, 4.0 + args.seconds];
+    let span = [DEMO_START, DEMO_START + args.seconds];
     let exp = Experiment {
         name: "demo".into(),
         meshes: vec![MeshEntry {
@@ -83,7 +100,13 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     exp.validate(&clean_path)?;
     let preference = args.engine.preference();
     let stimuli = out.join("stimuli");
-    let summary = super::render::render_batch(&exp, &stimuli, Shard::ALL, preference)?;
+    // The stimulus is rendered from the clean take's file; a run that fails (no device, say)
+    // takes it away again, so it leaves no output beside the failure.
+    write_take(&cleaned.take, &clean_path)?;
+    let summary =
+        super::render::render_batch(&exp, &stimuli, Shard::ALL, preference).inspect_err(|_| {
+            std::fs::remove_file(&clean_path).ok();
+        })?;
     if let Some((id, e)) = summary.failed.first() {
         bail!("the demo stimulus {id} failed: {e}");
     }

@@ -258,9 +258,15 @@ fn finish(summary: Summary) -> Result<()> {
         .iter()
         .position(|(_, e)| e.gpu_fault().is_some())
         .unwrap_or(0);
+    // A device's failure may pass; the input's will not, so only the first is worth a rerun.
+    let advice = if failed.iter().any(|(_, e)| e.gpu_fault().is_some()) {
+        "run again to retry them"
+    } else {
+        "the input must change before a rerun can render them"
+    };
     let (_, cause) = failed.swap_remove(first);
     Err(anyhow::Error::new(cause).context(format!(
-        "{} stimuli failed ({}); run again to retry them",
+        "{} stimuli failed ({}); {advice}",
         names.len(),
         names.join(", ")
     )))

@@ -30,6 +30,19 @@ pub fn run_stream(args: StreamArgs) -> Result<()> {
         bail!("--to '{}': expected udp://HOST:PORT", args.to);
     }
     let take = read_take(&args.take)?;
+    // Sending nothing is refused, not reported as done.
+    if args.first >= take.frames() {
+        bail!(
+            "--first {}: {} has {} frames (0…{}), so nothing would be sent",
+            args.first,
+            args.take.display(),
+            take.frames(),
+            take.frames().saturating_sub(1)
+        );
+    }
+    if args.frames == Some(0) {
+        bail!("--frames 0: nothing would be sent");
+    }
     let end = args
         .frames
         .map_or(take.frames(), |n| args.first.saturating_add(n));

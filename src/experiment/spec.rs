@@ -487,7 +487,9 @@ impl std::str::FromStr for Shard {
                 .map_err(|_| format!("'{n}' is not a shard count"))?,
         );
         if n == 0 || i == 0 || i > n {
-            return Err(format!("shard {i}/{n}: I must be 1…N"));
+            return Err(format!(
+                "shard {i}/{n}: N must be 1 or more and I one of 1…N (shards count from 1)"
+            ));
         }
         Ok(Shard {
             index: i - 1,

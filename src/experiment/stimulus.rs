@@ -175,6 +175,20 @@ pub fn render_stimulus(
             format!("{}: the take's span holds no frames", s.id),
         ));
     }
+    // A span past the take's end would be rendered shorter than asked: refused, not cut.
+    let length = p.take.frames() as f64 / p.take.rate_hz;
+    if let Some([_, end]) = job.seconds {
+        if end > length + 0.5 / p.take.rate_hz {
+            return Err(Error::invalid_field(
+                "stimulus",
+                "takes.seconds",
+                format!(
+                    "{}: the span ends at {end} s, the take {} at {length:.3} s",
+                    s.id, job.take_name
+                ),
+            ));
+        }
+    }
     let batch = p.frame_batch(&keys)?;
     let wrinkles = match (s.wrinkles, job.regions) {
         (true, Some(regions)) => {

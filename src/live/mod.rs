@@ -328,7 +328,7 @@ pub fn send_take(
         return Err(Error::invalid_field(
             "stream",
             "rate",
-            format!("rate {rate} Hz"),
+            format!("rate {rate} Hz: frames per second must be 0 (as fast as possible) or more"),
         ));
     }
     let start = Instant::now();

@@ -453,6 +453,61 @@ fn stage_outputs_are_checked_before_the_work() {
     assert_eq!(code, 2, "{err}");
 }
 
+/// Numbers a run cannot honour are refused by name, not cut to what fits: a stream starting
+/// past the take's end, a stimulus or demo longer than its take.
+#[test]
+fn spans_past_the_take_are_refused_not_cut() {
+    let case = Case::new("spans");
+    let take = "assets/takes/CheeksMoCap.trc";
+    let (code, err) = case.run(
+        &[
+            "stream",
+            take,
+            "--to",
+            "udp://127.0.0.1:9",
+            "--first",
+            "5000",
+        ],
+        "--first 5000",
+        &[],
+    );
+    assert_eq!(code, 2, "{err}");
+    let demo = case.dir.join("demo");
+    let (code, err) = case.run(
+        &["demo", "-o", demo.to_str().unwrap(), "--seconds", "1000"],
+        "--seconds 1000",
+        &[&demo.join("CheeksMoCap_clean.trc")],
+    );
+    assert_eq!(code, 2, "{err}");
+    // A batch says what each stimulus did on lines of its own, so its stderr is read whole.
+    let out = case.dir.join("render");
+    let o = crate::command::markerskin()
+        .args([
+            "render",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            take,
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--seconds",
+            "24,30",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--cpu",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("the span ends at 30 s"), "{err}");
+    assert!(err.contains("the input must change"), "{err}");
+}
+
 /// One marker of CheeksMoCap thrown 30 cm off for three frames: cleaning takes the three
 /// samples out as spikes and fills them near the truth; and a body take cleaned against the face
 /// reference is refused rather than named after face markers.
