@@ -107,6 +107,13 @@ pub fn clean_take(
     if let Some(r) = reference {
         r.validate(set)?;
     }
+    if raw.frames() == 0 {
+        return Err(Error::invalid_field(
+            "clean",
+            "frames",
+            "the take has no frames: nothing to clean",
+        ));
+    }
     let mut merge_opts = opts.merge.clone();
     if merge_opts.expected_markers == 0 {
         merge_opts.expected_markers = reference.map_or(set.markers.len(), |r| r.labels.len());
@@ -195,16 +202,22 @@ fn relabel(
             "clean",
             "reference",
             format!(
-                "only {} of the reference's {} markers were found in the take ({}): it does \
+                "only {} of the reference's {} markers were found in the take{}: it does \
                  not look like a take of this marker set",
                 labelling.hits.len(),
                 r.labels.len(),
-                labelling
-                    .hits
-                    .iter()
-                    .map(|h| format!("{} as {}", h.marker, h.label))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                match labelling.hits.is_empty() {
+                    true => String::new(),
+                    false => format!(
+                        " ({})",
+                        labelling
+                            .hits
+                            .iter()
+                            .map(|h| format!("{} as {}", h.marker, h.label))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                }
             ),
         ));
     }

@@ -165,6 +165,15 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         if args.no_head_motion { "off" } else { "on" },
         if wrinkles.is_some() { "on" } else { "off" }
     );
+    for (what, path) in [
+        ("positions", &args.positions),
+        ("contact sheet", &args.contact_sheet),
+        ("skin positions", &args.skin_positions),
+    ] {
+        if let Some(path) = path {
+            eprintln!("{what}: {}", path.display());
+        }
+    }
     Ok(())
 }
 

@@ -148,6 +148,10 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         "contact sheet:  {}",
         stimuli.join(id).join("contact_sheet.png").display()
     );
+    let video = stimuli.join(id).join("stimulus.mp4");
+    if video.is_file() {
+        println!("video:          {}", video.display());
+    }
     println!(
         "manifest:       {}",
         stimuli.join(crate::experiment::batch::MANIFEST).display()

@@ -264,7 +264,11 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
     })?;
     // The reader's and the chain's warnings reach whoever installed a logger (the CLI prints
     // them); the library prints nothing itself.
-    for note in raw.warnings.iter().chain(&prepared.notes) {
+    // The reader's warnings name the file already.
+    for warning in &raw.warnings {
+        log::warn!("{warning}");
+    }
+    for note in &prepared.notes {
         log::warn!("{}: {note}", take_path.display());
     }
     Ok((prepared, set))

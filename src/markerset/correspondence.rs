@@ -68,7 +68,11 @@ impl Correspondence {
                 return Err(Error::format(
                     path,
                     format!("vertices.{name}"),
-                    format!("vertex {v} out of range: the mesh has {vertex_count} vertices"),
+                    format!(
+                        "vertex {v} out of range: the mesh has {vertex_count} vertices (a \
+                         correspondence made on the mesh subdivided needs the same \
+                         --subdivide-to)"
+                    ),
                 ));
             }
             if let Some(set) = set {

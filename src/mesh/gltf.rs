@@ -72,6 +72,37 @@ pub(super) fn select(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<Se
     })
 }
 
+/// A binary glTF's 12-byte header gives the file's length (bytes 8–11): a file shorter than
+/// that, or too short for the header, is truncated, said with the byte where it ends (the
+/// gltf crate only says it could not read the object). An empty file is said to be empty.
+fn check_glb_length(path: &Path, bytes: &[u8]) -> Result<()> {
+    if bytes.is_empty() {
+        return Err(Error::format(path, "byte 0", "the file is empty"));
+    }
+    if !bytes.starts_with(b"glTF") {
+        return Ok(());
+    }
+    if bytes.len() < 12 {
+        return Err(Error::format(
+            path,
+            format!("byte {}", bytes.len()),
+            "truncated inside the 12-byte binary glTF header",
+        ));
+    }
+    let length = u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize;
+    if bytes.len() < length {
+        return Err(Error::format(
+            path,
+            format!("byte {}", bytes.len()),
+            format!(
+                "truncated: the header says {length} bytes, the file ends after {}",
+                bytes.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The index of the node `load_gltf(path, node)` loads the mesh of (its instance), and the
 /// number of morph targets of that mesh's first primitive.
 pub fn instance_node(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<(usize, usize)> {
@@ -89,6 +120,7 @@ pub fn instance_node(path: &Path, bytes: &[u8], node: Option<&str>) -> Result<(u
 /// Parses without validation first so a required extension is reported as such (validation
 /// would reject it with a generic message), then validates.
 fn parse(path: &Path, bytes: &[u8]) -> Result<(Document, Option<Vec<u8>>)> {
+    check_glb_length(path, bytes)?;
     // The gltf crate validates, but it is third-party parsing of untrusted bytes: a panic in
     // it must still come back as an error naming the file.
     let parsed = std::panic::catch_unwind(|| gltf::Gltf::from_slice_without_validation(bytes))

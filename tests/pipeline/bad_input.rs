@@ -103,6 +103,17 @@ fn gltf_reader() {
     torture("h.glb", &good, 9_973, |p| {
         load_mesh(p, None).map(|_| ()).map_err(|e| e.to_string())
     });
+    // A truncated binary glTF says where it ends and how long its header says it is.
+    let scratch = Scratch::new("glb-cut");
+    for n in [0, 8, 100_000] {
+        let e = load_mesh(&scratch.file("cut.glb", &good[..n]), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&format!("byte {n}")), "{n} bytes: {e}");
+        if n > 12 {
+            assert!(e.contains(&format!("says {} bytes", good.len())), "{e}");
+        }
+    }
 }
 
 #[test]
