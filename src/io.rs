@@ -5,6 +5,24 @@ use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// The temporary files being written now, so a command stopped by a signal can take them
+/// away (`remove_unfinished`): a killed process runs no destructor.
+static UNFINISHED: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn unfinished() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while the list was held leaves it as it was: still a list of paths.
+    UNFINISHED.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Removes every temporary file still being written, for a command that is about to exit on
+/// a signal (the CLI's handler); the outputs they were for are not in place, so none is left
+/// half-written and no temporary file stays behind.
+pub fn remove_unfinished() {
+    for tmp in unfinished().drain(..) {
+        let _ = std::fs::remove_file(tmp);
+    }
+}
+
 fn temp_sibling(path: &Path) -> PathBuf {
     let name = path
         .file_name()
@@ -56,7 +74,11 @@ impl AtomicFile {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
         let tmp = temp_sibling(path);
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+        unfinished().push(tmp.clone());
+        let file = std::fs::File::create(&tmp).map_err(|e| {
+            unfinished().retain(|t| *t != tmp);
+            Error::io(path, e)
+        })?;
         Ok(AtomicFile {
             path: path.to_path_buf(),
             tmp,
@@ -86,6 +108,9 @@ impl AtomicFile {
             std::fs::rename(&self.tmp, &self.path)
         })();
         self.committed = result.is_ok();
+        if self.committed {
+            unfinished().retain(|t| *t != self.tmp);
+        }
         result.map_err(|e| Error::io(&self.path, e))
     }
 }
@@ -95,6 +120,7 @@ impl Drop for AtomicFile {
         if !self.committed {
             self.writer = None;
             let _ = std::fs::remove_file(&self.tmp);
+            unfinished().retain(|t| *t != self.tmp);
         }
     }
 }

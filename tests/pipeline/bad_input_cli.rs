@@ -453,6 +453,63 @@ fn stage_outputs_are_checked_before_the_work() {
     assert_eq!(code, 2, "{err}");
 }
 
+/// A command stopped by SIGTERM while it writes an output ends with 128 + 15 and leaves
+/// neither the output nor its temporary file (`.NAME.PID.tmp`, gigabytes for a long export).
+#[cfg(unix)]
+#[test]
+fn a_killed_export_leaves_no_temporary_file() {
+    let case = Case::new("killed");
+    let npy = case.dir.join("k.npy");
+    let mut child = crate::command::markerskin()
+        .args([
+            "animate",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+            "--take",
+            "assets/takes/CheeksMoCap.trc",
+            "--correspondence",
+            "assets/correspondences/LeePerrySmith.toml",
+            "--subdivide-to",
+            "40000",
+            "--no-wrinkles",
+            "--cpu",
+            "-o",
+            case.dir.join("k.glb").to_str().unwrap(),
+            "--positions",
+            npy.to_str().unwrap(),
+        ])
+        .env("MARKERSKIN_REQUIRE_GPU", "0")
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let temporary = || {
+        std::fs::read_dir(&case.dir)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".tmp"))
+            .collect::<Vec<_>>()
+    };
+    let started = std::time::Instant::now();
+    while temporary().is_empty() && started.elapsed().as_secs() < 300 {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "it ended before writing"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(!temporary().is_empty(), "no output was being written");
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(128 + 15), "{status:?}");
+    assert!(temporary().is_empty(), "left {:?}", temporary());
+    assert!(!npy.exists());
+}
+
 /// Numbers a run cannot honour are refused by name, not cut to what fits: a stream starting
 /// past the take's end, a stimulus or demo longer than its take.
 #[test]
