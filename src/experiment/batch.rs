@@ -281,10 +281,11 @@ fn finished(dir: &Path) -> Option<StimulusRecord> {
     serde_json::from_slice(&bytes).ok()
 }
 
-/// What decides stimulus `s`'s pictures, as a SHA-256: its mesh and take entries with the
-/// content of every file they name, the chain and render settings and its conditions.
-/// `files` keeps each file's digest for the run. The settings go in as their Debug text, with
-/// the crate's version: a new version renders everything again, the safe side.
+/// What decides stimulus `s`'s pictures, as a SHA-256: its mesh and take entries (their names,
+/// the take's span and the content of every file they name, not the paths, which change with
+/// the folder a spec is run from), the chain and render settings and its conditions. `files`
+/// keeps each file's digest for the run. The settings go in as their Debug text, with the
+/// crate's version: a new version renders everything again, the safe side.
 pub(super) fn settings_digest(
     exp: &Experiment,
     s: &Stimulus,
@@ -295,7 +296,10 @@ pub(super) fn settings_digest(
     let mut h = Sha256::new();
     h.update(env!("CARGO_PKG_VERSION"));
     h.update(format!(
-        "{m:?}|{t:?}|{:?}|{:?}|{}|{}|{}|{}|{}|{}",
+        "{}|{}|{:?}|{:?}|{:?}|{}|{}|{}|{}|{}|{}",
+        m.name,
+        t.name,
+        t.seconds,
         exp.chain,
         exp.render,
         s.id,
@@ -305,18 +309,23 @@ pub(super) fn settings_digest(
         s.head_motion,
         s.morph
     ));
+    // Each file by role, so a saved stage added or taken away changes the digest too.
     let named = [
-        Some(&m.mesh),
-        Some(&m.correspondence),
-        m.retarget.as_ref(),
-        m.binding.as_ref(),
+        ("mesh", Some(&m.mesh)),
+        ("correspondence", Some(&m.correspondence)),
+        ("retarget", m.retarget.as_ref()),
+        ("binding", m.binding.as_ref()),
+        ("take", Some(&t.take)),
     ];
-    for path in named.into_iter().flatten().chain([&t.take]) {
-        if !files.contains_key(path) {
-            let bytes = crate::io::read(path)?;
-            files.insert(path.clone(), format!("{:x}", Sha256::digest(&bytes)));
+    for (role, path) in named {
+        h.update(role);
+        if let Some(path) = path {
+            if !files.contains_key(path) {
+                let bytes = crate::io::read(path)?;
+                files.insert(path.clone(), format!("{:x}", Sha256::digest(&bytes)));
+            }
+            h.update(&files[path]);
         }
-        h.update(&files[path]);
     }
     Ok(format!("{:x}", h.finalize()))
 }

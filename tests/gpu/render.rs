@@ -168,6 +168,12 @@ fn experiment_batches_shard_and_resume() {
     let stamp = std::fs::metadata(&record).unwrap().modified().unwrap();
     let again = run(&[]);
     assert!(again.contains("0 rendered, 4 already there"), "{again}");
+    // The same files named by other paths are the same inputs.
+    let text = std::fs::read_to_string(&spec).unwrap();
+    std::fs::write(&spec, text.replace("/assets/", "/assets/../assets/")).unwrap();
+    let same = run(&[]);
+    assert!(same.contains("0 rendered, 4 already there"), "{same}");
+    std::fs::write(&spec, text).unwrap();
     assert_eq!(
         std::fs::metadata(&record).unwrap().modified().unwrap(),
         stamp
