@@ -342,13 +342,27 @@ impl Engine {
         &mut self,
         py: Python<'py>,
         take: &Take,
-        frames: Option<Vec<usize>>,
+        frames: Option<Vec<i64>>,
         head_track: Option<&crate::HeadTrack>,
         amplify: f32,
         head_motion: bool,
         normals: bool,
     ) -> PyResult<Py<PyAny>> {
-        let keys = frames.unwrap_or_else(|| (0..take.inner.frames()).collect());
+        // Taken as signed, so a negative frame is this module's error, not Python's overflow.
+        let keys: Vec<usize> = match frames {
+            Some(f) => f
+                .into_iter()
+                .map(|k| {
+                    usize::try_from(k).map_err(|_| {
+                        crate::MarkerskinError::new_err(format!(
+                            "frames: {k} is not a frame of the take (0…{})",
+                            take.inner.frames().saturating_sub(1)
+                        ))
+                    })
+                })
+                .collect::<PyResult<_>>()?,
+            None => (0..take.inner.frames()).collect(),
+        };
         let (t, track) = (&take.inner, head_track.map(|h| &h.inner));
         let opts = RunOptions {
             amplify,
@@ -414,6 +428,7 @@ impl Engine {
         track: Option<&markerskin::clean::rigid::HeadTrack>,
         opts: RunOptions,
     ) -> markerskin::Result<(Vec<f32>, Vec<f32>)> {
+        opts.validate()?;
         let batch = frame_batch(
             take,
             &self.retarget,

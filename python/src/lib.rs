@@ -49,6 +49,10 @@ pub(crate) fn run<T: Send>(
 fn py_error(py: Python<'_>, e: markerskin::Error) -> PyErr {
     let named = match &e {
         markerskin::Error::Invalid { input, field, .. } => Some((input.clone(), field.clone())),
+        // A file's content: the file as the input, where in it as the field.
+        markerskin::Error::Format { file, at, .. } => {
+            Some((file.display().to_string(), Some(at.clone())))
+        }
         _ => None,
     };
     let err = MarkerskinError::new_err(e.to_string());

@@ -106,6 +106,21 @@ def test_errors_are_one_line_exceptions_that_name_the_file(tmp_path):
         ms.bind(mesh, r, k=0)
     assert (e.value.input, e.value.field) == ("bind", "k")
     assert e.value.__class__.field is None
+    # A file's bad content names the file as the input and where in it as the field.
+    assert e.value.__class__.input is None
+    with pytest.raises(ms.MarkerskinError) as e:
+        ms.read_take(bad)
+    assert e.value.input is not None and "bad.trc" in e.value.input
+    # The deformation refuses what the command line refuses: no NaN or negative amplification,
+    # no negative frame (this module's error, not Python's overflow).
+    engine = ms.Engine(mesh, ms.bind(mesh, r), r, gpu=False)
+    take = ms.read_take(TAKE)
+    for amplify in [float("nan"), float("inf"), -1.0]:
+        with pytest.raises(ms.MarkerskinError) as e:
+            engine.deform(take, frames=[0], amplify=amplify)
+        assert (e.value.input, e.value.field) == ("deform", "amplify")
+    with pytest.raises(ms.MarkerskinError, match="frames: -1"):
+        engine.deform(take, frames=[-1])
 
 
 def test_render_experiment_writes_a_manifest(tmp_path):

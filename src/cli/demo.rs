@@ -97,14 +97,17 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
             ..RenderSettings::default()
         },
     };
-    exp.validate(&clean_path)?;
     let preference = args.engine.preference();
     let stimuli = out.join("stimuli");
     // The stimulus is rendered from the clean take's file; a run that fails (no device, say)
     // takes it away again, so it leaves no output beside the failure.
     write_take(&cleaned.take, &clean_path)?;
-    let summary =
-        super::render::render_batch(&exp, &stimuli, Shard::ALL, preference).inspect_err(|_| {
+    let summary = exp
+        .validate(&clean_path)
+        .and_then(|()| exp.check_files(&clean_path))
+        .map_err(anyhow::Error::from)
+        .and_then(|()| super::render::render_batch(&exp, &stimuli, Shard::ALL, preference))
+        .inspect_err(|_| {
             std::fs::remove_file(&clean_path).ok();
         })?;
     if let Some((id, e)) = summary.failed.first() {

@@ -30,9 +30,9 @@ pub struct FidelityArgs {
     /// performance other than the file's own.
     #[arg(long)]
     synthetic: Option<String>,
-    /// Seed of the random weight curves of `--synthetic random-targets` and `rig`.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    /// Seed of the random weight curves of `--synthetic random-targets` and `rig` (default 1).
+    #[arg(long)]
+    seed: Option<u64>,
     /// With a synthetic performance: add a lower-teeth part inside the mouth (apart from the
     /// skin, no marker on it) that the synthetic jaw carries rigidly.
     #[arg(long)]
@@ -51,8 +51,9 @@ pub struct FidelityArgs {
     blendshapes: bool,
     /// What the take's rest frame holds for the blendshape solve: neutral (all weights 0) or
     /// from-take (fitted from the rest markers' shape: the take is the rig's own face).
-    #[arg(long, default_value = "neutral", value_parser = ["neutral", "from-take"])]
-    rest_pose: String,
+    /// With --blendshapes only (default neutral).
+    #[arg(long, value_parser = ["neutral", "from-take"])]
+    rest_pose: Option<String>,
     /// Skip the run with the head motion estimated from the rigid markers and put back.
     #[arg(long)]
     no_head_motion_run: bool,
@@ -75,9 +76,17 @@ pub struct FidelityArgs {
 
 pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
     super::outputs_ready(&[
-        ("--picture", args.picture.as_deref(), ""),
+        ("--picture", args.picture.as_deref(), "png"),
         ("--vertex-errors", args.vertex_errors.as_deref(), "npy"),
     ])?;
+    // An option that would change nothing is refused, not ignored.
+    let random = matches!(args.synthetic.as_deref(), Some("random-targets" | "rig"));
+    if args.seed.is_some() && !random {
+        bail!("--seed goes with --synthetic random-targets or rig, whose curves it draws");
+    }
+    if args.rest_pose.is_some() && !args.blendshapes {
+        bail!("--rest-pose goes with --blendshapes, whose solve it starts from");
+    }
     if args.chain.binding.is_some() || args.chain.method.is_some() {
         bail!("fidelity binds every method itself: use --methods, not --method or --binding");
     }
@@ -119,7 +128,12 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
             if name == "targets" {
                 crate::fidelity::synthetic::targets_in_turn(&mesh, 30.0, 1.0)?
             } else {
-                crate::fidelity::synthetic::rig_performance(&mesh, 300, 30.0, args.seed)?
+                crate::fidelity::synthetic::rig_performance(
+                    &mesh,
+                    300,
+                    30.0,
+                    args.seed.unwrap_or(1),
+                )?
             }
         }
         Some(name) => {
@@ -130,7 +144,12 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
             };
             if name == "rig" {
                 let rigged = crate::fidelity::synthetic::rig(&mesh, &corr, &set)?;
-                crate::fidelity::synthetic::rig_performance(&rigged, 150, 30.0, args.seed)?
+                crate::fidelity::synthetic::rig_performance(
+                    &rigged,
+                    150,
+                    30.0,
+                    args.seed.unwrap_or(1),
+                )?
             } else {
                 let motion = Motion::named(&name).with_context(|| {
                     format!(
@@ -169,7 +188,7 @@ pub fn run_fidelity(args: FidelityArgs) -> Result<()> {
         chain,
         with_head_motion: !args.no_head_motion_run,
         blendshapes: args.blendshapes.then(|| crate::rig::SolveOptions {
-            rest: super::solve::rest_pose(&args.rest_pose),
+            rest: super::solve::rest_pose(args.rest_pose.as_deref().unwrap_or("neutral")),
             ..Default::default()
         }),
     };

@@ -21,6 +21,71 @@ pub struct MorphArgs {
     output: PathBuf,
 }
 
+/// A morph that shrinks the head below a tenth of its size or turns most of its triangles
+/// inside out (a negative or zero scale among the parameters) makes no head: refused by name.
+fn refuse_collapse_or_inversion(
+    mesh: &crate::mesh::Mesh,
+    out: &crate::mesh::Mesh,
+    params: &str,
+) -> Result<()> {
+    let size = |m: &crate::mesh::Mesh| {
+        let (lo, hi) = m.bounds();
+        glam::Vec3::from(hi).distance(glam::Vec3::from(lo))
+    };
+    if size(out) < 0.1 * size(mesh) {
+        bail!(
+            "--age-regression {params}: the morph shrinks the head to {:.1} % of its size; its \
+             parameters are out of range",
+            100.0 * size(out) / size(mesh)
+        );
+    }
+    // Whether each triangle faces away from the mesh's centre: a mirror turns its normal, a
+    // negative scale through the centre turns where it sits, either one turns this.
+    let outward = |m: &crate::mesh::Mesh, t: &[u32; 3], centre: glam::Vec3| {
+        let p = |i: usize| glam::Vec3::from(m.positions[t[i] as usize]);
+        (p(1) - p(0))
+            .cross(p(2) - p(0))
+            .dot((p(0) + p(1) + p(2)) / 3.0 - centre)
+            > 0.0
+    };
+    let centre = |m: &crate::mesh::Mesh| {
+        m.positions
+            .iter()
+            .map(|&p| glam::Vec3::from(p))
+            .sum::<glam::Vec3>()
+            / m.vertex_count().max(1) as f32
+    };
+    let (c_in, c_out) = (centre(mesh), centre(out));
+    let flipped = mesh
+        .triangles
+        .iter()
+        .filter(|t| outward(mesh, t, c_in) != outward(out, t, c_out))
+        .count();
+    if 2 * flipped > mesh.triangles.len() {
+        bail!(
+            "--age-regression {params}: the morph turns {flipped} of the {} triangles inside \
+             out; its parameters are out of range",
+            mesh.triangles.len()
+        );
+    }
+    Ok(())
+}
+
+/// What the input glTF holds beyond the mesh morphed (its other nodes, its animations), said
+/// once, since the output is that mesh alone.
+fn dropped_parts(path: &std::path::Path) -> Option<String> {
+    let g = gltf::Gltf::open(path).ok()?;
+    let (nodes, animations) = (g.nodes().count(), g.animations().count());
+    (nodes > 1 || animations > 0).then(|| {
+        format!(
+            "warning: {}: morph writes the morphed mesh alone: the file's other {} nodes and its \
+             {animations} animations are not carried",
+            path.display(),
+            nodes.saturating_sub(1)
+        )
+    })
+}
+
 pub fn run_morph(args: MorphArgs) -> Result<()> {
     super::outputs_ready(&[("-o", Some(&args.output), "glb")])?;
     let params = MorphParams::resolve(&args.age_regression)?;
@@ -59,6 +124,7 @@ pub fn run_morph(args: MorphArgs) -> Result<()> {
             out.positions[v]
         );
     }
+    refuse_collapse_or_inversion(&mesh, &out, &args.age_regression)?;
     if out.normals.is_none() {
         let v = out.vertex_count();
         let (mut n, mut t) = (vec![[0.0f32; 3]; v], vec![[0.0f32; 4]; v]);
@@ -66,6 +132,9 @@ pub fn run_morph(args: MorphArgs) -> Result<()> {
         out.normals = Some(n);
     }
     crate::export::glb::write_glb(&args.output, &out, None)?;
+    if let Some(note) = dropped_parts(&args.mesh) {
+        eprintln!("{note}");
+    }
     let moved = mesh
         .positions
         .iter()

@@ -153,11 +153,12 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
     if args.no_video {
         exp.render.video = false;
     }
-    exp.validate(
-        args.experiment
-            .as_deref()
-            .unwrap_or(Path::new("command line")),
-    )?;
+    let source = args
+        .experiment
+        .as_deref()
+        .unwrap_or(Path::new("command line"));
+    exp.validate(source)?;
+    exp.check_files(source)?;
     if args.check {
         return check(&exp, &args.output);
     }

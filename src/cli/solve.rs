@@ -68,9 +68,9 @@ pub(crate) fn rest_pose(name: &str) -> RestPose {
 pub fn run_solve(args: SolveArgs) -> Result<()> {
     super::outputs_ready(&[
         ("-o", Some(&args.output), "glb"),
-        ("--curves", args.curves.as_deref(), ""),
-        ("--report", args.report.as_deref(), ""),
-        ("--contact-sheet", args.contact_sheet.as_deref(), ""),
+        ("--curves", args.curves.as_deref(), "csv"),
+        ("--report", args.report.as_deref(), "json"),
+        ("--contact-sheet", args.contact_sheet.as_deref(), "png"),
     ])?;
     let corr = Correspondence::load(&args.correspondence)?;
     let mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;

@@ -126,6 +126,7 @@ struct App {
 }
 
 pub fn run_view(args: ViewArgs) -> Result<()> {
+    super::outputs_ready(&[("--screenshot", args.screenshot.as_deref(), "png")])?;
     let (mesh_path, corr_path) = match (&args.mesh, &args.correspondence) {
         (Some(m), Some(c)) => (m.clone(), c.clone()),
         _ => (
@@ -279,8 +280,10 @@ impl App {
         let scene = Scene::new(&ctx, p, &self.set, size, format, self.args.rig)?;
         let framing = framing(&scene.p, config.width, config.height);
         eprintln!(
-            "{} on {}; keys: {KEYS}",
-            scene.p.binding.mesh, ctx.report.name
+            "'{}' ({} vertices) on {}; keys: {KEYS}",
+            scene.p.mesh.name,
+            scene.p.mesh.vertex_count(),
+            ctx.report.name
         );
         Ok(Window3 {
             window,

@@ -47,6 +47,23 @@ impl RunOptions {
             normals: false,
         }
     }
+
+    /// Refuses an amplification that is not a finite number of 0 or more: NaN would come
+    /// back as every position NaN, a negative one as the expression turned inside out.
+    pub fn validate(&self) -> crate::error::Result<()> {
+        if self.amplify.is_finite() && self.amplify >= 0.0 {
+            Ok(())
+        } else {
+            Err(crate::error::Error::invalid_field(
+                "deform",
+                "amplify",
+                format!(
+                    "amplify {} must be a finite number of 0 or more",
+                    self.amplify
+                ),
+            ))
+        }
+    }
 }
 
 /// Sparse skinning weights: `k` (marker, weight) slots per vertex; weight 0 marks an unused slot.

@@ -8,6 +8,7 @@ pub mod check;
 pub mod progress;
 pub mod spec;
 pub mod stimulus;
+mod validate;
 
 pub use batch::{run_experiment, Summary};
 pub use progress::{Lines, Progress};

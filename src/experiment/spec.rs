@@ -32,7 +32,7 @@
 //! ```
 
 use crate::bind::Method;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -97,8 +97,23 @@ pub struct TakeEntry {
     pub name: String,
     /// The labelled marker take (.c3d, .trc or .csv).
     pub take: PathBuf,
-    /// [start, end) in seconds of the take; the whole take when absent.
+    /// [start, end) in seconds of the take; the whole take when absent. Exactly two numbers:
+    /// a third is refused, not dropped.
+    #[serde(default, deserialize_with = "two_numbers")]
     pub seconds: Option<[f64; 2]>,
+}
+
+/// `[a, b]` and nothing more (serde's fixed arrays from TOML leave extra elements unread).
+fn two_numbers<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<[f64; 2]>, D::Error> {
+    let v: Option<Vec<f64>> = Deserialize::deserialize(d)?;
+    v.map(|v| {
+        <[f64; 2]>::try_from(v.as_slice()).map_err(|_| {
+            serde::de::Error::invalid_length(v.len(), &"two numbers, [start, end] in seconds")
+        })
+    })
+    .transpose()
 }
 
 fn default_methods() -> Vec<String> {
@@ -158,7 +173,8 @@ pub struct RenderSettings {
     /// Frame height, pixels (1…8192, default 720).
     #[serde(default = "RenderSettings::default_height")]
     pub height: u32,
-    /// Stimulus frame rate: the take is stepped by round(rate / fps) frames.
+    /// Stimulus frame rate: stimulus frame k shows the take frame nearest k / fps into the span
+    /// (`stimulus::key_frames`), so any rate keeps the take's timing.
     #[serde(default = "RenderSettings::default_fps")]
     pub fps: f64,
     /// Side of the generated wrinkle maps.
@@ -249,36 +265,19 @@ fn on_off(b: bool) -> &'static str {
     }
 }
 
-/// A name safe as one path component: letters, digits, '-', '_' and '.'.
-fn checked_name(kind: &str, name: &str, file: &Path) -> Result<()> {
-    let ok = !name.is_empty()
-        && name != "."
-        && name != ".."
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c));
-    if ok {
-        Ok(())
-    } else {
-        Err(Error::format(
-            file,
-            kind,
-            format!("name '{name}' must be letters, digits, '-', '_' or '.'"),
-        ))
-    }
-}
-
 impl Experiment {
     /// Reads an experiment file; its relative paths become relative to the file's folder.
     pub fn load(path: &Path) -> Result<Experiment> {
         let text = crate::io::read_text(path)?;
-        Experiment::from_toml(&text, path)
+        let e = Experiment::from_toml(&text, path)?;
+        e.check_files(path)?;
+        Ok(e)
     }
 
     /// As `load`, from the file's text.
     pub fn from_toml(text: &str, path: &Path) -> Result<Experiment> {
-        let mut e: Experiment = toml::from_str(text)
-            .map_err(|err| Error::format(path, "toml", err.message().to_string()))?;
+        let mut e: Experiment =
+            toml::from_str(text).map_err(|err| crate::markerset::toml_error(path, text, &err))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         for m in &mut e.meshes {
             m.mesh = dir.join(&m.mesh);
@@ -291,135 +290,6 @@ impl Experiment {
         }
         e.validate(path)?;
         Ok(e)
-    }
-
-    /// Checks names, spans, conditions, chain and render settings; an error names `file` and
-    /// the field at fault.
-    pub fn validate(&self, file: &Path) -> Result<()> {
-        checked_name("name", &self.name, file)?;
-        if self.meshes.is_empty() || self.takes.is_empty() {
-            return Err(Error::format(
-                file,
-                "meshes/takes",
-                "an experiment needs a mesh and a take",
-            ));
-        }
-        for (i, m) in self.meshes.iter().enumerate() {
-            checked_name(&format!("meshes[{i}].name"), &m.name, file)?;
-            // A retarget holds one take's rest pose: it cannot serve several takes.
-            if m.retarget.is_some() && self.takes.len() > 1 {
-                return Err(Error::format(
-                    file,
-                    format!("meshes[{i}].retarget"),
-                    format!(
-                        "a saved retarget holds one take's rest pose; this experiment has {} takes",
-                        self.takes.len()
-                    ),
-                ));
-            }
-            // A saved stage is used as it was made: `[chain]` settings it would ignore are
-            // refused, as the command line refuses them beside `--retarget` / `--binding`.
-            let ch = &self.chain;
-            let ignored = [
-                (
-                    "kernel",
-                    ch.kernel.is_some(),
-                    "retarget",
-                    m.retarget.is_some(),
-                ),
-                ("mode", ch.mode.is_some(), "retarget", m.retarget.is_some()),
-                (
-                    "scaling",
-                    ch.scaling.is_some(),
-                    "retarget",
-                    m.retarget.is_some(),
-                ),
-                ("k", ch.k.is_some(), "binding", m.binding.is_some()),
-            ];
-            if let Some((knob, _, stage, _)) =
-                ignored.iter().find(|(_, set, _, saved)| *set && *saved)
-            {
-                return Err(Error::format(
-                    file,
-                    format!("chain.{knob}"),
-                    format!("meshes[{i}] names a saved {stage}, which chain.{knob} cannot change"),
-                ));
-            }
-        }
-        for (i, t) in self.takes.iter().enumerate() {
-            checked_name(&format!("takes[{i}].name"), &t.name, file)?;
-            if let Some([a, b]) = t.seconds {
-                if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
-                    return Err(Error::format(
-                        file,
-                        format!("takes[{i}].seconds"),
-                        format!("[{a}, {b}] is not a span of time"),
-                    ));
-                }
-            }
-        }
-        let c = &self.conditions;
-        for (i, m) in c.method.iter().enumerate() {
-            if Method::parse(m).is_none() {
-                return Err(Error::format(
-                    file,
-                    format!("conditions.method[{i}]"),
-                    format!("unknown method '{m}'"),
-                ));
-            }
-        }
-        if let Some(a) = c.amplify.iter().find(|a| !(a.is_finite() && **a >= 0.0)) {
-            return Err(Error::format(
-                file,
-                "conditions.amplify",
-                format!("{a} is not a non-negative number"),
-            ));
-        }
-        if let Some(m) = c.morph.iter().find(|m| m.as_str() != "none") {
-            return Err(Error::format(
-                file,
-                "conditions.morph",
-                format!("unknown morph preset '{m}' (this build has: none)"),
-            ));
-        }
-        for (field, empty) in [
-            ("method", c.method.is_empty()),
-            ("amplify", c.amplify.is_empty()),
-            ("wrinkles", c.wrinkles.is_empty()),
-            ("head_motion", c.head_motion.is_empty()),
-            ("morph", c.morph.is_empty()),
-        ] {
-            if empty {
-                return Err(Error::format(
-                    file,
-                    format!("conditions.{field}"),
-                    "an empty list makes no stimuli",
-                ));
-            }
-        }
-        if self.chain.k == Some(0) {
-            return Err(Error::format(
-                file,
-                "chain.k",
-                "at least one influence per vertex",
-            ));
-        }
-        let r = &self.render;
-        if r.width == 0 || r.height == 0 || r.width > 8192 || r.height > 8192 {
-            return Err(Error::format(
-                file,
-                "render",
-                format!("{}×{} is outside 1…8192", r.width, r.height),
-            ));
-        }
-        if !(r.fps.is_finite() && r.fps > 0.0) {
-            return Err(Error::format(
-                file,
-                "render.fps",
-                format!("{} is not a frame rate", r.fps),
-            ));
-        }
-        Ok(())
     }
 
     /// Every stimulus, in a fixed order (mesh, take, then the conditions as listed).

@@ -101,8 +101,16 @@ pub fn key_frames(rate_hz: f64, frames: usize, seconds: Option<[f64; 2]>, fps: f
         ),
         None => (0, frames),
     };
-    let step = (rate_hz / fps).round().max(1.0) as usize;
-    (a..b).step_by(step).collect()
+    // Stimulus frame k shows the take at k / fps past the span's first frame, the nearest take
+    // frame: a rate the take's is no multiple of keeps its timing (stepping a 100 Hz take by 3
+    // for 30 fps played it 11 % slow, 120 fps of a 60 Hz take at twice its speed), and a rate
+    // above the take's shows frames twice.
+    let n = ((b.saturating_sub(a)) as f64 * fps / rate_hz - 1e-9)
+        .ceil()
+        .max(0.0) as usize;
+    (0..n)
+        .map(|k| (a + (k as f64 * rate_hz / fps).round() as usize).min(b.saturating_sub(1)))
+        .collect()
 }
 
 /// Frames rendered so far, hashed and kept for the contact sheet.
@@ -434,8 +442,26 @@ fn encode_video(dir: &Path, fps: f64) -> (String, String) {
 
 #[cfg(test)]
 mod tests {
-    use super::tile_labels;
+    use super::{key_frames, tile_labels};
     use crate::picture::sheet_indices;
+
+    /// Each stimulus frame shows the take at its own time: a rate the take's is a multiple of
+    /// steps evenly, another keeps its timing by the nearest frame, a higher one repeats.
+    #[test]
+    fn key_frames_keep_the_stimulus_timing() {
+        let at = |rate, fps| key_frames(rate, 10_000, Some([4.0, 4.5]), fps);
+        assert_eq!(at(60.0, 30.0), (240..270).step_by(2).collect::<Vec<_>>());
+        let hundred = at(100.0, 30.0);
+        assert_eq!(hundred.len(), 15);
+        for (k, &f) in hundred.iter().enumerate() {
+            let shown = f as f64 / 100.0 - 4.0;
+            assert!((shown - k as f64 / 30.0).abs() <= 0.5 / 100.0, "{k}: {f}");
+        }
+        let twice = at(60.0, 120.0);
+        assert_eq!(twice.len(), 60);
+        assert_eq!(&twice[..4], &[240, 241, 241, 242]);
+        assert!(twice.iter().all(|&f| (240..270).contains(&f)));
+    }
 
     /// A stimulus of 2-7 frames gets one tile per frame, each captioned with its own frame.
     #[test]

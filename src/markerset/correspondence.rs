@@ -36,7 +36,7 @@ impl Correspondence {
 
     /// Parses correspondence TOML text; `path` only names the source in errors.
     pub fn from_toml(text: &str, path: &Path) -> Result<Correspondence> {
-        let c: Correspondence = toml::from_str(text).map_err(|e| toml_error(path, &e))?;
+        let c: Correspondence = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         if c.jaw_hinge
             .is_some_and(|h| !h.iter().all(|x| x.is_finite()))
         {

@@ -161,7 +161,7 @@ impl MarkerSet {
 
     /// Parses and validates marker-set TOML text; `path` only names the source in errors.
     pub fn from_toml(text: &str, path: &Path) -> Result<MarkerSet> {
-        let set: MarkerSet = toml::from_str(text).map_err(|e| toml_error(path, &e))?;
+        let set: MarkerSet = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         set.validate(path)?;
         Ok(set)
     }
@@ -247,9 +247,16 @@ impl MarkerSet {
     }
 }
 
-pub(crate) fn toml_error(path: &Path, e: &toml::de::Error) -> Error {
+/// A TOML reader's error at the line and column it points to (`text` is what was read), so
+/// a wrong type or a syntax error is found in an editor.
+pub(crate) fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> Error {
     let at = match e.span() {
-        Some(span) => format!("byte {}", span.start),
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("line {line} column {column}")
+        }
         None => "toml".into(),
     };
     Error::format(path, at, e.message().to_string())
@@ -306,7 +313,7 @@ mod tests {
             .contains("surface.upper_lip"));
         let region = "name='x'\nmarkers=[{name='a',region='elbow'}]";
         let e = MarkerSet::from_toml(region, p).unwrap_err().to_string();
-        assert!(e.contains("set.toml") && e.contains("byte"), "{e}");
+        assert!(e.contains("set.toml") && e.contains("line 2 column"), "{e}");
         assert!(MarkerSet::resolve("no-such-preset").is_err());
     }
 }

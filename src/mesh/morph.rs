@@ -161,8 +161,8 @@ impl MorphParams {
             ));
         }
         let text = crate::io::read_text(path)?;
-        let p: MorphParams = toml::from_str(&text)
-            .map_err(|e| Error::format(path, "toml", e.message().to_string()))?;
+        let p: MorphParams =
+            toml::from_str(&text).map_err(|e| crate::markerset::toml_error(path, &text, &e))?;
         for (name, t) in [
             ("head", p.head),
             ("nose_bridge", p.nose_bridge),

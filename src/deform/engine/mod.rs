@@ -340,6 +340,7 @@ impl DeformEngine {
         head: &[HeadPose],
         opts: RunOptions,
     ) -> Result<()> {
+        opts.validate()?;
         let f = head.len();
         for (i, part) in self.parts.iter().enumerate() {
             let l = &part.layout;
