@@ -3,6 +3,7 @@
 //! mesh's range (§8.3.2). The result is the `Retarget` artifact (RETARGET.json).
 
 pub mod align;
+mod file;
 pub mod holdout;
 pub mod jaw;
 pub mod motion;
@@ -547,24 +548,6 @@ impl Retarget {
         self.options.rest_frame.unwrap_or(0)
     }
 
-    /// SHA-256 of where the markers sit on the mesh (each one's name and rest position, and
-    /// the jaw's hinge and virtual markers): what a binding is computed from, so that a saved
-    /// binding is never applied with markers placed elsewhere (`Binding::check_retarget`).
-    pub fn marker_layout_hash(&self) -> String {
-        use sha2::{Digest, Sha256};
-        let mut h = Sha256::new();
-        for m in &self.markers {
-            h.update(m.name.as_bytes());
-            h.update([0]);
-            for x in m.position {
-                h.update(x.to_le_bytes());
-            }
-        }
-        // The jaw is placed from the markers and the mesh; its JSON is its whole state.
-        h.update(serde_json::to_vec(&self.jaw).unwrap_or_default());
-        format!("{:x}", h.finalize())[..16].to_string()
-    }
-
     /// Refuses a mesh other than the one this retarget was made for.
     pub fn check_mesh(&self, mesh: &Mesh, hash: &str) -> Result<()> {
         if let Some(m) = self
@@ -591,24 +574,5 @@ impl Retarget {
             mesh,
             hash,
         )
-    }
-
-    /// Writes the retarget as pretty JSON (RETARGET.json), atomically.
-    pub fn save(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self)
-            .map_err(|e| Error::invalid("retarget", format!("cannot serialise: {e}")))?;
-        crate::io::write_atomic(path, text.as_bytes())
-    }
-
-    /// Reads a retarget saved by [`Retarget::save`].
-    pub fn load(path: &Path) -> Result<Retarget> {
-        let text = crate::io::read_text(path)?;
-        serde_json::from_str(&text).map_err(|e| {
-            Error::format(
-                path,
-                format!("line {} column {}", e.line(), e.column()),
-                e.to_string(),
-            )
-        })
     }
 }
