@@ -50,7 +50,10 @@ single_s=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { print b - a }')
 
 # Four tasks and the check after them; task 2 requeued while it runs.
 start=$(date +%s.%N)
-read -r array check < <(scripts/slurm/submit.sh 4 "$spec" "$work/cluster" --cpu)
+# The tasks inherit this environment: 100 ms a frame (a test build's knob) keeps each task
+# rendering for seconds, so the poll below sees task 2 mid-stimulus; unslowed, a task of the
+# debug build had come to finish in 0.75 s, between two polls.
+read -r array check < <(MARKERSKIN_TEST_FRAME_DELAY_MS=100 scripts/slurm/submit.sh 4 "$spec" "$work/cluster" --cpu)
 echo "submitted array $array, check $check"
 requeued=no
 queued=no

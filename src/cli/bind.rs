@@ -5,7 +5,7 @@ use crate::markerset::MarkerSet;
 use crate::mesh::{load_mesh, topology::Topology, Mesh};
 use crate::picture::{draw_uv_weight_map, draw_weight_map, View};
 use crate::retarget::Retarget;
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
@@ -64,6 +64,19 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
         ),
     ])?;
     let retarget = Retarget::load(&args.retarget)?;
+    // Slots past the markers there are hold weight 0 and only grow the file.
+    let markers = retarget.markers.len()
+        + retarget
+            .jaw
+            .as_ref()
+            .map_or(0, |_| crate::retarget::jaw::JAW_MARKERS.len());
+    if args.k > markers {
+        bail!(
+            "-k {}: the retarget has {markers} markers (the jaw's virtual ones counted), so a \
+             vertex can have no more influences",
+            args.k
+        );
+    }
     let mesh = load_mesh(&args.mesh, retarget.mesh_node.as_deref())?;
     let set = MarkerSet::resolve(args.markerset.as_deref().unwrap_or(&retarget.markerset))?;
     let opts = BindOptions {

@@ -124,6 +124,8 @@ struct Output<'a> {
 
 impl Output<'_> {
     fn frame(&mut self, image: image::RgbImage) -> Result<()> {
+        #[cfg(feature = "test-support")]
+        test_frame_delay();
         let path = self
             .dir
             .join("frames")
@@ -158,6 +160,22 @@ fn tile_labels(keys: &[usize], sheet_at: &[usize], rate_hz: f64) -> Vec<String> 
             format!("take frame {} ({t:.2} s)", keys[k])
         })
         .collect()
+}
+
+/// Test scaffolding (`test-support` only): `MARKERSKIN_TEST_FRAME_DELAY_MS` milliseconds of
+/// sleep per frame written, so the cluster test (`scripts/slurm/test-cluster.sh`) can requeue a
+/// task while it renders: its tasks had come to finish between two polls of the queue.
+#[cfg(feature = "test-support")]
+fn test_frame_delay() {
+    static DELAY: std::sync::OnceLock<Option<u64>> = std::sync::OnceLock::new();
+    let delay = DELAY.get_or_init(|| {
+        std::env::var("MARKERSKIN_TEST_FRAME_DELAY_MS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+    });
+    if let Some(ms) = *delay {
+        std::thread::sleep(std::time::Duration::from_millis(ms));
+    }
 }
 
 /// Renders `job` into `dir` (which the caller renames into place when this returns Ok).

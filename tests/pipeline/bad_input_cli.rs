@@ -442,6 +442,11 @@ fn stage_outputs_are_checked_before_the_work() {
     ];
     let (code, err) = run(&bind_args, "--report", &[&binding]);
     assert_eq!(code, 2, "{err}");
+    // More influences than markers would only pad the file with empty slots.
+    let mut too_many = bind_args[..7].to_vec();
+    too_many.extend(["-k".to_string(), "100".into()]);
+    let (code, err) = run(&too_many, "-k 100", &[&binding]);
+    assert_eq!(code, 2, "{err}");
     let grid = path("grid.jpg");
     let inspect = [
         "inspect".to_string(),
