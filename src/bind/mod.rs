@@ -135,21 +135,22 @@ impl Binding {
     /// made from (another correspondence, or network-placed markers of another take): its
     /// weights would pull each vertex towards markers that are not where they were bound.
     pub fn check_retarget(&self, retarget: &Retarget) -> Result<()> {
-        match &self.markers_hash {
-            Some(recorded) if *recorded != retarget.marker_layout_hash() => {
-                Err(Error::invalid_field(
-                    "bind",
-                    "markers_hash",
-                    format!(
-                        "the binding was made for markers placed elsewhere on the mesh than this \
-                         retarget places them (markers {recorded}, the retarget's {}): made from \
-                         another correspondence or take; bind again with this one",
-                        retarget.marker_layout_hash()
-                    ),
-                ))
-            }
-            _ => Ok(()),
+        let Some(recorded) = &self.markers_hash else {
+            return Ok(());
+        };
+        let now = retarget.marker_layout_hash();
+        if *recorded == now {
+            return Ok(());
         }
+        Err(Error::invalid_field(
+            "bind",
+            "markers_hash",
+            format!(
+                "the binding was made for markers placed elsewhere on the mesh than this \
+                 retarget places them (markers {recorded}, the retarget's {now}): made from \
+                 another correspondence or take; bind again with this one"
+            ),
+        ))
     }
 
     /// Σw of vertex `v`; `1 − Σw` is its rigid share.

@@ -16,7 +16,7 @@ use crate::markerset::MarkerSet;
 use crate::mesh::topology::Topology;
 use crate::mesh::Mesh;
 use crate::mocap::Take;
-use crate::retarget::Retarget;
+use crate::retarget::{Retarget, TakeReader};
 use anyhow::Result;
 use glam::DVec3;
 use std::time::{Duration, Instant};
@@ -41,10 +41,10 @@ struct Input<'a> {
     case: &'a Case<'a>,
     steady: LiveSteadier,
     mapper: FrameMapper<'a>,
-    /// Per retarget marker, its column in the take (none: the take lacks it).
-    columns: Vec<Option<usize>>,
+    /// The steadied markers (per label) in the retarget's order.
+    reader: TakeReader,
+    /// The raw frame's markers, per label, written over each frame.
     raw: Vec<DVec3>,
-    seen: Vec<DVec3>,
 }
 
 impl<'a> Input<'a> {
@@ -53,21 +53,14 @@ impl<'a> Input<'a> {
         // The rest pose the viewer steadies live frames against: the take's rest frame
         // where it is complete, else the first complete frame (`view_live::Live::new`).
         let rest = r.rest_frame().min(take.frames().saturating_sub(1));
-        let reference: Vec<DVec3> = (0..take.labels.len())
-            .map(|m| DVec3::from(take.position(rest, m)))
-            .collect();
+        let reference = super::view_live::frame_of(take, rest);
         let complete = reference.iter().all(|q| q.is_finite());
         Ok(Input {
             case,
             steady: LiveSteadier::new(&take.labels, case.set, complete.then_some(reference))?,
             mapper: FrameMapper::new(r, &case.binding.marker_names)?,
-            columns: r
-                .markers
-                .iter()
-                .map(|m| take.marker_index(&m.name))
-                .collect(),
+            reader: TakeReader::new(r, take),
             raw: vec![DVec3::NAN; take.labels.len()],
-            seen: vec![DVec3::NAN; r.markers.len()],
         })
     }
 
@@ -83,10 +76,8 @@ impl<'a> Input<'a> {
             deltas.fill([0.0; 3]);
             return Ok(HeadPose::IDENTITY);
         };
-        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
-            *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
-        }
-        self.mapper.map(&self.seen, deltas)?;
+        self.mapper
+            .map(self.reader.reorder(&steady.markers), deltas)?;
         let h = steady.head;
         Ok(mesh_pose(self.case.retarget, h.rotation, h.translation))
     }

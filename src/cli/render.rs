@@ -259,13 +259,14 @@ fn finish(summary: Summary) -> Result<()> {
         .iter()
         .position(|(_, e)| e.gpu_fault().is_some())
         .unwrap_or(0);
-    // A device's failure may pass; the input's will not, so only the first is worth a rerun.
-    let advice = if failed.iter().any(|(_, e)| e.gpu_fault().is_some()) {
+    let (_, cause) = failed.swap_remove(first);
+    // A device's failure may pass; the input's will not, so only the first is worth a rerun
+    // (`first` is a GPU fault whenever there is one).
+    let advice = if cause.gpu_fault().is_some() {
         "run again to retry them"
     } else {
         "the input must change before a rerun can render them"
     };
-    let (_, cause) = failed.swap_remove(first);
     Err(anyhow::Error::new(cause).context(format!(
         "{} stimuli failed ({}); {advice}",
         names.len(),

@@ -9,17 +9,25 @@ use crate::deform::frames::{mesh_pose, HeadPose};
 use crate::experiment::chain::Prepared;
 use crate::live::{LiveSource, LiveStats, LiveSteadier};
 use crate::markerset::MarkerSet;
+use crate::retarget::TakeReader;
 use anyhow::Result;
 use glam::DVec3;
 use std::time::Duration;
+
+/// Frame `f` of `take`, per label (metres, NaN where unseen): the rest pose live frames are
+/// steadied against.
+pub(super) fn frame_of(take: &crate::mocap::Take, f: usize) -> Vec<DVec3> {
+    (0..take.labels.len())
+        .map(|m| DVec3::from(take.position(f, m)))
+        .collect()
+}
 
 /// The live input of the viewer and the last frame it gave.
 pub(super) struct Live {
     source: LiveSource,
     steady: LiveSteadier,
-    /// Per retarget marker, its label's index in the live frames (none: never sent).
-    columns: Vec<Option<usize>>,
-    seen: Vec<DVec3>,
+    /// The steadied markers (the live labels, the take's) in the retarget's order.
+    reader: TakeReader,
     /// The last frame's steadied markers, in the live labels' order (the wrinkles' input).
     pub markers: Vec<DVec3>,
     /// The last frame's displacements (binding order) and head pose.
@@ -35,9 +43,7 @@ impl Live {
     pub fn new(url: &str, p: &Prepared, set: &MarkerSet, rest_from_live: bool) -> Result<Live> {
         let labels = p.take.labels.clone();
         let rest = p.retarget.rest_frame();
-        let reference: Vec<DVec3> = (0..labels.len())
-            .map(|m| DVec3::from(p.take.position(rest, m)))
-            .collect();
+        let reference = frame_of(&p.take, rest);
         let complete = reference.iter().all(|q| q.is_finite());
         let steady = match (rest_from_live, complete) {
             (true, true) => LiveSteadier::rebased(&labels, set, reference)?,
@@ -51,19 +57,13 @@ impl Live {
             Some(r) => steady.weighted(r)?,
             None => steady,
         };
-        let columns = p
-            .retarget
-            .markers
-            .iter()
-            .map(|m| labels.iter().position(|l| *l == m.name))
-            .collect();
+        let reader = TakeReader::new(&p.retarget, &p.take);
         let source = LiveSource::bind(url, labels)?;
         eprintln!("listening on {}", source.local_addr()?);
         Ok(Live {
             source,
             steady,
-            columns,
-            seen: vec![DVec3::NAN; p.retarget.markers.len()],
+            reader,
             markers: Vec::new(),
             deltas: vec![[0.0; 3]; p.binding.marker_names.len()],
             head: HeadPose::IDENTITY,
@@ -92,16 +92,14 @@ impl Live {
         let Some(steady) = steady else {
             return Ok(false);
         };
-        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
-            *s = c.map_or(DVec3::NAN, |c| steady.markers[c]);
-        }
+        let seen = self.reader.reorder(&steady.markers);
         match (&mut scene.rig, &mut scene.mapper) {
-            (Some(rig), _) => rig.frame(&self.seen, &mut self.deltas)?,
+            (Some(rig), _) => rig.frame(seen, &mut self.deltas)?,
             (None, Some(mapper)) => {
                 if self.deltas.len() != mapper.markers() {
                     self.deltas = vec![[0.0; 3]; mapper.markers()];
                 }
-                mapper.map(&self.seen, &mut self.deltas)?;
+                mapper.map(seen, &mut self.deltas)?;
             }
             (None, None) => anyhow::bail!("view: a scene without --rig lacks its marker mapper"),
         }

@@ -27,6 +27,17 @@ impl TakeReader {
         }
     }
 
+    /// A frame given per label of the take the reader was made for (a live frame as
+    /// `live::LiveSteadier` gives it), in the retarget's order, NaN where the take lacks one.
+    pub fn reorder(&mut self, per_label: &[DVec3]) -> &[DVec3] {
+        for (s, c) in self.seen.iter_mut().zip(&self.columns) {
+            *s = c
+                .and_then(|c| per_label.get(c).copied())
+                .unwrap_or(DVec3::NAN);
+        }
+        &self.seen
+    }
+
     /// Frame `frame` of `take` (the take the reader was made for), metres, NaN where unseen.
     /// A frame past the take's end is an error, not its last frame.
     pub fn frame(&mut self, take: &Take, frame: usize) -> Result<&[DVec3]> {
