@@ -174,12 +174,7 @@ fn check(exp: &Experiment, out: &Path) -> Result<()> {
         println!("missing {id}");
     }
     for (id, why) in &r.corrupt {
-        // A run skips a finished stimulus without reading its frames, so it is never
-        // rendered again by itself.
-        println!(
-            "corrupt {id}: {why} (remove {} and render again to replace it)",
-            out.join(id).display()
-        );
+        println!("corrupt {id}: {why} (a render run replaces it)");
     }
     for id in &r.stale {
         println!("stale {id}: rendered with other settings or inputs (a render run replaces it)");
@@ -230,7 +225,7 @@ pub fn render_batch(
         summary.rendered.len(),
         match summary.again.len() {
             0 => String::new(),
-            n => format!(" ({n} again: rendered before with other settings or inputs)"),
+            n => format!(" ({n} again: rendered before with other settings or inputs, or corrupt)"),
         },
         summary.skipped.len(),
         summary.failed.len(),

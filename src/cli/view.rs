@@ -61,7 +61,8 @@ pub struct ViewArgs {
     /// Save the picture presented as frame `--screenshot-after` here, then exit 0.
     #[arg(long, requires = "screenshot_after")]
     screenshot: Option<PathBuf>,
-    /// Presented frames before the screenshot (1: the first).
+    /// Presented frames before the screenshot (1: the first; with `--live`, the first drawn
+    /// from a live frame).
     #[arg(long, requires = "screenshot")]
     screenshot_after: Option<u64>,
     /// The take's frame to start at.
@@ -113,6 +114,9 @@ struct App {
     head_motion: bool,
     wrinkles: bool,
     presented: u64,
+    /// Presented pictures that count toward `--screenshot-after`: with `--live`, only those
+    /// drawn from a live frame (the take's rest pose shows until the first arrives).
+    counted: u64,
     drag: Option<(f64, f64)>,
     /// The right button held: how far across the window the cursor is picks the frame.
     scrubbing: bool,
@@ -167,6 +171,7 @@ pub fn run_view(args: ViewArgs) -> Result<()> {
         playing: true,
         clock: Instant::now(),
         presented: 0,
+        counted: 0,
         drag: None,
         scrubbing: false,
         cursor: (0.0, 0.0),
@@ -383,6 +388,9 @@ impl App {
         w.window.pre_present_notify();
         w.ctx.queue.present(frame);
         self.presented += 1;
+        if self.live.as_ref().is_none_or(|l| l.frames > 0) {
+            self.counted += 1;
+        }
         let ms = start.elapsed().as_secs_f64() * 1e3;
         if self.frame_times.len() >= 10_000 {
             self.frame_times.drain(..5_000);
@@ -416,14 +424,14 @@ impl App {
             self.frame_ms
         ));
         if let (Some(path), Some(after)) = (&self.args.screenshot, self.args.screenshot_after) {
-            if self.presented >= after.max(1) {
+            if self.counted >= after.max(1) {
                 let shot = image::DynamicImage::ImageRgba8(s.renderer.read(&w.ctx)?);
                 crate::io::write_png(path, &shot)?;
                 let (median, p99) = super::latency::median_p99(&self.frame_times);
                 println!(
                     "saved presented frame {} ({}) to {}; {:.1} ms per frame (marker frame to \
                      presented: median {median:.1} ms, p99 {p99:.1} ms over {} frames)",
-                    self.presented,
+                    self.counted,
                     if self.live.is_some() {
                         source
                     } else {

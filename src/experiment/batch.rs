@@ -32,8 +32,9 @@ pub struct Summary {
     /// Stimuli already finished by an earlier run with the same settings and inputs, left as
     /// they were.
     pub skipped: Vec<String>,
-    /// Stimuli an earlier run had finished with other settings or inputs, rendered again by
-    /// this one (they are among `rendered` when they succeeded).
+    /// Stimuli an earlier run had finished with other settings or inputs, or whose files no
+    /// longer hash to their record, rendered again by this one (they are among `rendered` when
+    /// they succeeded).
     pub again: Vec<String>,
     /// Stimuli that failed, with the error (a GPU fault says which: `Error::gpu_fault`).
     pub failed: Vec<(String, Error)>,
@@ -77,11 +78,19 @@ pub fn run_experiment(
         let digest = settings_digest(exp, s, &mut file_digests);
         if let Ok(digest) = &digest {
             match finished(&done) {
-                Some(r) if r.settings == *digest => {
+                Some(Ok(r)) if r.settings == *digest => {
                     summary.skipped.push(s.id.clone());
                     continue;
                 }
-                Some(r) => {
+                Some(Err(why)) => {
+                    progress.say(&format!(
+                        "stimulus {} in {} is corrupt ({why}); rendering it again",
+                        s.id,
+                        out.display()
+                    ));
+                    summary.again.push(s.id.clone());
+                }
+                Some(Ok(r)) => {
                     progress.say(&format!(
                         "stimulus {} in {} was rendered with other settings or inputs ({} frames \
                          at {}×{}, {} fps); rendering it again",
@@ -274,11 +283,11 @@ fn prepare_entry(exp: &Experiment, s: &Stimulus) -> Result<(Prepared, MarkerSet)
     Ok((prepared, set))
 }
 
-/// The record of a stimulus finished in `dir`, if one is there and readable (an unreadable
-/// one is rendered again, as a missing one is).
-fn finished(dir: &Path) -> Option<StimulusRecord> {
+/// The record of a stimulus finished in `dir`, if one is there: its record when its files still
+/// hash to it, else why not (a corrupt one is rendered again; `check::verify`).
+fn finished(dir: &Path) -> Option<std::result::Result<StimulusRecord, String>> {
     let bytes = std::fs::read(dir.join(RECORD)).ok()?;
-    serde_json::from_slice(&bytes).ok()
+    Some(super::check::verify(dir, &bytes))
 }
 
 /// What decides stimulus `s`'s pictures, as a SHA-256: its mesh and take entries (their names,

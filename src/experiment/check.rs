@@ -68,7 +68,7 @@ pub fn check(exp: &Experiment, out: &Path) -> Result<CheckReport> {
 
 /// The record of the stimulus in `dir` (`record`, the bytes of stimulus.json) when its files
 /// hash to it, else why not.
-fn verify(dir: &Path, record: &[u8]) -> std::result::Result<StimulusRecord, String> {
+pub(super) fn verify(dir: &Path, record: &[u8]) -> std::result::Result<StimulusRecord, String> {
     let r: StimulusRecord = serde_json::from_slice(record).map_err(|e| format!("{RECORD}: {e}"))?;
     let mut hash = Sha256::new();
     let frames = dir.join(&r.frames_dir);

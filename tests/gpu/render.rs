@@ -216,16 +216,25 @@ fn experiment_batches_shard_and_resume() {
     assert!(said.contains(&format!("corrupt {}", ids[1])), "{said}");
     assert!(said.contains(&format!("missing {}", ids[2])), "{said}");
     assert_eq!(manifest_rows(&out.join("manifest.csv")).len(), 3);
+    // A plain run reads the finished stimuli's frames too: the corrupt one is rendered again,
+    // the missing one rendered, the two intact ones kept.
+    let mended = run(&[]);
+    assert!(mended.contains("2 rendered (1 again"), "{mended}");
+    assert!(mended.contains("2 already there"), "{mended}");
+    assert!(
+        mended.contains(&format!("stimulus {} in", ids[1])) && mended.contains("is corrupt"),
+        "{mended}"
+    );
+    assert!(check(0).contains("4 of 4 stimuli finished and intact"));
     // The same experiment at another size: what is there was rendered with other settings, so
     // `--check` calls it stale and a run renders it again instead of keeping it.
     common::four_stimulus_spec(&dir, "10.0, 10.3", (128, 80));
     let said = check(1);
-    for id in [ids[0], ids[3]] {
+    for id in &ids {
         assert!(said.contains(&format!("stale {id}")), "{said}");
     }
-    assert!(said.contains(&format!("corrupt {}", ids[1])), "{said}");
     let resized = run(&[]);
-    assert!(resized.contains("4 rendered (3 again"), "{resized}");
+    assert!(resized.contains("4 rendered (4 again"), "{resized}");
     assert!(check(0).contains("4 of 4 stimuli finished and intact"));
     let rows = manifest_rows(&out.join("manifest.csv"));
     assert!(
