@@ -78,7 +78,18 @@ class Binding:
 
 class Engine:
     """Deforms a mesh by its binding: the GPU (WGSL compute) or the CPU reference path."""
-    def __init__(self, mesh: Mesh, binding: Binding, retarget: Retarget, gpu: bool = True) -> None: ...
+    def __init__(
+        self,
+        mesh: Mesh,
+        binding: Binding,
+        retarget: Retarget,
+        gpu: bool = True,
+        markerset: Optional[str] = None,
+    ) -> None:
+        """`markerset`: the set the retarget was made with, where it was read from a file (the
+        retarget records only its name). One engine may be called from several threads: the
+        calls wait their turn."""
+        ...
     @property
     def gpu(self) -> bool: ...
     @overload
@@ -118,7 +129,7 @@ def retarget(
     take: Take,
     mesh: Mesh,
     correspondence: _Path,
-    markerset: str = "animface41",
+    markerset: Optional[str] = None,
     kernel: Optional[str] = None,
     mode: Optional[str] = None,
     scaling: Optional[str] = None,

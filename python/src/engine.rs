@@ -158,25 +158,39 @@ fn retarget_options(
     Ok(o)
 }
 
+/// The marker set named (a preset or a TOML file), else the one the correspondence names, else
+/// animface41: what the CLI picks.
+fn set_of(
+    named: Option<&str>,
+    corr: &markerskin::markerset::Correspondence,
+) -> markerskin::Result<markerskin::markerset::MarkerSet> {
+    markerskin::markerset::MarkerSet::resolve(match named {
+        Some(s) => s,
+        None if !corr.markerset.is_empty() => &corr.markerset,
+        None => "animface41",
+    })
+}
+
 /// Places `take`'s markers on `mesh` by the correspondence file (RBF network, motion scaling).
 #[pyfunction]
-#[pyo3(signature = (take, mesh, correspondence, markerset = "animface41", kernel = None, mode = None, scaling = None))]
+#[pyo3(signature = (take, mesh, correspondence, markerset = None, kernel = None, mode = None, scaling = None))]
 #[allow(clippy::too_many_arguments)]
 fn retarget(
     py: Python<'_>,
     take: &Take,
     mesh: &Mesh,
     correspondence: PathBuf,
-    markerset: &str,
+    markerset: Option<&str>,
     kernel: Option<&str>,
     mode: Option<&str>,
     scaling: Option<&str>,
 ) -> PyResult<Retarget> {
-    let set = marker_set(markerset)?;
     let opts = retarget_options(kernel, mode, scaling)?;
     let (t, m) = (&take.inner, mesh);
+    let markerset = markerset.map(str::to_string);
     let inner = run(py, || {
         let corr = markerskin::markerset::Correspondence::load(&correspondence)?;
+        let set = set_of(markerset.as_deref(), &corr)?;
         corr.validate(&correspondence, m.inner.vertex_count(), Some(&set))?;
         let mut r =
             markerskin::retarget::retarget(t, &m.inner, &corr, &correspondence, &set, &opts)?;
@@ -234,13 +248,7 @@ fn prepare(
     let markerset = markerset.map(str::to_string);
     let p = run(py, || {
         let corr = markerskin::markerset::Correspondence::load(&correspondence)?;
-        let set = match &markerset {
-            Some(s) => markerskin::markerset::MarkerSet::resolve(s)?,
-            None if !corr.markerset.is_empty() => {
-                markerskin::markerset::MarkerSet::resolve(&corr.markerset)?
-            }
-            None => markerskin::markerset::MarkerSet::resolve("animface41")?,
-        };
+        let set = set_of(markerset.as_deref(), &corr)?;
         corr.validate(&correspondence, m.inner.vertex_count(), Some(&set))?;
         let mut opts = markerskin::experiment::chain::ChainOptions {
             keep_take_as_is: !split_head_motion,
@@ -277,27 +285,31 @@ pub struct Engine {
     retarget: markerskin::retarget::Retarget,
     rig: HeadRig,
     device: RustEngine,
-    gpu: Option<markerskin::deform::engine::DeformEngine>,
+    /// Locked for each call: calls on one engine from several threads wait their turn (the
+    /// lock is taken with the GIL released).
+    gpu: std::sync::Mutex<Option<markerskin::deform::engine::DeformEngine>>,
 }
 
 #[pymethods]
 impl Engine {
     /// `gpu`: the GPU (an error when no adapter opens) or the CPU reference path.
     #[new]
-    #[pyo3(signature = (mesh, binding, retarget, gpu = true))]
+    #[pyo3(signature = (mesh, binding, retarget, gpu = true, markerset = None))]
     fn new(
         py: Python<'_>,
         mesh: &Mesh,
         binding: &Binding,
         retarget: &Retarget,
         gpu: bool,
+        markerset: Option<&str>,
     ) -> PyResult<Engine> {
         let (m, b, r) = (&mesh.inner, &binding.inner, &retarget.inner);
+        // The retarget records its set by name: a set read from a file is named again here.
+        let set = marker_set(markerset.unwrap_or(&r.markerset))?;
         run(py, || {
             let hash = markerskin::mesh::content_hash(m);
             b.check_mesh(m, &hash)?;
             r.check_mesh(m, &hash)?;
-            let set = markerskin::markerset::MarkerSet::resolve(&r.markerset)?;
             let rig = head_rig(m, r, &set);
             let topo = Topology::new(m);
             let device = RustEngine::select(preference(gpu))?;
@@ -323,7 +335,7 @@ impl Engine {
                 retarget: r.clone(),
                 rig,
                 device,
-                gpu: engine,
+                gpu: std::sync::Mutex::new(engine),
             })
         })
     }
@@ -331,7 +343,7 @@ impl Engine {
     /// Whether the GPU runs the frames.
     #[getter]
     fn gpu(&self) -> bool {
-        self.gpu.is_some()
+        matches!(self.device, RustEngine::Gpu(_))
     }
 
     /// Positions of `frames` of `take` (default every frame) as float32 [frames, vertices, 3];
@@ -339,7 +351,7 @@ impl Engine {
     #[pyo3(signature = (take, frames = None, head_track = None, amplify = 1.0, head_motion = true, normals = false))]
     #[allow(clippy::too_many_arguments)]
     fn deform<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         take: &Take,
         frames: Option<Vec<i64>>,
@@ -370,7 +382,7 @@ impl Engine {
             normals,
         };
         let v = self.mesh.vertex_count();
-        let this = &mut *self;
+        let this = &*self;
         let (positions, normal_out) = run(py, || this.frames(t, &keys, track, opts))?;
         // The flat buffers the deformation wrote become the arrays' own storage: no copy.
         let shape = [keys.len(), v, 3];
@@ -387,7 +399,7 @@ impl Engine {
     /// array conversion): what the binding layer's own cost is measured against.
     #[pyo3(signature = (take, head_track = None, amplify = 1.0, head_motion = true))]
     fn _rust_seconds(
-        &mut self,
+        &self,
         py: Python<'_>,
         take: &Take,
         head_track: Option<&crate::HeadTrack>,
@@ -397,7 +409,7 @@ impl Engine {
         let keys: Vec<usize> = (0..take.inner.frames()).collect();
         let (t, track) = (&take.inner, head_track.map(|h| &h.inner));
         let opts = RunOptions::positions(amplify, head_motion);
-        let this = &mut *self;
+        let this = &*self;
         run(py, || {
             let started = std::time::Instant::now();
             this.frames(t, &keys, track, opts)?;
@@ -422,7 +434,7 @@ impl Engine {
     /// Positions (and normals when asked) of every frame of `keys`, frame-major, as flat
     /// xyz floats (the layout NumPy takes as it is).
     fn frames(
-        &mut self,
+        &self,
         take: &markerskin::mocap::Take,
         keys: &[usize],
         track: Option<&markerskin::clean::rigid::HeadTrack>,
@@ -440,7 +452,8 @@ impl Engine {
         let mut flat = vec![0.0f32; batch.frames() * v * 3];
         let mut normals_flat = Vec::new();
         let positions: &mut [[f32; 3]] = bytemuck::cast_slice_mut(&mut flat);
-        match (&self.device, &mut self.gpu) {
+        let mut gpu = self.gpu.lock().unwrap_or_else(|e| e.into_inner());
+        match (&self.device, gpu.as_mut()) {
             (RustEngine::Gpu(ctx), Some(engine)) => {
                 let mut first = 0;
                 while first < batch.frames() {

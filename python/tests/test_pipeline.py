@@ -121,6 +121,28 @@ def test_errors_are_one_line_exceptions_that_name_the_file(tmp_path):
         assert (e.value.input, e.value.field) == ("deform", "amplify")
     with pytest.raises(ms.MarkerskinError, match="frames: -1"):
         engine.deform(take, frames=[-1])
+    # More influences than markers is refused by name, not an abort on the allocation.
+    with pytest.raises(ms.MarkerskinError) as e:
+        ms.bind(mesh, r, k=10**6, method="gauss")
+    assert (e.value.input, e.value.field) == ("bind", "k")
+    # A head track of another take (another length) is refused, not played past its end.
+    _, short_track, _ = ms.clean(ms.read_take(ms.asset("assets/takes/NoseMoCap.trc")), "animface41")
+    with pytest.raises(ms.MarkerskinError) as e:
+        engine.deform(take, frames=[0], head_track=short_track)
+    assert e.value.field == "head_track"
+
+
+def test_one_engine_serves_several_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    mesh = ms.load_mesh(HEAD)
+    take, track, r, b = ms.prepare(mesh, ms.read_take(TAKE), CORR)
+    engine = ms.Engine(mesh, b, r, gpu=False)
+    alone = engine.deform(take, frames=[0, 700], head_track=track)
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda _: engine.deform(take, frames=[0, 700], head_track=track), range(8)))
+    for got in results:
+        np.testing.assert_array_equal(got, alone)
 
 
 def test_render_experiment_writes_a_manifest(tmp_path):

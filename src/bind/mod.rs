@@ -294,7 +294,7 @@ pub fn bind(
     set: &MarkerSet,
     opts: &BindOptions,
 ) -> Result<Binding> {
-    check_options(opts)?;
+    check_options(opts, retarget)?;
     // The binding records the mesh it is for (a saved one is refused on any other).
     let mesh_hash = crate::mesh::content_hash(mesh);
     if opts.method == Method::Rig {
@@ -483,9 +483,31 @@ fn binding_notes(
 }
 
 /// k at least 1 and σ a positive angle.
-fn check_options(opts: &BindOptions) -> Result<()> {
+/// The most influences a vertex can have under `retarget`: its markers and the jaw's virtual
+/// ones. Slots past them would hold weight 0 and only grow the binding.
+pub fn influence_slots(retarget: &Retarget) -> usize {
+    retarget.markers.len()
+        + retarget
+            .jaw
+            .as_ref()
+            .map_or(0, |_| crate::retarget::jaw::JAW_MARKERS.len())
+}
+
+fn check_options(opts: &BindOptions, retarget: &Retarget) -> Result<()> {
     if opts.k == 0 {
         return Err(Error::invalid_field("bind", "k", "k must be at least 1"));
+    }
+    let markers = influence_slots(retarget);
+    if opts.k > markers {
+        return Err(Error::invalid_field(
+            "bind",
+            "k",
+            format!(
+                "k {}: the retarget has {markers} markers (the jaw's virtual ones counted), so a \
+                 vertex can have no more influences",
+                opts.k
+            ),
+        ));
     }
     if !(opts.sigma_rad.is_finite() && opts.sigma_rad > 0.0) {
         return Err(Error::invalid_field(

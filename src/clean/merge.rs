@@ -331,12 +331,13 @@ impl Tracks {
         record
     }
 
-    /// One marker per live track, by first appearance, named after its earliest part; the
-    /// other raw markers are erased.
+    /// One marker per live track, named after its earliest part and in that part's column order
+    /// of the raw take (a labelled take keeps its columns, whichever are missing at its start);
+    /// the other raw markers are erased.
     fn into_take(self, raw: &Take, erased: &mut Vec<String>) -> Take {
         let frames = raw.frames();
         let mut order: Vec<usize> = (0..self.all.len()).filter(|&t| self.all[t].alive).collect();
-        order.sort_by_key(|&t| (self.all[t].runs[0].0, self.all[t].members[0]));
+        order.sort_by_key(|&t| self.earliest(t));
         let base: Vec<usize> = order.iter().map(|&t| self.earliest(t)).collect();
         let labels: Vec<String> = base.iter().map(|&m| raw.labels[m].clone()).collect();
         let out_markers = order.len();

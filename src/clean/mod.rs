@@ -8,6 +8,7 @@ mod gap_fit;
 pub mod gaps;
 mod head;
 pub mod head_track_csv;
+pub mod integrity;
 pub mod label;
 pub mod merge;
 mod merge_events;

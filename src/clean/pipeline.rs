@@ -9,6 +9,7 @@
 use super::filter::{lowpass_take, FilterReport};
 use super::gaps::{fill_gaps, FillOptions, FillReport};
 use super::head::head_motion;
+use super::integrity::{check_labels, IntegrityOptions, IntegrityReport};
 use super::label::{apply_labels, label_take, LabelOptions, Labelling, Reference};
 use super::merge::{merge_trajectories, MergeOptions, MergeReport};
 use super::rigid::{stabilise, HeadTrack};
@@ -23,6 +24,9 @@ use serde::{Deserialize, Serialize};
 pub struct CleanOptions {
     /// Merging of re-registered trajectories.
     pub merge: MergeOptions,
+    /// Exchanged, frozen and copied stretches repaired after merging; None keeps them.
+    #[serde(default = "default_integrity")]
+    pub integrity: Option<IntegrityOptions>,
     /// Spikes taken out before gap filling; None keeps every sample.
     #[serde(default = "default_spikes")]
     pub spikes: Option<SpikeOptions>,
@@ -38,6 +42,10 @@ pub struct CleanOptions {
     pub reference_search_every: usize,
 }
 
+fn default_integrity() -> Option<IntegrityOptions> {
+    Some(IntegrityOptions::default())
+}
+
 fn default_spikes() -> Option<SpikeOptions> {
     Some(SpikeOptions::default())
 }
@@ -46,6 +54,7 @@ impl Default for CleanOptions {
     fn default() -> Self {
         CleanOptions {
             merge: MergeOptions::default(),
+            integrity: default_integrity(),
             spikes: default_spikes(),
             fill: FillOptions::default(),
             label: LabelOptions::default(),
@@ -67,6 +76,8 @@ pub struct CleanReport {
     pub frames: usize,
     /// What merging did.
     pub merge: MergeReport,
+    /// The stretches exchanged back or made missing (marker names after labelling).
+    pub integrity: IntegrityReport,
     /// The spikes taken out (marker names after labelling).
     pub spikes: SpikeReport,
     /// What gap filling did (marker names after labelling).
@@ -119,6 +130,11 @@ pub fn clean_take(
         merge_opts.expected_markers = reference.map_or(set.markers.len(), |r| r.labels.len());
     }
     let (mut take, merge) = merge_trajectories(raw, &merge_opts);
+    let mut integrity = opts
+        .integrity
+        .as_ref()
+        .map(|o| check_labels(&mut take, o))
+        .unwrap_or_default();
     let mut spikes = opts
         .spikes
         .as_ref()
@@ -126,6 +142,7 @@ pub fn clean_take(
         .unwrap_or_default();
     let mut fill = fill_gaps(&mut take, &opts.fill);
     let mut unresolved: Vec<String> = merge.unresolved.clone();
+    unresolved.extend(integrity.unresolved.iter().cloned());
     unresolved.extend(fill.unresolved.iter().map(|g| {
         format!(
             "gap in {} frames {}..={}: {}",
@@ -139,7 +156,7 @@ pub fn clean_take(
             r,
             set,
             opts,
-            (&mut fill, &mut spikes),
+            (&mut fill, &mut spikes, &mut integrity),
             &mut unresolved,
         )?),
         None => {
@@ -167,6 +184,7 @@ pub fn clean_take(
         markers_out: take.markers(),
         frames: take.frames(),
         merge,
+        integrity,
         spikes,
         fill,
         labels,
@@ -190,7 +208,7 @@ fn relabel(
     r: &Reference,
     set: &MarkerSet,
     opts: &CleanOptions,
-    (fill, spikes): (&mut FillReport, &mut SpikeReport),
+    (fill, spikes, integrity): (&mut FillReport, &mut SpikeReport, &mut IntegrityReport),
     unresolved: &mut Vec<String>,
 ) -> Result<Labelling> {
     let labelling = label_take(take, r, set, &opts.label)?;
@@ -221,7 +239,7 @@ fn relabel(
             ),
         ));
     }
-    rename_reports(fill, spikes, &take.labels, &labelling);
+    rename_reports(fill, spikes, integrity, &take.labels, &labelling);
     *take = apply_labels(take, &labelling, r);
     unresolved.extend(labelling.unresolved.iter().map(|u| format!("label: {u}")));
     Ok(labelling)
@@ -276,6 +294,7 @@ fn remove_head_motion(
 fn rename_reports(
     fill: &mut FillReport,
     spikes: &mut SpikeReport,
+    integrity: &mut IntegrityReport,
     old_labels: &[String],
     labelling: &Labelling,
 ) {
@@ -286,6 +305,18 @@ fn rename_reports(
     for s in &mut spikes.spikes {
         if let Some(new) = renamed(&s.marker) {
             s.marker = new;
+        }
+    }
+    for e in &mut integrity.exchanges {
+        for name in [&mut e.marker, &mut e.from] {
+            if let Some(new) = renamed(name) {
+                *name = new;
+            }
+        }
+    }
+    for d in &mut integrity.dropped {
+        if let Some(new) = renamed(&d.marker) {
+            d.marker = new;
         }
     }
     for f in &mut fill.fills {

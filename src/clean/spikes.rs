@@ -122,7 +122,7 @@ fn median(mut x: Vec<f64>) -> f64 {
 
 /// The median over markers of each one's distance to its nearest other marker, at the frame
 /// with the most markers seen; infinite with fewer than two.
-fn median_spacing(take: &Take) -> f64 {
+pub(super) fn median_spacing(take: &Take) -> f64 {
     let seen = |f: usize| {
         (0..take.markers())
             .filter(|&m| !take.is_missing(f, m))

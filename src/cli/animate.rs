@@ -97,7 +97,13 @@ pub enum GltfKind {
 
 pub fn run_animate(args: AnimateArgs) -> Result<()> {
     if !(args.amplify.is_finite() && args.amplify >= 0.0) {
-        bail!("--amplify {} must be a non-negative number", args.amplify);
+        bail!(
+            "--amplify {} must be a finite, non-negative number",
+            args.amplify
+        );
+    }
+    if args.gltf == GltfKind::Morph && args.skin_positions.is_some() {
+        bail!("--skin-positions: a morph-target glTF has no skin to compute (drop --gltf morph)");
     }
     super::outputs_ready(&[
         ("-o", Some(&args.output), "glb"),
@@ -105,6 +111,21 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         ("--contact-sheet", args.contact_sheet.as_deref(), "png"),
         ("--skin-positions", args.skin_positions.as_deref(), "npy"),
     ])?;
+    super::outputs_apart(
+        &[
+            ("--mesh", Some(&args.mesh)),
+            ("--take", Some(&args.take)),
+            ("--correspondence", Some(&args.correspondence)),
+            ("--retarget", args.chain.retarget.as_deref()),
+            ("--binding", args.chain.binding.as_deref()),
+        ],
+        &[
+            ("-o", Some(&args.output)),
+            ("--positions", args.positions.as_deref()),
+            ("--contact-sheet", args.contact_sheet.as_deref()),
+            ("--skin-positions", args.skin_positions.as_deref()),
+        ],
+    )?;
     let (p, set) = prepared(&args)?;
     let wrinkles = wrinkle_stage(&args, &p.mesh, &p.take, &set, &p.retarget)?;
     let keys: Vec<usize> = (0..p.take.frames()).step_by(args.every).collect();
@@ -326,7 +347,7 @@ fn write_skin(
         batch,
         amplify: args.amplify,
         head_motion,
-        tangents: Some(&tangents),
+        frame: Some((&normals, &tangents)),
         normal_map: wrinkles.map(|w| &w.base),
     };
     write_skinned_glb(&args.output, mesh, skin, &anim)?;

@@ -63,13 +63,18 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
             "glb",
         ),
     ])?;
+    super::outputs_apart(
+        &[
+            ("--mesh", Some(&args.mesh)),
+            ("--retarget", Some(&args.retarget)),
+        ],
+        &[
+            ("-o", Some(&args.output)),
+            ("--report", args.report.as_deref()),
+        ],
+    )?;
     let retarget = Retarget::load(&args.retarget)?;
-    // Slots past the markers there are hold weight 0 and only grow the file.
-    let markers = retarget.markers.len()
-        + retarget
-            .jaw
-            .as_ref()
-            .map_or(0, |_| crate::retarget::jaw::JAW_MARKERS.len());
+    let markers = crate::bind::influence_slots(&retarget);
     if args.k > markers {
         bail!(
             "-k {}: the retarget has {markers} markers (the jaw's virtual ones counted), so a \

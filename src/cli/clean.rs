@@ -21,7 +21,8 @@ pub struct CleanArgs {
     /// marker set's names; needed when the raw labels are not the set's names.
     #[arg(long)]
     reference: Option<PathBuf>,
-    #[arg(long, default_value_t = 0)]
+    /// The reference's neutral frame (0-based).
+    #[arg(long, default_value_t = 0, requires = "reference")]
     reference_frame: usize,
     /// The clean take (.trc or .c3d).
     #[arg(short, long)]
@@ -64,6 +65,18 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
         ("--report", args.report.as_deref(), "json"),
         ("--plot", args.plot.as_deref(), "png"),
     ])?;
+    super::outputs_apart(
+        &[
+            ("RAW", Some(&args.raw)),
+            ("--reference", args.reference.as_deref()),
+        ],
+        &[
+            ("-o", Some(&args.output)),
+            ("--head-track", args.head_track.as_deref()),
+            ("--report", args.report.as_deref()),
+            ("--plot", args.plot.as_deref()),
+        ],
+    )?;
     let set = MarkerSet::resolve(&args.markerset)?;
     // The clean take is labelled with the set's names: a name outside it is refused before
     // the work, not after the outputs are written.
@@ -74,6 +87,12 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
                 set.name
             );
         }
+    }
+    if args.max_gap_s.is_nan() || args.max_gap_s < 0.0 {
+        bail!(
+            "--max-gap-s {}: a gap's length in seconds, 0 or more",
+            args.max_gap_s
+        );
     }
     let raw = read_take(&args.raw, args.keep_zeros)?;
     let reference = match &args.reference {
@@ -100,7 +119,8 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
             crate::clean::rigid::with_head_points(&result.take, track, &rigid)?
         }
         (None, true) => anyhow::bail!(
-            "--head-points needs the head motion (drop --no-head-motion-removal's twin: the track)"
+            "--head-points draws the head motion the cleaning removes: it cannot go with \
+             --no-head-motion-removal"
         ),
         _ => result.take.clone(),
     };
@@ -143,6 +163,9 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
             worst.frame,
             worst.distance_m * 1e3
         );
+    }
+    for note in r.integrity.notes() {
+        eprintln!("warning: {note}");
     }
     let long: Vec<&crate::clean::gaps::Fill> = r.fill.fills.iter().filter(|f| f.long).collect();
     if !long.is_empty() {

@@ -182,6 +182,52 @@ pub(crate) fn outputs_ready(
     Ok(())
 }
 
+/// Refuses an output that names the file of an input or of another output: writing it would
+/// replace what the command reads, or one output the other. Checked before any work.
+pub(crate) fn outputs_apart(
+    inputs: &[(&str, Option<&std::path::Path>)],
+    outputs: &[(&str, Option<&std::path::Path>)],
+) -> anyhow::Result<()> {
+    // The file a path names, as far as it can be told: the file itself when it exists, else
+    // its existing folder and its name.
+    let resolved = |p: &std::path::Path| -> std::path::PathBuf {
+        if let Ok(c) = std::fs::canonicalize(p) {
+            return c;
+        }
+        match (p.parent(), p.file_name()) {
+            (Some(dir), Some(name)) => std::fs::canonicalize(if dir.as_os_str().is_empty() {
+                std::path::Path::new(".")
+            } else {
+                dir
+            })
+            .map(|d| d.join(name))
+            .unwrap_or_else(|_| p.to_path_buf()),
+            _ => p.to_path_buf(),
+        }
+    };
+    let named = |list: &[(&str, Option<&std::path::Path>)]| -> Vec<(String, std::path::PathBuf)> {
+        list.iter()
+            .filter_map(|&(flag, p)| Some((flag.to_string(), resolved(p?))))
+            .collect()
+    };
+    let (ins, outs) = (named(inputs), named(outputs));
+    for (k, (flag, out)) in outs.iter().enumerate() {
+        if let Some((input, _)) = ins.iter().find(|(_, i)| i == out) {
+            anyhow::bail!(
+                "{flag} {}: the same file as {input}, which this command reads; name another",
+                out.display()
+            );
+        }
+        if let Some((other, _)) = outs[..k].iter().find(|(_, o)| o == out) {
+            anyhow::bail!(
+                "{flag} {}: the same file as {other}; each output needs its own",
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// The chain of causes joined on one line, naming the file and field. A cause whose text its
 /// error already ends with (an I/O error's, which `Error::Io` both shows and keeps as its
 /// source) is not said twice.

@@ -88,6 +88,13 @@ fn dropped_parts(path: &std::path::Path) -> Option<String> {
 
 pub fn run_morph(args: MorphArgs) -> Result<()> {
     super::outputs_ready(&[("-o", Some(&args.output), "glb")])?;
+    super::outputs_apart(
+        &[
+            ("--mesh", Some(&args.mesh)),
+            ("--correspondence", args.correspondence.as_deref()),
+        ],
+        &[("-o", Some(&args.output))],
+    )?;
     let params = MorphParams::resolve(&args.age_regression)?;
     let corr = args
         .correspondence

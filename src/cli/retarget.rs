@@ -99,6 +99,18 @@ pub fn run_retarget(args: RetargetArgs) -> Result<()> {
         ("--holdout-report", args.holdout_report.as_deref(), "json"),
         ("--picture", args.picture.as_deref(), "png"),
     ])?;
+    super::outputs_apart(
+        &[
+            ("--take", Some(&args.take)),
+            ("--mesh", Some(&args.mesh)),
+            ("--correspondence", Some(&args.correspondence)),
+        ],
+        &[
+            ("-o", Some(&args.output)),
+            ("--holdout-report", args.holdout_report.as_deref()),
+            ("--picture", args.picture.as_deref()),
+        ],
+    )?;
     let n = &args.network;
     let inputs = load_inputs(
         &args.take,

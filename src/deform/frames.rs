@@ -252,6 +252,32 @@ pub fn frame_batch(
 ) -> Result<FrameBatch> {
     let mut mapper = FrameMapper::new(retarget, marker_names)?;
     let mut reader = TakeReader::new(retarget, take);
+    if reader.found() == 0 && !retarget.markers.is_empty() {
+        return Err(Error::invalid_field(
+            "frame batch",
+            "take.labels",
+            format!(
+                "the take has none of the retarget's {} markers by name (it names {}): label it \
+                 first (`clean` with a reference)",
+                retarget.markers.len(),
+                match take.labels.first() {
+                    Some(l) => format!("'{l}' and {} more", take.labels.len() - 1),
+                    None => "none".into(),
+                }
+            ),
+        ));
+    }
+    if let Some(t) = track.filter(|t| t.frames.len() != take.frames()) {
+        return Err(Error::invalid_field(
+            "frame batch",
+            "head_track",
+            format!(
+                "the head track has {} frames, the take {}: a track of another take",
+                t.frames.len(),
+                take.frames()
+            ),
+        ));
+    }
     let (mut deltas, mut head) = (Vec::new(), Vec::new());
     for f in frames {
         let seen = reader.frame(take, f)?;

@@ -4,6 +4,7 @@
 
 use crate::bind::{bind, BindOptions, Binding};
 use crate::clean::gaps::{fill_gaps, Fill, FillOptions};
+use crate::clean::integrity::{check_labels, IntegrityOptions};
 use crate::clean::rigid::{stabilise, HeadTrack};
 use crate::clean::rigid_indices;
 use crate::clean::rigidity::{estimate_head_motion_by_rigidity, Rigidity};
@@ -114,6 +115,16 @@ pub fn prepare_markers(
     };
     // What the chain made up or found, in the order it did it.
     let mut notes = Vec::new();
+    let head_points: Vec<&str> = crate::clean::rigid::HEAD_POINTS
+        .into_iter()
+        .filter(|p| raw.marker_index(p).is_some())
+        .collect();
+    if !head_points.is_empty() {
+        notes.push(format!(
+            "{} (a head track `clean --head-points` wrote) left out: not markers of the skin",
+            head_points.join(", ")
+        ));
+    }
     let (mut take, head, rigidity) = if opts.keep_take_as_is {
         let still = HeadTrack {
             rate_hz: raw.rate_hz,
@@ -123,10 +134,21 @@ pub fn prepare_markers(
         };
         (raw.clone(), still, None)
     } else {
-        // Spikes out first: a rigid marker's would turn the whole head.
+        // Mislabelled stretches and spikes out first: a rigid marker's would turn the whole head.
         let mut despiked = raw.clone();
+        // Exchanges and long spikes only: a take sampled from a rig (the fidelity benchmark's,
+        // a solved performance) holds markers exactly still or on one vertex, as no capture
+        // does, so frozen and coincident samples are `clean`'s to judge, not the chain's.
+        let checks = IntegrityOptions {
+            frozen_frames: usize::MAX,
+            coincident_m: 0.0,
+            ..IntegrityOptions::default()
+        };
+        let integrity = check_labels(&mut despiked, &checks);
+        notes.extend(integrity.notes());
+        notes.extend(integrity.unresolved);
         let spikes = remove_spikes(&mut despiked, &SpikeOptions::default());
-        notes = spike_report_notes(&spikes);
+        notes.extend(spike_report_notes(&spikes));
         let rigid = rigid_indices(&despiked, set)?;
         let (head, rigidity) = estimate_head_motion_by_rigidity(&despiked, &rigid, rest)?;
         notes.extend(rigidity_notes(&rigidity));

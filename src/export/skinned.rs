@@ -271,6 +271,9 @@ impl SkinErrors {
     }
 }
 
+/// Rest-pose normals and tangents, one each per vertex.
+pub type RestFrame<'a> = (&'a [[f32; 3]], &'a [[f32; 4]]);
+
 /// What the skinned file plays.
 pub struct SkinnedAnimation<'a> {
     /// Time of each keyframe, seconds; one per frame of `batch`.
@@ -281,10 +284,32 @@ pub struct SkinnedAnimation<'a> {
     pub amplify: f32,
     /// Whether the head joint follows the take's head motion; off, it stays at rest.
     pub head_motion: bool,
-    /// Rest-pose tangents (TANGENT), for the normal map.
-    pub tangents: Option<&'a [[f32; 4]]>,
+    /// Rest-pose normals and tangents as the deformation computes them: the normals are written
+    /// where the mesh has none, the tangents (TANGENT, for the normal map) where it has UVs.
+    pub frame: Option<RestFrame<'a>>,
     /// The material's normal map (the wrinkle base map).
     pub normal_map: Option<&'a NormalMap>,
+}
+
+/// `tangents` as glTF asks (a unit xyz, w ±1): where the UVs give no direction (a triangle
+/// whose UVs collapse to a point, as subdivision can make), a unit vector across the normal,
+/// along whichever axis the normal leans from least.
+fn unit_tangents(normals: &[[f32; 3]], tangents: &[[f32; 4]]) -> Vec<[f32; 4]> {
+    use glam::Vec3;
+    normals
+        .iter()
+        .zip(tangents)
+        .map(|(&n, &[x, y, z, w])| {
+            let w = if w < 0.0 { -1.0 } else { 1.0 };
+            let t = Vec3::new(x, y, z);
+            if (t.length() - 1.0).abs() < 1e-3 {
+                return [x, y, z, w];
+            }
+            let n = Vec3::from(n).normalize_or(Vec3::Z);
+            let t = n.any_orthonormal_vector();
+            [t.x, t.y, t.z, w]
+        })
+        .collect()
 }
 
 /// Writes `mesh` skinned by `skin` and animated by `anim` as GLB, atomically.
@@ -307,12 +332,20 @@ pub fn write_skinned_glb(
     }
     let mut bin = Bin::default();
     let mut attributes = mesh_attributes(&mut bin, mesh);
-    if let Some(t) = anim.tangents.filter(|t| t.len() == v) {
-        attributes.insert(
-            "TANGENT".into(),
-            bin.add(bytemuck::cast_slice(t), v, FLOAT, "VEC4", json!({}))
-                .into(),
-        );
+    if let Some((n, t)) = anim.frame.filter(|(n, t)| n.len() == v && t.len() == v) {
+        if !attributes.contains_key("NORMAL") {
+            let a = bin.add(bytemuck::cast_slice(n), v, FLOAT, "VEC3", json!({}));
+            attributes.insert("NORMAL".into(), a.into());
+        }
+        // Tangents follow the UVs; a mesh without them has none to give (glTF: no TANGENT).
+        if mesh.uvs.is_some() {
+            let t = unit_tangents(n, t);
+            attributes.insert(
+                "TANGENT".into(),
+                bin.add(bytemuck::cast_slice(&t), v, FLOAT, "VEC4", json!({}))
+                    .into(),
+            );
+        }
     }
     for set in 0..skin.max_influences.div_ceil(4) {
         let (mut joints, mut weights) = (Vec::with_capacity(v * 4), Vec::with_capacity(v * 4));
@@ -508,7 +541,7 @@ mod tests {
             batch: &batch,
             amplify: 1.5,
             head_motion: true,
-            tangents: None,
+            frame: None,
             normal_map: Some(&NormalMap::flat(4, 4)),
         };
         write_skinned_glb(&path, &mesh, &skin, &anim).unwrap();

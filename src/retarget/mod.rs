@@ -226,8 +226,9 @@ pub fn rest_frame(take: &Take, requested: Option<usize>) -> Result<usize> {
                 "no frame of the take has every marker: name one with --rest-frame".into()
             } else {
                 format!(
-                    "no frame of the take has every marker: {} never appear",
-                    never.join(", ")
+                    "no frame of the take has every marker: {} {} in no frame",
+                    never.join(", "),
+                    if never.len() == 1 { "is" } else { "are" }
                 )
             },
         )
@@ -345,7 +346,14 @@ pub fn retarget(
         &sources,
         &targets,
     )?;
-    let names = take.labels.clone();
+    // Every label of the take is a marker (those the correspondence lacks placed by the
+    // network) but the head track `clean --head-points` writes, which is no point of the skin.
+    let names: Vec<String> = take
+        .labels
+        .iter()
+        .filter(|l| !crate::clean::rigid::HEAD_POINTS.contains(&l.as_str()))
+        .cloned()
+        .collect();
     let rest = rest_positions(take, &names, rest_at)?;
     let mut markers = Vec::with_capacity(names.len());
     for (name, p) in names.iter().zip(&rest) {

@@ -27,6 +27,11 @@ impl TakeReader {
         }
     }
 
+    /// How many of the retarget's markers the take has a column for.
+    pub fn found(&self) -> usize {
+        self.columns.iter().flatten().count()
+    }
+
     /// A frame given per label of the take the reader was made for (a live frame as
     /// `live::LiveSteadier` gives it), in the retarget's order, NaN where the take lacks one.
     pub fn reorder(&mut self, per_label: &[DVec3]) -> &[DVec3] {

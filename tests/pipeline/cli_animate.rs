@@ -293,3 +293,164 @@ fn saved_stages_reproduce_animate_and_are_refused_on_another_mesh() {
     assert!(stderr.contains("placed elsewhere"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The skinned glTF's NORMAL and TANGENT as glTF asks: a mesh without UVs gets its normals and
+/// no tangents (they follow the UVs); a subdivided head, some of whose new triangles have UVs
+/// collapsed to a point, gets a unit tangent at every vertex.
+#[test]
+fn skinned_exports_carry_valid_normals_and_tangents() {
+    let dir = scratch_dir("skin-frame");
+    let mesh = markerskin::mesh::load_mesh(Path::new("assets/LeePerrySmith.glb"), None).unwrap();
+    let mut obj = String::new();
+    for p in &mesh.positions {
+        obj += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+    }
+    for t in &mesh.triangles {
+        obj += &format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
+    }
+    let bare = dir.join("bare.obj");
+    std::fs::write(&bare, obj).unwrap();
+    let corr = std::fs::read_to_string("assets/correspondences/LeePerrySmith.toml").unwrap();
+    let corr_path = dir.join("bare.toml");
+    std::fs::write(&corr_path, corr.replace("LeePerrySmith.glb", "bare.obj")).unwrap();
+    let attributes = |mesh: &Path, corr: &Path, extra: &[&str]| {
+        let glb = dir.join("out.glb");
+        let mut args = vec![
+            "animate",
+            "--mesh",
+            mesh.to_str().unwrap(),
+            "--take",
+            "assets/takes/NoseMoCap.trc",
+            "--correspondence",
+            corr.to_str().unwrap(),
+            "--every",
+            "300",
+            "--cpu",
+            "--no-wrinkles",
+            "-o",
+            glb.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (code, _, stderr) = markerskin(&args);
+        assert_eq!(code, 0, "{stderr}");
+        let (doc, buffers, _) = gltf::import(&glb).unwrap();
+        let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+        let reader = prim.reader(|b| Some(&buffers[b.index()]));
+        let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(|n| n.collect());
+        let tangents: Option<Vec<[f32; 4]>> = reader.read_tangents().map(|t| t.collect());
+        (normals, tangents)
+    };
+    let (normals, tangents) = attributes(&bare, &corr_path, &[]);
+    let normals = normals.expect("a mesh without normals is given its own");
+    assert_eq!(normals.len(), mesh.vertex_count());
+    assert!(normals
+        .iter()
+        .all(|n| (glam::Vec3::from(*n).length() - 1.0).abs() < 1e-4));
+    assert!(tangents.is_none(), "no UVs, no TANGENT");
+    let (_, tangents) = attributes(
+        Path::new("assets/LeePerrySmith.glb"),
+        Path::new("assets/correspondences/LeePerrySmith.toml"),
+        &["--subdivide-to", "9280"],
+    );
+    let tangents = tangents.expect("a mesh with UVs has tangents");
+    let bad: Vec<usize> = (0..tangents.len())
+        .filter(|&i| {
+            let [x, y, z, w] = tangents[i];
+            (glam::Vec3::new(x, y, z).length() - 1.0).abs() > 1e-4 || w.abs() != 1.0
+        })
+        .collect();
+    assert!(bad.is_empty(), "tangents not unit: {bad:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// An output naming an input's file (or another output's) is refused before any work, and the
+/// input is left as it was; the head track `clean --head-points` adds to a take is no marker
+/// of the skin: `retarget` leaves it out and `animate` says so.
+#[test]
+fn outputs_never_replace_inputs_and_head_points_are_not_markers() {
+    let dir = scratch_dir("apart");
+    let take = dir.join("take.trc");
+    std::fs::copy("assets/takes/NoseMoCap.trc", &take).unwrap();
+    let before = std::fs::read(&take).unwrap();
+    let t = take.to_str().unwrap();
+    let (code, _, stderr) =
+        markerskin(&["clean", t, "-o", &format!("{}/./take.trc", dir.display())]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("the same file as RAW"), "{stderr}");
+    let chain = [
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "--cpu",
+    ];
+    let npy = dir.join("p.npy");
+    let head = dir.join("head.glb");
+    std::fs::copy("assets/LeePerrySmith.glb", &head).unwrap();
+    let (code, _, stderr) = markerskin(&[
+        "animate",
+        "--take",
+        t,
+        "--mesh",
+        head.to_str().unwrap(),
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "-o",
+        head.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("the same file as --mesh"), "{stderr}");
+    assert_eq!(
+        std::fs::read(&head).unwrap(),
+        std::fs::read("assets/LeePerrySmith.glb").unwrap()
+    );
+    let glb = dir.join("a.glb");
+    let (code, _, stderr) = markerskin(
+        &[
+            &["animate", "--take", t, "-o", glb.to_str().unwrap()][..],
+            &["--positions", npy.to_str().unwrap()],
+            &["--skin-positions", npy.to_str().unwrap()],
+            &chain[..],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("the same file as --positions"), "{stderr}");
+    assert_eq!(std::fs::read(&take).unwrap(), before);
+    assert!(!glb.exists() && !npy.exists());
+
+    let tracked = dir.join("tracked.trc");
+    let (code, _, stderr) =
+        markerskin(&["clean", t, "-o", tracked.to_str().unwrap(), "--head-points"]);
+    assert_eq!(code, 0, "{stderr}");
+    let json = dir.join("r.json");
+    let (code, _, stderr) = markerskin(&[
+        "retarget",
+        "--take",
+        tracked.to_str().unwrap(),
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        "assets/correspondences/LeePerrySmith.toml",
+        "-o",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let r = markerskin::retarget::Retarget::load(&json).unwrap();
+    assert_eq!(r.markers.len(), 41);
+    assert!(r.markers.iter().all(|m| !m.name.starts_with("HEAD_")));
+    let (code, _, stderr) = markerskin(
+        &[
+            &["animate", "--take", tracked.to_str().unwrap()][..],
+            &["-o", glb.to_str().unwrap(), "--every", "300"],
+            &chain[..],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains("HEAD_ORIGIN, HEAD_X, HEAD_Y, HEAD_Z"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
