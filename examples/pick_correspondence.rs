@@ -80,7 +80,7 @@ fn main() -> anyhow::Result<()> {
                 vertices.insert(name, v);
             }
             let name = Path::new(&args[1]).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let corr = Correspondence { mesh: name, mesh_node: None, markerset: "animface41".into(), jaw_hinge: None, vertices };
+            let corr = Correspondence { mesh: name, mesh_node: None, markerset: "animface41".into(), jaw_hinge: None, vertex_count: None, vertices };
             markerskin::io::write_atomic(Path::new(&args[3]), corr.to_toml()?.as_bytes())?;
         }
         _ => anyhow::bail!("usage: pick_correspondence grid MESH OUT.png [SIZE] | pick MESH PIXELS.toml OUT.toml [SIZE]"),

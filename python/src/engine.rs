@@ -1,6 +1,6 @@
 //! Meshes, the retarget and bind stages, and the deformation engine, as Python objects.
 
-use crate::{arrays, marker_set, run, MarkerskinError, Take};
+use crate::{arrays, marker_set, run, Take};
 use markerskin::deform::frames::{frame_batch, head_rig, HeadRig};
 use markerskin::deform::RunOptions;
 use markerskin::gpu::{Engine as RustEngine, EnginePreference};
@@ -20,8 +20,22 @@ pub fn preference(gpu: bool) -> EnginePreference {
 
 /// A library enum by its kebab-case name, as the CLI and the files spell it.
 fn named<T: serde::de::DeserializeOwned>(what: &str, name: &str) -> PyResult<T> {
-    serde_json::from_value(serde_json::Value::String(name.into())).map_err(|_| {
-        MarkerskinError::new_err(format!("{what} '{name}' is not one markerskin knows"))
+    serde_json::from_value(serde_json::Value::String(name.into())).map_err(|e| {
+        // serde names the choices: "unknown variant `x`, expected one of `a`, `b`".
+        let text = e.to_string();
+        let choices = text
+            .split_once("expected ")
+            .map_or(String::new(), |(_, c)| format!(" (expected {c})"));
+        Python::attach(|py| {
+            crate::py_error(
+                py,
+                markerskin::Error::invalid_field(
+                    what,
+                    what,
+                    format!("{what} '{name}' is not one markerskin knows{choices}"),
+                ),
+            )
+        })
     })
 }
 
@@ -382,7 +396,7 @@ impl Engine {
             normals,
         };
         let v = self.mesh.vertex_count();
-        let this = &*self;
+        let this = self;
         let (positions, normal_out) = run(py, || this.frames(t, &keys, track, opts))?;
         // The flat buffers the deformation wrote become the arrays' own storage: no copy.
         let shape = [keys.len(), v, 3];
@@ -409,7 +423,7 @@ impl Engine {
         let keys: Vec<usize> = (0..take.inner.frames()).collect();
         let (t, track) = (&take.inner, head_track.map(|h| &h.inner));
         let opts = RunOptions::positions(amplify, head_motion);
-        let this = &*self;
+        let this = self;
         run(py, || {
             let started = std::time::Instant::now();
             this.frames(t, &keys, track, opts)?;

@@ -46,7 +46,7 @@ pub(crate) fn run<T: Send>(
 
 /// `e` as a `MarkerskinError` whose `input` and `field` attributes name what an invalid input
 /// named (the library's `Error::Invalid`; the class's own `None` otherwise), for matching.
-fn py_error(py: Python<'_>, e: markerskin::Error) -> PyErr {
+pub(crate) fn py_error(py: Python<'_>, e: markerskin::Error) -> PyErr {
     let named = match &e {
         markerskin::Error::Invalid { input, field, .. } => Some((input.clone(), field.clone())),
         // A file's content: the file as the input, where in it as the field.
@@ -70,7 +70,7 @@ fn py_error(py: Python<'_>, e: markerskin::Error) -> PyErr {
 
 /// A marker set by preset name or TOML path.
 pub(crate) fn marker_set(name: &str) -> PyResult<MarkerSet> {
-    MarkerSet::resolve(name).map_err(|e| MarkerskinError::new_err(e.to_string()))
+    MarkerSet::resolve(name).map_err(|e| Python::attach(|py| py_error(py, e)))
 }
 
 /// A take: labelled marker trajectories in metres, NaN where a marker is missing.

@@ -119,9 +119,13 @@ pub fn check_labels(take: &mut Take, opts: &IntegrityOptions) -> IntegrityReport
         return report;
     }
     exchange_back(take, jump, opts.exchange_gain, &mut report);
+    // A copy first: it also jumps, and is the narrower diagnosis.
+    drop_copies(take, jump, opts.coincident_m, &mut report);
     drop_displaced(take, jump / opts.jump_spacings, &mut report);
     drop_frozen(take, opts.frozen_frames, &mut report);
-    drop_copies(take, jump, opts.coincident_m, &mut report);
+    report
+        .dropped
+        .sort_by(|a, b| (a.first_frame, &a.marker).cmp(&(b.first_frame, &b.marker)));
     report
 }
 

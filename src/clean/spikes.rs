@@ -68,37 +68,34 @@ pub fn remove_spikes(take: &mut Take, opts: &SpikeOptions) -> SpikeReport {
     }
     let frames = take.frames();
     for m in 0..take.markers() {
-        let path: Vec<Option<DVec3>> = (0..frames)
+        let mut path: Vec<Option<DVec3>> = (0..frames)
             .map(|f| {
                 let p = DVec3::from(take.position(f, m));
                 (!take.is_missing(f, m) && p.is_finite()).then_some(p)
             })
             .collect();
-        let mut out = Vec::new();
-        for f in 0..frames {
-            let Some(p) = path[f] else { continue };
-            let window: Vec<DVec3> = path
-                [f.saturating_sub(opts.half_window)..(f + opts.half_window + 1).min(frames)]
-                .iter()
-                .flatten()
-                .copied()
-                .collect();
-            // Too few samples around it to tell a spike from the motion.
-            if window.len() < opts.half_window + 2 {
-                continue;
+        // A spike of several frames widens its own window's spread, so Hampel's test may take
+        // only its worst samples: the frames beside those are then judged again without them,
+        // against their window's median and the floor alone (a few rounds).
+        let mut found: Vec<(usize, f64)> = Vec::new();
+        let mut near: Option<Vec<bool>> = None;
+        for _ in 0..SPIKE_ROUNDS {
+            let k = near.is_none().then_some(opts.k);
+            let out = hampel(&path, near.as_deref(), k, opts.half_window, floor_m);
+            if out.is_empty() {
+                break;
             }
-            let centre = DVec3::new(
-                median(window.iter().map(|q| q.x).collect()),
-                median(window.iter().map(|q| q.y).collect()),
-                median(window.iter().map(|q| q.z).collect()),
-            );
-            let mad = median(window.iter().map(|q| q.distance(centre)).collect());
-            let d = p.distance(centre);
-            if d > floor_m && d > opts.k * MAD_TO_SIGMA * mad {
-                out.push((f, d));
+            let mut next = vec![false; frames];
+            for &(f, _) in &out {
+                path[f] = None;
+                let w = f.saturating_sub(opts.half_window)..(f + opts.half_window + 1).min(frames);
+                next[w].iter_mut().for_each(|n| *n = true);
             }
+            found.extend(out);
+            near = Some(next);
         }
-        for (f, d) in out {
+        found.sort_by_key(|s| s.0);
+        for (f, d) in found {
             take.set(f, m, None, Provenance::Missing);
             report.spikes.push(Spike {
                 marker: take.labels[m].clone(),
@@ -108,6 +105,50 @@ pub fn remove_spikes(take: &mut Take, opts: &SpikeOptions) -> SpikeReport {
         }
     }
     report
+}
+
+/// Rounds of `remove_spikes`; the first judges every sample, the others those beside a spike.
+const SPIKE_ROUNDS: usize = 4;
+
+/// The samples of `path` (those `near` marks, when given) farther from their window's median
+/// (±`half_window` frames) than the floor and, with `k`, than `k` scaled median absolute
+/// deviations (Hampel's identifier), with that distance.
+fn hampel(
+    path: &[Option<DVec3>],
+    near: Option<&[bool]>,
+    k: Option<f64>,
+    half_window: usize,
+    floor_m: f64,
+) -> Vec<(usize, f64)> {
+    let frames = path.len();
+    let mut out = Vec::new();
+    for f in 0..frames {
+        if near.is_some_and(|n| !n[f]) {
+            continue;
+        }
+        let Some(p) = path[f] else { continue };
+        let window: Vec<DVec3> = path
+            [f.saturating_sub(half_window)..(f + half_window + 1).min(frames)]
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
+        // Too few samples around it to tell a spike from the motion.
+        if window.len() < half_window + 2 {
+            continue;
+        }
+        let centre = DVec3::new(
+            median(window.iter().map(|q| q.x).collect()),
+            median(window.iter().map(|q| q.y).collect()),
+            median(window.iter().map(|q| q.z).collect()),
+        );
+        let mad = median(window.iter().map(|q| q.distance(centre)).collect());
+        let d = p.distance(centre);
+        if d > floor_m && k.is_none_or(|k| d > k * MAD_TO_SIGMA * mad) {
+            out.push((f, d));
+        }
+    }
+    out
 }
 
 fn median(mut x: Vec<f64>) -> f64 {

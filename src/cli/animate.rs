@@ -9,7 +9,7 @@ use crate::export::glb::write_animated_glb;
 use crate::export::npy::NpyWriter;
 use crate::export::skinned::{write_skinned_glb, Skin, SkinErrors, SkinnedAnimation};
 use crate::gpu::Engine;
-use crate::markerset::{Correspondence, MarkerSet};
+use crate::markerset::MarkerSet;
 use crate::mesh::{load_mesh, topology::Topology};
 use crate::wrinkle::blend::blend;
 use crate::wrinkle::gpu::WrinkleBlender;
@@ -100,6 +100,12 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
         bail!(
             "--amplify {} must be a finite, non-negative number",
             args.amplify
+        );
+    }
+    if let Some(dir) = args.wrinkles.as_ref().filter(|d| d.exists() && !d.is_dir()) {
+        bail!(
+            "--wrinkles {}: names the folder the wrinkle maps are written to; a file is there",
+            dir.display()
         );
     }
     if args.gltf == GltfKind::Morph && args.skin_positions.is_some() {
@@ -201,7 +207,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
 /// The mesh, take and correspondence read and carried through the chain (retarget, bind, head
 /// rig), with what the chain had to make up said on stderr.
 fn prepared(args: &AnimateArgs) -> Result<(Prepared, MarkerSet)> {
-    let corr = Correspondence::load(&args.correspondence)?;
+    let corr = super::load_correspondence(&args.correspondence, &args.mesh)?;
     let mut mesh = load_mesh(&args.mesh, corr.mesh_node.as_deref())?;
     if let Some(n) = args.subdivide_to {
         mesh = crate::mesh::subdivide::subdivide_to(&mesh, n as usize);
@@ -228,6 +234,24 @@ fn prepared(args: &AnimateArgs) -> Result<(Prepared, MarkerSet)> {
     .with_context(context)?;
     for left in p.binding.report.left_out.iter().chain(&p.notes) {
         eprintln!("warning: {left}");
+    }
+    let placed: Vec<&str> = p
+        .retarget
+        .markers
+        .iter()
+        .filter(|m| m.placement == crate::retarget::Placement::Network)
+        .map(|m| m.name.as_str())
+        .collect();
+    if !placed.is_empty() && args.chain.retarget.is_none() {
+        eprintln!(
+            "note: {} of the take's {} markers are not in {} and were placed by the {:?} \
+             network: {}",
+            placed.len(),
+            p.retarget.markers.len(),
+            args.correspondence.display(),
+            p.retarget.options.kernel,
+            placed.join(", ")
+        );
     }
     Ok((p, set))
 }
@@ -392,7 +416,12 @@ fn wrinkle_stage(
         scale: args.compression_scale,
         amplify: args.amplify as f64,
     };
-    let track = compression_track(take, set, &opts)?;
+    let track = compression_track(take, set, &opts).with_context(|| {
+        format!(
+            "{}: the wrinkle stage (--no-wrinkles leaves it out)",
+            args.take.display()
+        )
+    })?;
     let regions = default_region_maps(
         mesh,
         r,

@@ -19,10 +19,11 @@ pub struct BenchArgs {
     /// Vertex counts to run: the head itself (9 279) for sizes up to twice that, else subdivided
     /// to the first size at or above; several as `--vertices 10000,100000` or the flag again.
     #[arg(long, value_delimiter = ',', default_values_t = [10_000usize, 100_000, 1_000_000],
-          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=50_000_000))]
     vertices: Vec<usize>,
-    /// Frames deformed per run (or timed, with --latency).
-    #[arg(long, default_value_t = 256, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    /// Frames deformed per run (or timed, with --latency), 1…100 000; a run's positions
+    /// (frames × vertices × 12 bytes) must fit in 16 GiB.
+    #[arg(long, default_value_t = 256, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=100_000))]
     frames: usize,
     /// Influences per vertex (1…41: no more than the embedded take's markers).
     #[arg(long, default_value_t = 8, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=41))]
@@ -82,6 +83,20 @@ impl Run {
 }
 
 pub fn run_bench(args: BenchArgs) -> Result<()> {
+    // A run holds every frame's positions at once: refused before anything is built.
+    const MAX_OUTPUT_BYTES: usize = 16 << 30;
+    if let Some(&v) = args
+        .vertices
+        .iter()
+        .find(|&&v| v.saturating_mul(args.frames).saturating_mul(12) > MAX_OUTPUT_BYTES)
+    {
+        anyhow::bail!(
+            "--vertices {v} --frames {}: the run's positions would take {:.0} GiB, past the \
+             16 GiB a run may hold (fewer frames)",
+            args.frames,
+            (v as f64 * args.frames as f64 * 12.0) / (1u64 << 30) as f64
+        );
+    }
     // Only the take and set are needed before the sizes: the head-motion track of the take.
     let base = default_scene("CheeksMoCap.trc", None)?;
     let (take, set) = (&base.take, &base.set);

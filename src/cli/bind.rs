@@ -83,7 +83,17 @@ pub fn run_bind(args: BindArgs) -> Result<()> {
         );
     }
     let mesh = load_mesh(&args.mesh, retarget.mesh_node.as_deref())?;
-    let set = MarkerSet::resolve(args.markerset.as_deref().unwrap_or(&retarget.markerset))?;
+    let set = match &args.markerset {
+        Some(s) => MarkerSet::resolve(s)?,
+        // A retarget records its set by name: one read from a file is named again here.
+        None => MarkerSet::resolve(&retarget.markerset).with_context(|| {
+            format!(
+                "{}: the retarget was made with marker set '{}'; name its file with --markerset",
+                args.retarget.display(),
+                retarget.markerset
+            )
+        })?,
+    };
     let opts = BindOptions {
         method: if args.from_rig {
             Method::Rig

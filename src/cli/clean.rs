@@ -5,7 +5,7 @@ use crate::clean::corrupt::{corrupt, CorruptionSpec};
 use crate::clean::label::Reference;
 use crate::clean::{clean_take, CleanOptions, CleanResult};
 use crate::markerset::MarkerSet;
-use crate::mocap::{write_take, Provenance};
+use crate::mocap::{write_take, Provenance, Take};
 use crate::picture::{draw_trajectories, Series};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -135,7 +135,7 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
         )?;
     }
     if let Some(path) = &args.plot {
-        plot(&result, args.plot_marker.as_deref(), path)?;
+        plot(&result, &raw, args.plot_marker.as_deref(), path)?;
     }
     let r = &result.report;
     eprintln!(
@@ -186,7 +186,7 @@ pub fn run_clean(args: CleanArgs) -> Result<()> {
     Ok(())
 }
 
-fn plot(result: &CleanResult, marker: Option<&str>, path: &Path) -> Result<()> {
+fn plot(result: &CleanResult, raw: &Take, marker: Option<&str>, path: &Path) -> Result<()> {
     let labelled = &result.labelled;
     let m = match marker {
         Some(name) => labelled
@@ -223,9 +223,21 @@ fn plot(result: &CleanResult, marker: Option<&str>, path: &Path) -> Result<()> {
             .collect()
     };
     let (measured, filled) = (split(true), split(false));
+    // The raw samples the cleaning took out (spikes, mislabelled stretches) where the raw take
+    // has the marker under its clean name: drawn clipped to the panel, so a 30 cm spike shows
+    // at the edge and does not flatten the rest.
+    let taken_out: Vec<[f64; 3]> = match raw.marker_index(&labelled.labels[m]) {
+        Some(r) if raw.frames() == labelled.frames() => (0..raw.frames())
+            .map(|f| match (raw.is_missing(f, r), filled[f][0].is_finite()) {
+                (false, true) => raw.position(f, r),
+                _ => [f64::NAN; 3],
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
     let after = result.take.trajectory(m);
     let title = format!(
-        "{}: raw (black), filled (red), clean without head motion (blue)",
+        "{}: raw (black), taken out (orange), filled (red), clean without head motion (blue)",
         labelled.labels[m]
     );
     let series = [
@@ -233,16 +245,25 @@ fn plot(result: &CleanResult, marker: Option<&str>, path: &Path) -> Result<()> {
             name: "raw",
             colour: [0, 0, 0],
             values: &measured,
+            clipped: false,
+        },
+        Series {
+            name: "taken out",
+            colour: [240, 140, 0],
+            values: &taken_out,
+            clipped: true,
         },
         Series {
             name: "filled",
             colour: [220, 0, 0],
             values: &filled,
+            clipped: false,
         },
         Series {
             name: "clean",
             colour: [0, 90, 220],
             values: &after,
+            clipped: false,
         },
     ];
     draw_trajectories(&title, labelled.rate_hz, &series, 1000, 600).save_png(path)?;

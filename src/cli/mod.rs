@@ -281,6 +281,29 @@ pub(crate) fn marker_set_for(
     crate::markerset::MarkerSet::resolve(name).with_context(|| format!("{from} '{name}'"))
 }
 
+/// Reads a correspondence and, when it says it was made for a mesh of another file name, says
+/// so on stderr: its indices then name that mesh's vertices, which on another mesh of as many
+/// vertices are other points of the face (nothing else would tell).
+pub(crate) fn load_correspondence(
+    path: &std::path::Path,
+    mesh: &std::path::Path,
+) -> anyhow::Result<crate::markerset::Correspondence> {
+    let corr = crate::markerset::Correspondence::load(path)?;
+    let named = std::path::Path::new(&corr.mesh).file_name();
+    if let (Some(named), Some(given)) = (named, mesh.file_name()) {
+        if named != given {
+            eprintln!(
+                "warning: {} was made for mesh '{}', not '{}': its vertex indices are that \
+                 mesh's",
+                path.display(),
+                corr.mesh,
+                mesh.display()
+            );
+        }
+    }
+    Ok(corr)
+}
+
 /// Reads a take and says on stderr, one line each, what the reader read past.
 pub(crate) fn read_take(
     path: &std::path::Path,

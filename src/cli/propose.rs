@@ -56,22 +56,45 @@ pub struct ProposeArgs {
     /// The proposed correspondence TOML.
     #[arg(short, long)]
     output: PathBuf,
+    /// Write the proposal even when most markers are doubtful (by default that is refused:
+    /// landmarks picked on the wrong points, or on another object).
+    #[arg(long)]
+    keep_doubtful: bool,
 }
 
 pub fn run(args: ProposeArgs) -> Result<()> {
     super::outputs_ready(&[
-        ("-o", Some(&args.output), ""),
-        ("--picture", args.picture.as_deref(), ""),
-        ("--report", args.report.as_deref(), ""),
+        ("-o", Some(&args.output), "toml"),
+        ("--picture", args.picture.as_deref(), "png"),
+        ("--report", args.report.as_deref(), "json"),
     ])?;
+    super::outputs_apart(
+        &[
+            ("--mesh", Some(&args.mesh)),
+            ("--landmarks", Some(&args.landmarks)),
+            ("--template", args.template.as_deref()),
+            (
+                "--template-correspondence",
+                args.template_correspondence.as_deref(),
+            ),
+            ("--take", args.take.as_deref()),
+        ],
+        &[
+            ("-o", Some(&args.output)),
+            ("--picture", args.picture.as_deref()),
+            ("--report", args.report.as_deref()),
+        ],
+    )?;
     let (mut proposal, mesh, set, ringed) = match args.method {
         ProposeMethod::Template => by_template(&args)?,
         ProposeMethod::Rbf => by_network(&args)?,
     };
-    // The landmarks may not say which mesh they are on; the proposal does.
+    // The landmarks may not say which mesh they are on; the proposal does, and how many
+    // vertices its indices refer to (the head subdivided, with --subdivide-to).
     if proposal.mesh.is_empty() {
         proposal.mesh = args.mesh.display().to_string();
     }
+    proposal.vertex_count = Some(mesh.vertex_count());
     crate::io::write_atomic(&args.output, proposal.to_toml()?.as_bytes())?;
     if let Some(path) = &args.picture {
         let names: Vec<String> = proposal.vertices.keys().cloned().collect();
@@ -169,6 +192,21 @@ fn by_template(args: &ProposeArgs) -> Result<Proposed> {
         proposal.seconds,
         doubtful.len()
     );
+    let carried = proposal.markers.iter().filter(|m| !m.landmark).count();
+    if 2 * doubtful.len() > carried && !args.keep_doubtful {
+        bail!(
+            "{}: {} of the {carried} markers carried are doubtful, so the landmarks are likely \
+             on the wrong points (check them with inspect --grid-picture{}); no correspondence \
+             written (--keep-doubtful writes it anyway)",
+            args.landmarks.display(),
+            doubtful.len(),
+            if args.report.is_some() {
+                "; --report has the fit"
+            } else {
+                ""
+            }
+        );
+    }
     Ok((proposal.correspondence, mesh, set, doubtful))
 }
 

@@ -81,7 +81,7 @@ pub(super) fn load_inputs(
     corr: &Path,
     set: Option<&str>,
 ) -> Result<Inputs> {
-    let corr_file = Correspondence::load(corr)?;
+    let corr_file = super::load_correspondence(corr, mesh)?;
     let take = super::read_take(take, false)?;
     let mesh = load_mesh(mesh, corr_file.mesh_node.as_deref())?;
     let set = super::marker_set_for(set, &corr_file)?;

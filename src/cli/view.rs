@@ -2,6 +2,7 @@
 //! engine (`run_frame`, one frame per presented picture) and the stimulus renderer's shading
 //! with the wrinkle map; the resolved picture is copied onto the window's surface.
 
+mod guard;
 mod input;
 
 use super::chain_args::ChainArgs;
@@ -63,7 +64,7 @@ pub struct ViewArgs {
     screenshot: Option<PathBuf>,
     /// Presented frames before the screenshot (1: the first; with `--live`, the first drawn
     /// from a live frame).
-    #[arg(long, requires = "screenshot")]
+    #[arg(long, requires = "screenshot", value_parser = clap::value_parser!(u64).range(1..))]
     screenshot_after: Option<u64>,
     /// The take's frame to start at.
     #[arg(long, default_value_t = 0)]
@@ -180,7 +181,7 @@ pub fn run_view(args: ViewArgs) -> Result<()> {
         frame_times: Vec::new(),
         live: None,
     };
-    event_loop.run_app(&mut app)?;
+    guard::run_until_the_window_system_fails(event_loop, &mut app)?;
     match app.error {
         Some(e) => Err(e),
         None => Ok(()),
@@ -330,9 +331,12 @@ impl App {
             head_motion: self.head_motion,
             normals: true,
         };
+        // Whether this picture shows a new marker frame: only those are timed (a live view
+        // redraws the last frame until the next arrives).
+        let mut fresh = true;
         let (deltas, head) = match &mut self.live {
             Some(live) => {
-                live.poll(s)?;
+                fresh = live.poll(s)?;
                 if live.deltas.len() != m {
                     live.deltas = vec![[0.0; 3]; m];
                 }
@@ -395,7 +399,9 @@ impl App {
         if self.frame_times.len() >= 10_000 {
             self.frame_times.drain(..5_000);
         }
-        self.frame_times.push(ms);
+        if fresh {
+            self.frame_times.push(ms);
+        }
         self.frame_ms = if self.presented == 1 {
             ms
         } else {
@@ -405,8 +411,16 @@ impl App {
             Some(l) => {
                 let st = l.stats();
                 format!(
-                    "live {} (late {}, of them reordered {}, dropped {}, malformed {}, restarts {})",
-                    l.frames, st.late, st.reordered, st.dropped, st.malformed, st.restarts
+                    "live {} (late {}, of them reordered {}, dropped {}, malformed {}, restarts {}, \
+                     unknown labels {}, implausible {})",
+                    l.frames,
+                    st.late,
+                    st.reordered,
+                    st.dropped,
+                    st.malformed,
+                    st.restarts,
+                    st.unknown,
+                    st.implausible
                 )
             }
             None => format!("frame {f}/{n}"),

@@ -35,7 +35,14 @@ pub(super) struct Live {
     pub head: HeadPose,
     /// Frames handed over and steadied.
     pub frames: u64,
+    /// When the viewer last said it is still waiting for a first frame.
+    waiting_said: std::time::Instant,
+    /// Which labels the frames received so far have never seen (for that line).
+    never_seen: Vec<bool>,
 }
+
+/// Seconds between the lines a viewer with no live frame to show prints.
+const WAITING_EVERY_S: u64 = 5;
 
 impl Live {
     /// Listens on `url` for the markers of `p`'s take; `rest_from_live`: the rest pose is
@@ -68,6 +75,8 @@ impl Live {
             deltas: vec![[0.0; 3]; p.binding.marker_names.len()],
             head: HeadPose::IDENTITY,
             frames: 0,
+            waiting_said: std::time::Instant::now(),
+            never_seen: vec![true; p.take.labels.len()],
         })
     }
 
@@ -79,8 +88,12 @@ impl Live {
             newest = Some(f);
         }
         let Some(frame) = newest else {
+            self.say_waiting();
             return Ok(false);
         };
+        for (never, p) in self.never_seen.iter_mut().zip(&frame.positions) {
+            *never &= !p.is_finite();
+        }
         let refused = self.steady.refused_rests();
         let steady = self.steady.frame(&frame.positions)?;
         if self.steady.refused_rests() > refused && refused == 0 {
@@ -90,6 +103,7 @@ impl Live {
             );
         }
         let Some(steady) = steady else {
+            self.say_waiting();
             return Ok(false);
         };
         let seen = self.reader.reorder(&steady.markers);
@@ -111,6 +125,48 @@ impl Live {
         self.markers = steady.markers;
         self.frames += 1;
         Ok(true)
+    }
+
+    /// Until a first frame is shown, one line every few seconds saying what is awaited: any
+    /// datagram at all, or a frame complete enough to be the rest pose (the labels never seen).
+    fn say_waiting(&mut self) {
+        if self.frames > 0 || self.waiting_said.elapsed().as_secs() < WAITING_EVERY_S {
+            return;
+        }
+        self.waiting_said = std::time::Instant::now();
+        let st = self.source.stats();
+        let addr = self
+            .source
+            .local_addr()
+            .map_or(String::new(), |a| format!(" on {a}"));
+        if st.delivered == 0 {
+            eprintln!(
+                "view --live: no frame received yet{addr} ({} malformed datagrams)",
+                st.malformed
+            );
+            return;
+        }
+        let never: Vec<&str> = self
+            .reader_labels()
+            .iter()
+            .zip(&self.never_seen)
+            .filter(|(_, &n)| n)
+            .map(|(l, _)| l.as_str())
+            .collect();
+        eprintln!(
+            "view --live: {} frames received, none yet complete enough for the rest pose{}",
+            st.delivered,
+            if never.is_empty() {
+                String::new()
+            } else {
+                format!(" ({} never seen)", never.join(", "))
+            }
+        );
+    }
+
+    /// The labels the live frames are read for (the reference take's).
+    fn reader_labels(&self) -> &[String] {
+        self.source.labels()
     }
 
     /// What the source received and could not use.

@@ -169,14 +169,30 @@ impl Experiment {
         for (i, t) in self.takes.iter().enumerate() {
             named.push((format!("takes[{i}].take"), &t.take));
         }
-        match named.into_iter().find(|(_, p)| !p.is_file()) {
-            Some((field, p)) => Err(Error::format(
+        if let Some((field, p)) = named.into_iter().find(|(_, p)| !p.is_file()) {
+            return Err(Error::format(
                 file,
                 field,
                 format!("{}: no such file", p.display()),
-            )),
-            None => Ok(()),
+            ));
         }
+        // A span past its take's end would fail each of its stimuli after the batch began.
+        for (i, t) in self.takes.iter().enumerate() {
+            let Some([_, end]) = t.seconds else { continue };
+            let take = crate::mocap::read_take(&t.take)?;
+            let length = take.frames() as f64 / take.rate_hz;
+            if end > length + 0.5 / take.rate_hz {
+                return Err(Error::format(
+                    file,
+                    format!("takes[{i}].seconds"),
+                    format!(
+                        "the span ends at {end} s, take '{}' at {length:.3} s",
+                        t.name
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Two stimuli of one name would be rendered into one folder, the second over the first

@@ -433,7 +433,17 @@ pub fn write_skinned_glb(
             "VEC3",
         );
         if j == HEAD {
-            let rotations: Vec<[f32; 4]> = poses.iter().map(|p| p[j].1.to_array()).collect();
+            // Each key on the side of the one before (q and −q turn alike): a tool that
+            // interpolates the components, not the rotations, then never swings the long way.
+            let mut rotations: Vec<[f32; 4]> = Vec::with_capacity(poses.len());
+            for p in &poses {
+                let q = p[j].1;
+                let q = match rotations.last() {
+                    Some(&last) if Quat::from_array(last).dot(q) < 0.0 => -q,
+                    _ => q,
+                };
+                rotations.push(q.to_array());
+            }
             channel(
                 &mut bin,
                 j + j0,

@@ -112,6 +112,14 @@ impl LivePacket {
                 format!("{} bytes past the last marker", bytes.len() - at),
             ));
         }
+        let labels: Vec<String> = markers.iter().map(|(l, _)| l.clone()).collect();
+        if let Some((label, a, b)) = crate::mocap::duplicate_label(&labels) {
+            return Err(Error::invalid_field(
+                "live packet",
+                format!("markers[{b}]"),
+                format!("'{label}' labels markers {a} and {b}"),
+            ));
+        }
         Ok(LivePacket {
             frame,
             time_s,
@@ -138,7 +146,16 @@ pub struct LiveStats {
     pub malformed: u64,
     /// Times the sender started numbering again (a replay or a capture bridge restarted).
     pub restarts: u64,
+    /// Markers in the frames handed over whose labels the source does not expect.
+    pub unknown: u64,
+    /// Samples in the frames handed over farther than `FARTHEST_M` from the origin, or
+    /// infinite: read as unseen.
+    pub implausible: u64,
 }
+
+/// A sample farther than this from the capture volume's origin (metres) is no marker of a
+/// face in it (a value in millimetres sent as metres, a sender's garbage): read as unseen.
+pub const FARTHEST_M: f32 = 100.0;
 
 /// A frame numbered this much below the last one handed over is a new stream, not a late
 /// datagram: no network holds a datagram back for that many frames (at 120 Hz, over half a
@@ -153,9 +170,17 @@ pub const RESTART_AFTER: u32 = 16;
 /// frame from a repeated one (at 120 Hz, 8.5 s).
 pub const REORDER_WINDOW: u32 = 1024;
 
-/// Whether `frame`, arriving after `last`, begins a new stream.
+/// How far `frame` comes after `last`, counting on past u32's end (serial numbers, RFC 1982):
+/// negative for an older frame.
+fn ahead(last: u32, frame: u32) -> i64 {
+    i64::from(frame.wrapping_sub(last) as i32)
+}
+
+/// Whether `frame`, arriving after `last`, may begin a new stream (frame 0 well after the
+/// start, or a jump back too far to be a late datagram). The frame after it confirms it.
 fn restarts(last: u32, frame: u32) -> bool {
-    frame < last && ((frame == 0 && last >= RESTART_AFTER) || last - frame > RESTART_JUMP)
+    let back = -ahead(last, frame);
+    back > 0 && ((frame == 0 && last >= RESTART_AFTER) || back > i64::from(RESTART_JUMP))
 }
 
 /// One frame as a `LiveSource` hands it over: positions in the order of its labels.
@@ -181,6 +206,11 @@ pub struct LiveSource {
     first: Option<u32>,
     /// Slot `frame % REORDER_WINDOW` holds the last frame number received there.
     arrived: Vec<u32>,
+    /// A frame that looked like a new stream's first: the stream restarts when the next one
+    /// follows it (one stale or duplicated datagram does not).
+    restart: Option<LivePacket>,
+    /// A frame received and kept for the next call (the one that confirmed a restart).
+    held: Option<LivePacket>,
     stats: LiveStats,
     buf: Vec<u8>,
 }
@@ -206,6 +236,8 @@ impl LiveSource {
             last: None,
             first: None,
             arrived: vec![u32::MAX; REORDER_WINDOW as usize],
+            restart: None,
+            held: None,
             stats: LiveStats::default(),
             buf: vec![0; MAX_PACKET],
         })
@@ -218,6 +250,11 @@ impl LiveSource {
             .map_err(|e| Error::io("udp socket", e))
     }
 
+    /// The labels the source reads frames for, in the order of `LiveFrame::positions`.
+    pub fn labels(&self) -> &[String] {
+        &self.labels
+    }
+
     /// What was received so far.
     pub fn stats(&self) -> LiveStats {
         self.stats
@@ -225,9 +262,26 @@ impl LiveSource {
 
     /// The next frame newer than the last handed over, waiting at most `timeout`; `None` when
     /// none came in time. Late, repeated and malformed datagrams are counted and skipped; a
-    /// sender that starts numbering again is counted as a restart and followed.
+    /// sender that starts numbering again is counted as a restart and followed from its first
+    /// frame, once the frame after it confirms it (a stale or duplicated datagram alone does not).
     pub fn next_frame(&mut self, timeout: Duration) -> Result<Option<LiveFrame>> {
         let deadline = Instant::now() + timeout;
+        loop {
+            let packet = match self.held.take() {
+                Some(p) => p,
+                None => match self.receive(deadline)? {
+                    Some(p) => p,
+                    None => return Ok(None),
+                },
+            };
+            if let Some(frame) = self.accept(packet) {
+                return Ok(Some(frame));
+            }
+        }
+    }
+
+    /// The next datagram that decodes as a frame, before `deadline`; malformed ones counted.
+    fn receive(&mut self, deadline: Instant) -> Result<Option<LivePacket>> {
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
@@ -260,53 +314,87 @@ impl LiveSource {
                 }
                 Err(e) => return Err(Error::io("udp socket", e)),
             };
-            let Ok(packet) = LivePacket::decode(&self.buf[..n]) else {
-                self.stats.malformed += 1;
-                continue;
-            };
-            if self.last.is_some_and(|l| restarts(l, packet.frame)) {
+            match LivePacket::decode(&self.buf[..n]) {
+                Ok(p) => return Ok(Some(p)),
+                Err(_) => self.stats.malformed += 1,
+            }
+        }
+    }
+
+    /// `packet` as the next frame to hand over, or None (late, or a restart not yet confirmed).
+    fn accept(&mut self, packet: LivePacket) -> Option<LiveFrame> {
+        if let Some(candidate) = self.restart.take() {
+            let follows =
+                (1..=i64::from(RESTART_AFTER)).contains(&ahead(candidate.frame, packet.frame));
+            if follows {
+                // The candidate (counted late) began a new stream after all: it goes first,
+                // this one after it.
+                self.stats.late = self.stats.late.saturating_sub(1);
                 self.stats.restarts += 1;
                 self.last = None;
                 self.first = None;
                 self.arrived.fill(u32::MAX);
+                self.held = Some(packet);
+                return self.accept(candidate);
             }
-            let slot = (packet.frame % REORDER_WINDOW) as usize;
-            if let Some(l) = self.last.filter(|&l| packet.frame <= l) {
-                self.stats.late += 1;
-                let passed = self.first.is_some_and(|f| packet.frame > f);
-                if passed && l - packet.frame < REORDER_WINDOW && self.arrived[slot] != packet.frame
-                {
-                    // Its number was passed as dropped: it came after all.
-                    self.arrived[slot] = packet.frame;
-                    self.stats.reordered += 1;
-                    self.stats.dropped = self.stats.dropped.saturating_sub(1);
-                }
-                continue;
-            }
-            self.arrived[slot] = packet.frame;
-            self.first = self.first.or(Some(packet.frame));
-            if let Some(l) = self.last {
-                self.stats.dropped += u64::from(packet.frame - l - 1);
-            }
-            self.last = Some(packet.frame);
-            self.stats.delivered += 1;
-            let mut positions = vec![DVec3::NAN; self.labels.len()];
-            let mut unknown = 0;
-            for (label, p) in &packet.markers {
-                match self.labels.iter().position(|l| l == label) {
-                    Some(i) => positions[i] = glam::Vec3::from(*p).as_dvec3(),
-                    None => unknown += 1,
-                }
-            }
-            return Ok(Some(LiveFrame {
-                frame: packet.frame,
-                time_s: packet.time_s,
-                positions,
-                unknown,
-            }));
         }
+        if self.last.is_some_and(|l| restarts(l, packet.frame)) {
+            self.stats.late += 1;
+            self.restart = Some(packet);
+            return None;
+        }
+        let slot = (packet.frame % REORDER_WINDOW) as usize;
+        if let Some(l) = self.last.filter(|&l| ahead(l, packet.frame) <= 0) {
+            self.stats.late += 1;
+            let passed = self.first.is_some_and(|f| ahead(f, packet.frame) > 0);
+            if passed
+                && -ahead(l, packet.frame) < i64::from(REORDER_WINDOW)
+                && self.arrived[slot] != packet.frame
+            {
+                // Its number was passed as dropped: it came after all.
+                self.arrived[slot] = packet.frame;
+                self.stats.reordered += 1;
+                self.stats.dropped = self.stats.dropped.saturating_sub(1);
+            }
+            return None;
+        }
+        self.arrived[slot] = packet.frame;
+        self.first = self.first.or(Some(packet.frame));
+        if let Some(l) = self.last {
+            self.stats.dropped += (ahead(l, packet.frame) - 1) as u64;
+        }
+        self.last = Some(packet.frame);
+        self.stats.delivered += 1;
+        let mut positions = vec![DVec3::NAN; self.labels.len()];
+        let mut unknown = 0;
+        for (label, p) in &packet.markers {
+            match self.labels.iter().position(|l| l == label) {
+                Some(i) => {
+                    // NaN marks a marker unseen, as sent; an infinite or far-off one is
+                    // read as unseen and counted.
+                    let p = glam::Vec3::from(*p);
+                    let infinite = p.to_array().iter().any(|v| v.is_infinite());
+                    if infinite || (p.is_finite() && p.length() > FARTHEST_M) {
+                        self.stats.implausible += 1;
+                    } else {
+                        positions[i] = p.as_dvec3();
+                    }
+                }
+                None => unknown += 1,
+            }
+        }
+        self.stats.unknown += unknown as u64;
+        Some(LiveFrame {
+            frame: packet.frame,
+            time_s: packet.time_s,
+            positions,
+            unknown,
+        })
     }
 }
+
+/// The slowest rate `send_take` keeps: a frame a day.
+pub const MIN_RATE_HZ: f64 = 1.0 / 86_400.0;
 
 /// Sends `frames` of `take` to `url` as live frames, `rate_hz` per second (the take's own
 /// rate where `None`; 0 sends as fast as it can), numbered from 0. Returns the frames sent.
@@ -324,11 +412,20 @@ pub fn send_take(
     })
     .map_err(|e| Error::io(url, e))?;
     let rate = rate_hz.unwrap_or(take.rate_hz);
-    if !(rate.is_finite() && rate >= 0.0) {
+    // Below a frame a day is a typo, and past f64's range a frame's wait is no duration.
+    if !(rate.is_finite() && (rate == 0.0 || rate >= MIN_RATE_HZ)) {
         return Err(Error::invalid_field(
             "stream",
             "rate",
-            format!("rate {rate} Hz: frames per second must be 0 (as fast as possible) or more"),
+            format!(
+                "rate {} Hz: frames per second must be 0 (as fast as possible) or at least one \
+                 frame a day ({MIN_RATE_HZ:.3e})",
+                if rate.abs() < 1e-3 || rate.abs() > 1e6 {
+                    format!("{rate:e}")
+                } else {
+                    rate.to_string()
+                }
+            ),
         ));
     }
     let start = Instant::now();

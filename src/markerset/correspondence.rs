@@ -24,6 +24,10 @@ pub struct Correspondence {
     /// the markers does not fit this head's jaw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub jaw_hinge: Option<[f64; 3]>,
+    /// Vertices of the mesh the indices refer to, where the file records it (a proposal does:
+    /// a mesh with another count, or subdivided to another level, is refused by name).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vertex_count: Option<usize>,
     /// Marker name → vertex index into the mesh.
     pub vertices: BTreeMap<String, u32>,
 }
@@ -63,6 +67,16 @@ impl Correspondence {
         vertex_count: usize,
         set: Option<&MarkerSet>,
     ) -> Result<()> {
+        if let Some(n) = self.vertex_count.filter(|&n| n != vertex_count) {
+            return Err(Error::format(
+                path,
+                "vertex_count",
+                format!(
+                    "made for a mesh of {n} vertices; this one has {vertex_count} (another mesh, \
+                     or another --subdivide-to than the one it was proposed with)"
+                ),
+            ));
+        }
         for (name, &v) in &self.vertices {
             if v as usize >= vertex_count {
                 return Err(Error::format(

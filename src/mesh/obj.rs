@@ -138,11 +138,30 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<Mesh> {
         .filter(|s| !s.is_empty())
         .or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()))
         .unwrap_or_default();
+    // A vertex no face uses (a scan's stray point, the lips cut apart) has no corner to take a
+    // UV or normal from: it takes a placeholder when every vertex a face uses has one, so one
+    // stray point does not drop the whole mesh's UVs. Nothing draws or samples it.
+    let mut used = vec![false; nv];
+    for t in &triangles {
+        for &i in t {
+            used[i as usize] = true;
+        }
+    }
+    let filled = |values: Vec<Option<[f32; 2]>>| -> Option<Vec<[f32; 2]>> {
+        let complete = values.iter().zip(&used).all(|(v, &u)| v.is_some() || !u);
+        complete.then(|| values.into_iter().map(|v| v.unwrap_or([0.0; 2])).collect())
+    };
+    let complete = nrm.iter().zip(&used).all(|(v, &u)| v.is_some() || !u);
+    let normals = complete.then(|| {
+        nrm.into_iter()
+            .map(|v| v.unwrap_or([0.0, 0.0, 1.0]))
+            .collect()
+    });
     Ok(Mesh {
         name,
         positions,
-        normals: nrm.into_iter().collect(),
-        uvs: uv.into_iter().collect(),
+        normals,
+        uvs: filled(uv),
         triangles,
         morph_targets: Vec::new(),
     })
@@ -202,6 +221,18 @@ mod tests {
             assert!(e.contains("test.obj") && e.contains("line 2"), "{e}");
             assert!(e.contains("vertex 2"), "{e}");
         }
+    }
+
+    #[test]
+    fn a_vertex_no_face_uses_does_not_drop_the_uvs() {
+        let m =
+            parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 9 9 9\nvt 0 0\nvt 1 0\nvt 0 1\nf 1/1 2/2 3/3\n")
+                .unwrap();
+        assert_eq!(m.uvs.unwrap()[..3], [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]);
+        // A vertex a face uses without a UV still leaves the mesh without them.
+        let m =
+            parse("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nf 1/1 2/1 3/1\nf 2 4 3\n").unwrap();
+        assert!(m.uvs.is_none());
     }
 
     #[test]

@@ -117,6 +117,7 @@ pub fn parse_csv_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
     }
     let scale = units.to_metres();
     let mut times = Vec::new();
+    let mut lines = Vec::new();
     let mut positions = Vec::new();
     let mut damage = Damage::default();
     for (i, row) in rows {
@@ -138,6 +139,7 @@ pub fn parse_csv_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
             })
         };
         times.push(number(0)?);
+        lines.push(i + 1);
         for m in 0..labels.len() {
             let col = 1 + 3 * m;
             positions.push(read_sample(
@@ -150,7 +152,26 @@ pub fn parse_csv_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
             ));
         }
     }
-    let rate_hz = rate_from_times(&times).map_err(|m| Error::format(path, "time column", m))?;
+    let (rate_hz, frame_of) =
+        frames_of_times(&times, &lines).map_err(|(at, m)| Error::format(path, at, m))?;
+    // Rows the file left out (a step of several frames) are frames with every sample missing.
+    let m = labels.len();
+    let frames = frame_of.last().map_or(0, |f| f + 1);
+    if frames > times.len() {
+        let mut placed = vec![[f64::NAN; 3]; frames * m];
+        for (row, &f) in frame_of.iter().enumerate() {
+            placed[f * m..(f + 1) * m].copy_from_slice(&positions[row * m..(row + 1) * m]);
+        }
+        for (w, l) in frame_of.windows(2).zip(&lines[1..]) {
+            if w[1] > w[0] + 1 {
+                damage.note(
+                    "frames left out of the time column, read as missing samples",
+                    || format!("line {l}: frames {}–{} absent", w[0] + 1, w[1] - 1),
+                );
+            }
+        }
+        positions = placed;
+    }
     let mut take = Take::new(labels, rate_hz, positions)
         .map_err(|e| Error::format(path, "data", e.to_string()))?;
     take.source_units = units;
@@ -159,25 +180,101 @@ pub fn parse_csv_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
     Ok(take)
 }
 
-/// The sampling rate of an evenly spaced time column.
-fn rate_from_times(times: &[f64]) -> std::result::Result<f64, String> {
+/// The sampling rate of a time column (`lines`: each row's line) and each row's frame. Every
+/// step is a whole number of frames (rows a file left out are missing frames) and every time
+/// within a fifth of a frame of its frame, so times rounded when printed keep their frames (to
+/// the millisecond up to 240 Hz, to the hundredth of a second at 30 Hz).
+fn frames_of_times(
+    times: &[f64],
+    lines: &[usize],
+) -> std::result::Result<(f64, Vec<usize>), (String, String)> {
     if times.len() < 2 {
-        return Err("need at least two rows to know the rate".into());
-    }
-    let dt = (times[times.len() - 1] - times[0]) / (times.len() - 1) as f64;
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err("times must increase".into());
+        return Err((
+            "time column".into(),
+            "need at least two rows to know the rate".into(),
+        ));
     }
     if let Some(i) = times
         .windows(2)
-        .position(|w| ((w[1] - w[0]) - dt).abs() > 0.01 * dt)
+        .position(|w| !(w[1] - w[0] > 0.0 && (w[1] - w[0]).is_finite()))
     {
-        return Err(format!(
-            "uneven spacing at row {} (expected {dt} s steps)",
-            i + 2
+        return Err((
+            format!("line {}: time", lines[i + 1]),
+            format!(
+                "{} s after {} s: times must increase",
+                times[i + 1],
+                times[i]
+            ),
         ));
     }
-    Ok(1.0 / dt)
+    // The median step is about one frame (rows are left out, not added), so each step is a
+    // whole number of those; the whole span over the frames it counts gives the step to the
+    // precision of the times.
+    let steps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    let mut sorted = steps.clone();
+    sorted.sort_by(f64::total_cmp);
+    // Times printed to fewer digits than the rate needs (30 Hz to the hundredth) take steps a
+    // digit apart: their mean is the frame.
+    let median = sorted[(sorted.len() - 1) / 2];
+    let single: Vec<f64> = steps
+        .iter()
+        .copied()
+        .filter(|s| *s < 1.5 * median)
+        .collect();
+    let rough = single.iter().sum::<f64>() / single.len().max(1) as f64;
+    let mut frame_of = vec![0usize];
+    for (i, s) in steps.iter().enumerate() {
+        let frames = s / rough;
+        if (frames - frames.round()).abs() > 0.25 || frames.round() < 1.0 {
+            return Err((
+                format!("line {}: time", lines[i + 1]),
+                format!(
+                    "{} s is {:.2} of the other rows' {rough:.6} s steps after the row before \
+                     (uneven spacing)",
+                    times[i + 1],
+                    frames
+                ),
+            ));
+        }
+        frame_of.push(frame_of[frame_of.len() - 1] + frames.round() as usize);
+    }
+    // The step as the least-squares slope of time over frame: the rounding of printed times
+    // averages out (the span's two ends alone keep theirs).
+    let n = times.len() as f64;
+    let k_mean = frame_of.iter().sum::<usize>() as f64 / n;
+    let t_mean = times.iter().sum::<f64>() / n;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (&k, &t) in frame_of.iter().zip(times) {
+        num += (k as f64 - k_mean) * (t - t_mean);
+        den += (k as f64 - k_mean).powi(2);
+    }
+    let dt = num / den;
+    let t0 = t_mean - dt * k_mean;
+    for (i, (&t, &f)) in times.iter().zip(&frame_of).enumerate() {
+        let skipped = i
+            .checked_sub(1)
+            .map_or(0, |j| f.saturating_sub(frame_of[j] + 1));
+        if (t - t0 - f as f64 * dt).abs() > 0.2 * dt
+            || i > 0 && f <= frame_of[i - 1]
+            || skipped > super::trc::MAX_SKIPPED_FRAMES.max(4 * times.len())
+        {
+            return Err((
+                format!("line {}: time", lines[i]),
+                format!("{t} s is not on the other rows' {dt:.6} s steps (uneven spacing)"),
+            ));
+        }
+    }
+    Ok((snap_rate(1.0 / dt), frame_of))
+}
+
+/// A rate read off rounded times, put back on the rate it rounds (60 Hz, 29.97 Hz as
+/// 30000/1001) where it lies within 1e-4 of one.
+fn snap_rate(rate: f64) -> f64 {
+    [rate.round(), (rate * 1.001).round() / 1.001]
+        .into_iter()
+        .filter(|r| *r > 0.0)
+        .find(|r| (rate - r).abs() <= 1e-4 * r)
+        .unwrap_or(rate)
 }
 
 #[cfg(test)]
@@ -217,11 +314,28 @@ mod tests {
         assert!(e.contains("t.csv") && e.contains("line 3, column 1"), "{e}");
         assert!(parse_csv("time,A_x,A_y\n", p).is_err());
         assert!(parse_csv("frame,A_x,A_y,A_z\n0,1,2,3\n", p).is_err());
-        assert!(
-            parse_csv("time,A_x,A_y,A_z\n0,1,2,3\n0.1,1,2,3\n0.5,1,2,3\n", p)
-                .unwrap_err()
-                .to_string()
-                .contains("uneven")
-        );
+        let uneven: String = [0.0, 0.1, 0.2, 0.3, 0.4, 0.55, 0.6, 0.7]
+            .iter()
+            .map(|t| format!("{t},1,2,3\n"))
+            .collect();
+        let e = parse_csv(&format!("time,A_x,A_y,A_z\n{uneven}"), p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 7: time") && e.contains("uneven"), "{e}");
+        // Rows left out are missing frames, said once; times rounded on print keep their frames.
+        let t = parse_csv("time,A_x,A_y,A_z\n0,1,2,3\n0.1,1,2,3\n0.5,1,2,3\n", p).unwrap();
+        assert_eq!(t.frames(), 6);
+        assert!(t.is_missing(2, 0) && t.is_missing(4, 0) && !t.is_missing(5, 0));
+        assert!(t.warnings.join("\n").contains("line 4: frames 2–4 absent"));
+        let rounded: String = (0..120)
+            .map(|f| format!("{:.3},1,2,3\n", f as f64 / 60.0))
+            .collect();
+        let t = parse_csv(&format!("time,A_x,A_y,A_z\n{rounded}"), p).unwrap();
+        assert_eq!((t.frames(), t.rate_hz), (120, 60.0));
+        let hundredths: String = (0..90)
+            .map(|f| format!("{:.2},1,2,3\n", f as f64 / 30.0))
+            .collect();
+        let t = parse_csv(&format!("time,A_x,A_y,A_z\n{hundredths}"), p).unwrap();
+        assert_eq!((t.frames(), t.rate_hz), (90, 30.0));
     }
 }

@@ -6,7 +6,7 @@ mod take;
 pub mod trc;
 mod warnings;
 
-pub use take::{Provenance, Take, Units};
+pub use take::{duplicate_label, Provenance, Take, Units};
 
 use crate::error::{Error, Result};
 use std::path::Path;
@@ -25,9 +25,10 @@ pub fn read_take(path: &Path) -> Result<Take> {
     read_take_with(path, &ReadOptions::default())
 }
 
-/// `read_take` with explicit options.
+/// `read_take` with explicit options. A take whose markers lie too close or too far apart
+/// for a face in the units read carries a warning saying so (`Take::scale_warning`).
 pub fn read_take_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
-    match extension(path).as_str() {
+    let mut take = match extension(path).as_str() {
         "c3d" => c3d::read_c3d(path),
         "trc" => trc::read_trc_with(path, opts),
         "csv" => csv::read_csv_with(path, opts),
@@ -36,7 +37,11 @@ pub fn read_take_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
             "take",
             "expected .c3d, .trc or .csv",
         )),
+    }?;
+    if let Some(w) = take.scale_warning() {
+        take.warnings.push(format!("{}: {w}", path.display()));
     }
+    Ok(take)
 }
 
 /// Writes a take, choosing the writer by file extension (.c3d or .trc).

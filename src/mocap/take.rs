@@ -161,6 +161,32 @@ impl Take {
             .find(|&f| (0..m).all(|k| self.position(f, k).iter().all(|v| v.is_finite())))
     }
 
+    /// A warning when the markers lie too close together or too far apart for a face in the
+    /// units the file gave (a face's markers lie 5–60 mm from their nearest neighbour; a CSV
+    /// without a units line is read as metres): the units are likely wrong.
+    pub fn scale_warning(&self) -> Option<String> {
+        let seen = |f: usize| {
+            (0..self.markers())
+                .filter(|&m| !self.is_missing(f, m))
+                .count()
+        };
+        let best = (0..self.frames()).max_by_key(|&f| seen(f))?;
+        let points: Vec<glam::DVec3> = (0..self.markers())
+            .filter(|&m| !self.is_missing(best, m))
+            .map(|m| glam::DVec3::from(self.position(best, m)))
+            .filter(|p| p.is_finite())
+            .collect();
+        let spacing = crate::markerset::median_spacing(&points)?;
+        let mm = spacing * 1e3;
+        (points.len() >= 3 && !(0.5..=600.0).contains(&mm)).then(|| {
+            format!(
+                "the markers lie {mm:.3} mm from their nearest neighbours (median) read as {}; a \
+                 face's lie 5–60 mm apart: are the file's units right?",
+                self.source_units.symbol()
+            )
+        })
+    }
+
     /// Number of markers (labels).
     pub fn markers(&self) -> usize {
         self.labels.len()

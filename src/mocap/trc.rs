@@ -23,7 +23,7 @@ pub fn read_trc_with(path: &Path, opts: &ReadOptions) -> Result<Take> {
 
 /// Most frames a TRC may skip between two rows (by Frame#) before the jump is refused as
 /// damage: ten minutes at 120 Hz, or four times the rows read so far if more.
-const MAX_SKIPPED_FRAMES: usize = 72_000;
+pub(super) const MAX_SKIPPED_FRAMES: usize = 72_000;
 
 /// The Time of the first data row (seconds), 0 when it has none: later rows are checked
 /// against it, their Frame# and the rate.
@@ -132,10 +132,27 @@ pub fn parse_trc_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
         }
         rows += 1;
         let fields: Vec<&str> = row.split('\t').collect();
+        if fields.len() == 1 && row.split_whitespace().count() > 1 {
+            return Err(Error::format(
+                path,
+                format!("line {}", i + 1),
+                "the fields are separated by spaces; a TRC separates them by tabs",
+            ));
+        }
+        if let Ok(n) = fields[0].trim().parse::<i64>() {
+            if n < 0 {
+                return Err(Error::format(
+                    path,
+                    format!("line {}: Frame#", i + 1),
+                    format!("{n}: frame numbers are 0 or more"),
+                ));
+            }
+        }
         match fields[0].trim().parse::<u64>() {
             Ok(n) => {
+                let before = numbered.map(|(_, last)| last);
                 let (first, last) = *numbered.get_or_insert((n, n.wrapping_sub(1)));
-                if n <= last && rows > 1 {
+                if before.is_some_and(|last| n <= last) {
                     return Err(Error::format(
                         path,
                         format!("line {}: Frame#", i + 1),
@@ -222,7 +239,10 @@ pub fn parse_trc_with(text: &str, path: &Path, opts: &ReadOptions) -> Result<Tak
     }
     let mut take = Take::new(labels, rate_hz, positions)
         .map_err(|e| Error::format(path, "data", e.to_string()))?;
-    take.first_frame = first_frame;
+    // The rows' own numbering where they have one (a writer keeps it); else the header's.
+    take.first_frame = numbered
+        .and_then(|(first, _)| u32::try_from(first).ok())
+        .unwrap_or(first_frame);
     take.source_units = units;
     take.warnings = warnings;
     Ok(take)

@@ -11,6 +11,9 @@ pub struct Series<'a> {
     pub colour: [u8; 3],
     /// Samples per frame, one array per axis (x, y, z); NaN where missing.
     pub values: &'a [[f64; 3]],
+    /// Drawn within the range of the other series, a sample beyond it at the panel's edge
+    /// (samples taken out as spikes, which would flatten the rest).
+    pub clipped: bool,
 }
 
 /// Draws `series` over time in three stacked panels (x, y, z), each scaled to its own range.
@@ -34,6 +37,7 @@ pub fn draw_trajectories(
     for axis in 0..3 {
         let (lo, hi) = series
             .iter()
+            .filter(|s| !s.clipped)
             .flat_map(|s| s.values.iter().map(|v| v[axis]))
             .filter(|v| v.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
@@ -88,9 +92,16 @@ pub fn draw_trajectories(
                     prev = None;
                     continue;
                 }
-                let p = to_px(f, v);
+                let p = to_px(f, if s.clipped { v.clamp(lo, hi) } else { v });
+                let next = s.values.get(f + 1).is_some_and(|n| n[axis].is_finite());
                 match prev {
                     Some(q) => canvas.line(q, p, s.colour),
+                    // A sample alone (one frame filled or taken out) as a dot one can see.
+                    None if !next => {
+                        for (dx, dy) in (-1..=1).flat_map(|x| (-1..=1).map(move |y| (x, y))) {
+                            canvas.put(p.0 as i32 + dx, p.1 as i32 + dy, s.colour);
+                        }
+                    }
                     None => canvas.put(p.0 as i32, p.1 as i32, s.colour),
                 }
                 prev = Some(p);

@@ -287,8 +287,14 @@ fn check_swapped_pairs(
                     format!("vertices.{}", names[i]),
                     format!(
                         "{} and {} look swapped: with their vertices exchanged the landmarks fit \
-                         the template's {gain:.0} times better",
-                        names[i], names[j]
+                         the template's {}",
+                        names[i],
+                        names[j],
+                        if gain < 1e4 {
+                            format!("{gain:.0} times better")
+                        } else {
+                            "exactly".to_string()
+                        }
                     ),
                 ));
             }
@@ -446,6 +452,7 @@ fn carry(
         mesh_node: landmarks.mesh_node.clone(),
         markerset: set.name.clone(),
         jaw_hinge: None,
+        vertex_count: None,
         vertices: Default::default(),
     };
     for (i, name) in names.iter().enumerate() {

@@ -44,6 +44,7 @@ pub fn propose_correspondence(
         mesh_node: landmarks.mesh_node.clone(),
         markerset: set.name.clone(),
         jaw_hinge: None,
+        vertex_count: None,
         vertices: landmarks.vertices.clone(),
     };
     let wanted: Vec<String> = set

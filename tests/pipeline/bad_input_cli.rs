@@ -541,7 +541,7 @@ fn spans_past_the_take_are_refused_not_cut() {
         &[&demo.join("CheeksMoCap_clean.trc")],
     );
     assert_eq!(code, 2, "{err}");
-    // A batch says what each stimulus did on lines of its own, so its stderr is read whole.
+    // Refused with the spec, before the batch makes its folder.
     let out = case.dir.join("render");
     let o = crate::command::markerskin()
         .args([
@@ -566,8 +566,11 @@ fn spans_past_the_take_are_refused_not_cut() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("the span ends at 30 s"), "{err}");
-    assert!(err.contains("the input must change"), "{err}");
+    assert!(
+        err.contains("takes[0].seconds: the span ends at 30 s"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
 }
 
 /// One marker of CheeksMoCap thrown 30 cm off for three frames: cleaning takes the three

@@ -308,6 +308,48 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     assert!(stderr.contains("onto 36234 vertices"), "{stderr}");
     let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
     assert_eq!(c.vertices, hand.vertices);
+    // The proposal records the vertices it counts: used without --subdivide-to it is refused.
+    assert_eq!(c.vertex_count, Some(36234));
+    let (code, _, stderr) = markerskin(&[
+        "retarget",
+        "--take",
+        "assets/takes/NoseMoCap.trc",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--correspondence",
+        proposed.to_str().unwrap(),
+        "-o",
+        dir.join("r.json").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("vertex_count") && stderr.contains("36234"),
+        "{stderr}"
+    );
+    // Eye and mouth corners exchanged both: most markers doubtful, no proposal written.
+    let wrong = dir.join("wrong.toml");
+    std::fs::write(
+        &wrong,
+        "mesh = 'LeePerrySmith.glb'\nmarkerset = 'animface41'\n[vertices]\nLeye_Outside = 2582\n\
+         Reye_Outside = 7245\nNoseHead = 2838\nMouth_Lend = 484\nMouth_Rend = 5189\nChin = 7338\n",
+    )
+    .unwrap();
+    let refused = dir.join("refused.toml");
+    let (code, _, stderr) = markerskin(&[
+        "propose-correspondence",
+        "--mesh",
+        "assets/LeePerrySmith.glb",
+        "--landmarks",
+        wrong.to_str().unwrap(),
+        "-o",
+        refused.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("doubtful") || stderr.contains("look swapped"),
+        "{stderr}"
+    );
+    assert!(!refused.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 

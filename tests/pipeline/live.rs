@@ -117,6 +117,83 @@ fn a_streamed_take_arrives_in_order_and_bad_datagrams_are_counted() {
     );
 }
 
+/// A stale or duplicated datagram does not restart the stream (the frame after a restart's
+/// first confirms it), numbers count on past u32's end, and what a frame carries that the
+/// source cannot use (duplicate labels, unknown ones, far-off samples) is counted.
+#[test]
+fn restarts_are_confirmed_numbers_wrap_and_unusable_samples_are_counted() {
+    let mut source =
+        LiveSource::bind("udp://127.0.0.1:0", vec!["Chin".into(), "Nose".into()]).unwrap();
+    let to = source.local_addr().unwrap();
+    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let packet = |frame: u32, markers: Vec<(String, [f32; 3])>| {
+        LivePacket {
+            frame,
+            time_s: 0.0,
+            markers,
+        }
+        .encode()
+        .unwrap()
+    };
+    let plain = |frame: u32| packet(frame, vec![("Chin".into(), [0.1, 0.2, 0.3])]);
+    // Sends `sent` and returns the frame numbers handed over.
+    let frames = |source: &mut LiveSource, sent: &[u32]| -> Vec<u32> {
+        for &f in sent {
+            s.send_to(&plain(f), to).unwrap();
+        }
+        let mut got = Vec::new();
+        while let Some(f) = source.next_frame(Duration::from_millis(300)).unwrap() {
+            got.push(f.frame);
+        }
+        got
+    };
+    // Past u32's end, with one stale datagram from before it.
+    let before: Vec<u32> = (u32::MAX - 15..=u32::MAX).collect();
+    assert_eq!(frames(&mut source, &before), before);
+    assert_eq!(
+        frames(&mut source, &[0, 1, 2, u32::MAX - 1, 3]),
+        vec![0, 1, 2, 3]
+    );
+    let st = source.stats();
+    assert_eq!((st.late, st.dropped, st.restarts), (1, 0, 0));
+    // A duplicate of frame 0 long after it: late, not a new stream.
+    let on: Vec<u32> = (4..40).collect();
+    assert_eq!(frames(&mut source, &on), on);
+    assert_eq!(frames(&mut source, &[0, 40]), vec![40]);
+    let st = source.stats();
+    assert_eq!((st.late, st.dropped, st.restarts), (2, 0, 0));
+    // A sender numbering from 0 again: followed from its first frame once the next comes.
+    assert_eq!(frames(&mut source, &[0, 1, 2]), vec![0, 1, 2]);
+    let st = source.stats();
+    assert_eq!((st.late, st.dropped, st.restarts), (2, 0, 1));
+    // Two markers of one label: malformed. An unknown label and a far-off sample: counted,
+    // the sample read as unseen.
+    s.send_to(
+        &packet(
+            3,
+            vec![("Chin".into(), [0.0; 3]), ("Chin".into(), [1.0; 3])],
+        ),
+        to,
+    )
+    .unwrap();
+    s.send_to(
+        &packet(
+            4,
+            vec![
+                ("Chin".into(), [1e30, 0.0, 0.0]),
+                ("Nobody".into(), [0.0; 3]),
+            ],
+        ),
+        to,
+    )
+    .unwrap();
+    let f = source.next_frame(Duration::from_secs(5)).unwrap().unwrap();
+    assert_eq!((f.frame, f.unknown), (4, 1));
+    assert!(f.positions[0].is_nan());
+    let st = source.stats();
+    assert_eq!((st.malformed, st.unknown, st.implausible), (1, 1, 1));
+}
+
 #[test]
 fn every_truncated_or_padded_frame_is_refused_by_offset_not_by_a_panic() {
     let take = cheeks();
@@ -179,6 +256,29 @@ fn the_stream_command_replays_a_take_to_a_live_source() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("udp://HOST:PORT"));
+    // A rate too slow to wait for (or past a duration's range), and benches too large to hold
+    // in memory: refused by name, not a panic or an abort.
+    let refused = |args: &[&str], says: &str| {
+        let o = crate::command::markerskin().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    };
+    let p = path.to_str().unwrap();
+    refused(&["stream", p, "--to", &to, "--rate", "1e-300"], "rate");
+    refused(&["bench", "--cpu", "--frames", "1000000"], "--frames");
+    refused(&["bench", "--cpu", "--vertices", "60000000"], "--vertices");
+    refused(
+        &[
+            "bench",
+            "--cpu",
+            "--vertices",
+            "10000000",
+            "--frames",
+            "100000",
+        ],
+        "16 GiB",
+    );
 }
 
 /// CheeksMoCap with the set's rigid markers, its first complete frame, and frame `f` of it as

@@ -13,6 +13,7 @@ mod c3d_real;
 mod clean_filter_rigid;
 mod clean_gaps;
 mod clean_ground_truth;
+mod clean_integrity;
 mod clean_label;
 mod clean_merge;
 mod clean_raw_takes;

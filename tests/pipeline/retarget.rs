@@ -108,6 +108,7 @@ fn motion_of_a_similar_face_is_mapped_exactly() {
         mesh_node: None,
         markerset: "animface41".into(),
         jaw_hinge: None,
+        vertex_count: None,
         vertices: take
             .labels
             .iter()
@@ -187,6 +188,7 @@ fn oriented_boxes_scale_each_area_by_its_own_ratio() {
         mesh_node: None,
         markerset: "animface41".into(),
         jaw_hinge: None,
+        vertex_count: None,
         vertices: (0..take.markers())
             .map(|i| (take.labels[i].clone(), i as u32))
             .collect(),
@@ -264,6 +266,7 @@ fn proposal_error(landmark_names: &[&str]) -> (f64, Correspondence) {
     let set = MarkerSet::preset("animface41").unwrap();
     let landmarks = Correspondence {
         jaw_hinge: None,
+        vertex_count: None,
         vertices: corr
             .vertices
             .iter()
@@ -328,6 +331,7 @@ fn a_correspondence_is_proposed_from_a_few_landmarks() {
     let (mesh, corr, path) = lee();
     let too_few = Correspondence {
         jaw_hinge: None,
+        vertex_count: None,
         vertices: landmarks
             .vertices
             .iter()
