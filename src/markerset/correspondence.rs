@@ -101,6 +101,27 @@ impl Correspondence {
         }
         Ok(())
     }
+
+    /// Refuses a marker on a vertex no triangle uses: it is not on the surface, so a marker
+    /// there would drive nothing. (On a bare point set, with no triangles, every point is.)
+    pub fn check_on_surface(&self, path: &Path, mesh: &crate::mesh::Mesh) -> Result<()> {
+        let mut used = vec![mesh.triangles.is_empty(); mesh.vertex_count()];
+        for &v in mesh.triangles.iter().flatten() {
+            used[v as usize] = true;
+        }
+        match self
+            .vertices
+            .iter()
+            .find(|(_, &v)| !used.get(v as usize).copied().unwrap_or(true))
+        {
+            Some((n, v)) => Err(Error::format(
+                path,
+                format!("vertices.{n}"),
+                format!("vertex {v} is a corner of no triangle of the mesh"),
+            )),
+            None => Ok(()),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -138,5 +159,32 @@ mod tests {
         assert!(Correspondence::from_toml("[vertices]\nChin = -1\n", p).is_err());
         let back = Correspondence::from_toml(&c.to_toml().unwrap(), p).unwrap();
         assert_eq!(back, c);
+        // A recorded vertex count is checked, by field.
+        let counted =
+            Correspondence::from_toml("vertex_count = 20\n[vertices]\nChin = 5\n", p).unwrap();
+        counted.validate(p, 20, Some(&set)).unwrap();
+        let e = counted.validate(p, 13, Some(&set)).unwrap_err().to_string();
+        assert!(e.contains("vertex_count") && e.contains("20"), "{e}");
+    }
+
+    #[test]
+    fn a_marker_on_a_vertex_no_triangle_uses_is_refused() {
+        let p = Path::new("c.toml");
+        let mesh = crate::mesh::Mesh {
+            name: "m".into(),
+            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [5.0; 3]],
+            normals: None,
+            uvs: None,
+            triangles: vec![[0, 1, 2]],
+            morph_targets: Vec::new(),
+        };
+        let on = Correspondence::from_toml("[vertices]\nChin = 2\n", p).unwrap();
+        on.check_on_surface(p, &mesh).unwrap();
+        let off = Correspondence::from_toml("[vertices]\nChin = 3\n", p).unwrap();
+        let e = off.check_on_surface(p, &mesh).unwrap_err().to_string();
+        assert!(
+            e.contains("vertices.Chin") && e.contains("no triangle"),
+            "{e}"
+        );
     }
 }

@@ -117,6 +117,7 @@ fn landmark_pairs(
     landmarks: &Correspondence,
     landmarks_path: &Path,
 ) -> Result<Vec<(String, u32, u32)>> {
+    landmarks.check_on_surface(landmarks_path, target)?;
     let mut pairs = Vec::new();
     for (name, &v) in &landmarks.vertices {
         if v as usize >= target.vertex_count() {

@@ -304,19 +304,7 @@ pub fn correspondence_pairs(
             ),
         ));
     }
-    // A vertex no triangle uses is not on the surface: a marker there would drive nothing.
-    // (Markers placed on a bare point set, with no triangles, are the points themselves.)
-    let mut used = vec![mesh.triangles.is_empty(); mesh.vertex_count()];
-    for &v in mesh.triangles.iter().flatten() {
-        used[v as usize] = true;
-    }
-    if let Some((n, v)) = corr.vertices.iter().find(|(_, &v)| !used[v as usize]) {
-        return Err(Error::format(
-            corr_path,
-            format!("vertices.{n}"),
-            format!("vertex {v} is a corner of no triangle of the mesh"),
-        ));
-    }
+    corr.check_on_surface(corr_path, mesh)?;
     let names: Vec<String> = corr.vertices.keys().cloned().collect();
     let targets = corr
         .vertices
