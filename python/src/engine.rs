@@ -172,17 +172,12 @@ fn retarget_options(
     Ok(o)
 }
 
-/// The marker set named (a preset or a TOML file), else the one the correspondence names, else
-/// animface41: what the CLI picks.
+/// The marker set named, else the correspondence's, as the CLI picks it.
 fn set_of(
     named: Option<&str>,
     corr: &markerskin::markerset::Correspondence,
 ) -> markerskin::Result<markerskin::markerset::MarkerSet> {
-    markerskin::markerset::MarkerSet::resolve(match named {
-        Some(s) => s,
-        None if !corr.markerset.is_empty() => &corr.markerset,
-        None => "animface41",
-    })
+    markerskin::markerset::MarkerSet::resolve(corr.markerset_to_use(named))
 }
 
 /// Places `take`'s markers on `mesh` by the correspondence file (RBF network, motion scaling).

@@ -5,6 +5,7 @@
 //! frames and the other one jump back), repaired (exchanged back, or made missing for gap
 //! filling to replace) and reported, never silently.
 
+use super::rigid::present as sample;
 use crate::mocap::{Provenance, Take};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -127,12 +128,6 @@ pub fn check_labels(take: &mut Take, opts: &IntegrityOptions) -> IntegrityReport
         .dropped
         .sort_by(|a, b| (a.first_frame, &a.marker).cmp(&(b.first_frame, &b.marker)));
     report
-}
-
-/// A measured (or merged) sample.
-fn sample(take: &Take, f: usize, m: usize) -> Option<DVec3> {
-    let p = DVec3::from(take.position(f, m));
-    (!take.is_missing(f, m) && p.is_finite()).then_some(p)
 }
 
 /// Where marker `m` would be at frame `f` going on as it went: its last velocity, or its last

@@ -161,23 +161,9 @@ fn median(mut x: Vec<f64>) -> f64 {
     }
 }
 
-/// The median over markers of each one's distance to its nearest other marker, at the frame
-/// with the most markers seen; infinite with fewer than two.
+/// `Take::median_spacing`, infinite where it has none.
 pub(super) fn median_spacing(take: &Take) -> f64 {
-    let seen = |f: usize| {
-        (0..take.markers())
-            .filter(|&m| !take.is_missing(f, m))
-            .count()
-    };
-    let Some(best) = (0..take.frames()).max_by_key(|&f| seen(f)) else {
-        return f64::INFINITY;
-    };
-    let points: Vec<DVec3> = (0..take.markers())
-        .filter(|&m| !take.is_missing(best, m))
-        .map(|m| DVec3::from(take.position(best, m)))
-        .filter(|p| p.is_finite())
-        .collect();
-    crate::markerset::median_spacing(&points).unwrap_or(f64::INFINITY)
+    take.median_spacing().map_or(f64::INFINITY, |(s, _)| s)
 }
 
 #[cfg(test)]

@@ -111,12 +111,13 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
     if args.gltf == GltfKind::Morph && args.skin_positions.is_some() {
         bail!("--skin-positions: a morph-target glTF has no skin to compute (drop --gltf morph)");
     }
-    super::outputs_ready(&[
-        ("-o", Some(&args.output), "glb"),
+    let outputs = [
+        ("-o", Some(args.output.as_path()), "glb"),
         ("--positions", args.positions.as_deref(), "npy"),
         ("--contact-sheet", args.contact_sheet.as_deref(), "png"),
         ("--skin-positions", args.skin_positions.as_deref(), "npy"),
-    ])?;
+    ];
+    super::outputs_ready(&outputs)?;
     super::outputs_apart(
         &[
             ("--mesh", Some(&args.mesh)),
@@ -125,12 +126,7 @@ pub fn run_animate(args: AnimateArgs) -> Result<()> {
             ("--retarget", args.chain.retarget.as_deref()),
             ("--binding", args.chain.binding.as_deref()),
         ],
-        &[
-            ("-o", Some(&args.output)),
-            ("--positions", args.positions.as_deref()),
-            ("--contact-sheet", args.contact_sheet.as_deref()),
-            ("--skin-positions", args.skin_positions.as_deref()),
-        ],
+        &outputs,
     )?;
     let (p, set) = prepared(&args)?;
     let wrinkles = wrinkle_stage(&args, &p.mesh, &p.take, &set, &p.retarget)?;

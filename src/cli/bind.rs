@@ -50,28 +50,20 @@ pub struct BindArgs {
 }
 
 pub fn run_bind(args: BindArgs) -> Result<()> {
-    super::outputs_ready(&[
-        ("-o", Some(&args.output), "bin"),
+    // A folder: probed as a file inside it.
+    let weight_probe = args.weight_maps.as_ref().map(|d| d.join("binding.glb"));
+    let outputs = [
+        ("-o", Some(args.output.as_path()), "bin"),
         ("--report", args.report.as_deref(), "json"),
-        // A folder: probed as a file inside it.
-        (
-            "--weight-maps",
-            args.weight_maps
-                .as_ref()
-                .map(|d| d.join("binding.glb"))
-                .as_deref(),
-            "glb",
-        ),
-    ])?;
+        ("--weight-maps", weight_probe.as_deref(), "glb"),
+    ];
+    super::outputs_ready(&outputs)?;
     super::outputs_apart(
         &[
             ("--mesh", Some(&args.mesh)),
             ("--retarget", Some(&args.retarget)),
         ],
-        &[
-            ("-o", Some(&args.output)),
-            ("--report", args.report.as_deref()),
-        ],
+        &outputs,
     )?;
     let retarget = Retarget::load(&args.retarget)?;
     let markers = crate::bind::influence_slots(&retarget);

@@ -59,23 +59,19 @@ pub struct CleanArgs {
 }
 
 pub fn run_clean(args: CleanArgs) -> Result<()> {
-    super::outputs_ready(&[
-        ("-o", Some(&args.output), ""),
+    let outputs = [
+        ("-o", Some(args.output.as_path()), ""),
         ("--head-track", args.head_track.as_deref(), "csv"),
         ("--report", args.report.as_deref(), "json"),
         ("--plot", args.plot.as_deref(), "png"),
-    ])?;
+    ];
+    super::outputs_ready(&outputs)?;
     super::outputs_apart(
         &[
             ("RAW", Some(&args.raw)),
             ("--reference", args.reference.as_deref()),
         ],
-        &[
-            ("-o", Some(&args.output)),
-            ("--head-track", args.head_track.as_deref()),
-            ("--report", args.report.as_deref()),
-            ("--plot", args.plot.as_deref()),
-        ],
+        &outputs,
     )?;
     let set = MarkerSet::resolve(&args.markerset)?;
     // The clean take is labelled with the set's names: a name outside it is refused before

@@ -182,11 +182,12 @@ pub(crate) fn outputs_ready(
     Ok(())
 }
 
-/// Refuses an output that names the file of an input or of another output: writing it would
-/// replace what the command reads, or one output the other. Checked before any work.
+/// Refuses an output (`outputs_ready`'s list) that names the file of an input or of another
+/// output: writing it would replace what the command reads, or one output the other. Checked
+/// before any work.
 pub(crate) fn outputs_apart(
     inputs: &[(&str, Option<&std::path::Path>)],
-    outputs: &[(&str, Option<&std::path::Path>)],
+    outputs: &[(&str, Option<&std::path::Path>, &str)],
 ) -> anyhow::Result<()> {
     // The file a path names, as far as it can be told: the file itself when it exists, else
     // its existing folder and its name.
@@ -205,12 +206,14 @@ pub(crate) fn outputs_apart(
             _ => p.to_path_buf(),
         }
     };
-    let named = |list: &[(&str, Option<&std::path::Path>)]| -> Vec<(String, std::path::PathBuf)> {
-        list.iter()
-            .filter_map(|&(flag, p)| Some((flag.to_string(), resolved(p?))))
-            .collect()
-    };
-    let (ins, outs) = (named(inputs), named(outputs));
+    let ins: Vec<_> = inputs
+        .iter()
+        .filter_map(|&(flag, p)| Some((flag, resolved(p?))))
+        .collect();
+    let outs: Vec<_> = outputs
+        .iter()
+        .filter_map(|&(flag, p, _)| Some((flag, resolved(p?))))
+        .collect();
     for (k, (flag, out)) in outs.iter().enumerate() {
         if let Some((input, _)) = ins.iter().find(|(_, i)| i == out) {
             anyhow::bail!(
@@ -269,13 +272,11 @@ pub(crate) fn marker_set_for(
     explicit: Option<&str>,
     correspondence: &crate::markerset::Correspondence,
 ) -> anyhow::Result<crate::markerset::MarkerSet> {
-    let (name, from) = match explicit {
-        Some(s) => (s, "--markerset"),
-        None if !correspondence.markerset.is_empty() => (
-            correspondence.markerset.as_str(),
-            "the correspondence's `markerset`",
-        ),
-        None => ("animface41", "the default"),
+    let name = correspondence.markerset_to_use(explicit);
+    let from = match explicit {
+        Some(_) => "--markerset",
+        None if !correspondence.markerset.is_empty() => "the correspondence's `markerset`",
+        None => "the default",
     };
     use anyhow::Context;
     crate::markerset::MarkerSet::resolve(name).with_context(|| format!("{from} '{name}'"))

@@ -87,13 +87,14 @@ fn dropped_parts(path: &std::path::Path) -> Option<String> {
 }
 
 pub fn run_morph(args: MorphArgs) -> Result<()> {
-    super::outputs_ready(&[("-o", Some(&args.output), "glb")])?;
+    let outputs = [("-o", Some(args.output.as_path()), "glb")];
+    super::outputs_ready(&outputs)?;
     super::outputs_apart(
         &[
             ("--mesh", Some(&args.mesh)),
             ("--correspondence", args.correspondence.as_deref()),
         ],
-        &[("-o", Some(&args.output))],
+        &outputs,
     )?;
     let params = MorphParams::resolve(&args.age_regression)?;
     let corr = args

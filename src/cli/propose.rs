@@ -63,11 +63,12 @@ pub struct ProposeArgs {
 }
 
 pub fn run(args: ProposeArgs) -> Result<()> {
-    super::outputs_ready(&[
-        ("-o", Some(&args.output), "toml"),
+    let outputs = [
+        ("-o", Some(args.output.as_path()), "toml"),
         ("--picture", args.picture.as_deref(), "png"),
         ("--report", args.report.as_deref(), "json"),
-    ])?;
+    ];
+    super::outputs_ready(&outputs)?;
     super::outputs_apart(
         &[
             ("--mesh", Some(&args.mesh)),
@@ -79,11 +80,7 @@ pub fn run(args: ProposeArgs) -> Result<()> {
             ),
             ("--take", args.take.as_deref()),
         ],
-        &[
-            ("-o", Some(&args.output)),
-            ("--picture", args.picture.as_deref()),
-            ("--report", args.report.as_deref()),
-        ],
+        &outputs,
     )?;
     let (mut proposal, mesh, set, ringed) = match args.method {
         ProposeMethod::Template => by_template(&args)?,

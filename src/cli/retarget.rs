@@ -94,22 +94,19 @@ pub(super) fn load_inputs(
 }
 
 pub fn run_retarget(args: RetargetArgs) -> Result<()> {
-    super::outputs_ready(&[
-        ("-o", Some(&args.output), "json"),
+    let outputs = [
+        ("-o", Some(args.output.as_path()), "json"),
         ("--holdout-report", args.holdout_report.as_deref(), "json"),
         ("--picture", args.picture.as_deref(), "png"),
-    ])?;
+    ];
+    super::outputs_ready(&outputs)?;
     super::outputs_apart(
         &[
             ("--take", Some(&args.take)),
             ("--mesh", Some(&args.mesh)),
             ("--correspondence", Some(&args.correspondence)),
         ],
-        &[
-            ("-o", Some(&args.output)),
-            ("--holdout-report", args.holdout_report.as_deref()),
-            ("--picture", args.picture.as_deref()),
-        ],
+        &outputs,
     )?;
     let n = &args.network;
     let inputs = load_inputs(

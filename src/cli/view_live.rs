@@ -147,7 +147,8 @@ impl Live {
             return;
         }
         let never: Vec<&str> = self
-            .reader_labels()
+            .source
+            .labels()
             .iter()
             .zip(&self.never_seen)
             .filter(|(_, &n)| n)
@@ -162,11 +163,6 @@ impl Live {
                 format!(" ({} never seen)", never.join(", "))
             }
         );
-    }
-
-    /// The labels the live frames are read for (the reference take's).
-    fn reader_labels(&self) -> &[String] {
-        self.source.labels()
     }
 
     /// What the source received and could not use.

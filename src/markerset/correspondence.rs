@@ -102,6 +102,16 @@ impl Correspondence {
         Ok(())
     }
 
+    /// The marker set to read this correspondence with: the one `named` (a preset or a TOML
+    /// file), else the one the file names, else animface41.
+    pub fn markerset_to_use<'a>(&'a self, named: Option<&'a str>) -> &'a str {
+        match named {
+            Some(s) => s,
+            None if !self.markerset.is_empty() => &self.markerset,
+            None => "animface41",
+        }
+    }
+
     /// Refuses a marker on a vertex no triangle uses: it is not on the surface, so a marker
     /// there would drive nothing. (On a bare point set, with no triangles, every point is.)
     pub fn check_on_surface(&self, path: &Path, mesh: &crate::mesh::Mesh) -> Result<()> {

@@ -161,10 +161,9 @@ impl Take {
             .find(|&f| (0..m).all(|k| self.position(f, k).iter().all(|v| v.is_finite())))
     }
 
-    /// A warning when the markers lie too close together or too far apart for a face in the
-    /// units the file gave (a face's markers lie 5–60 mm from their nearest neighbour; a CSV
-    /// without a units line is read as metres): the units are likely wrong.
-    pub fn scale_warning(&self) -> Option<String> {
+    /// The median over markers of each one's distance to its nearest other marker, at the frame
+    /// with the most markers seen, and how many were seen there; None with fewer than two.
+    pub fn median_spacing(&self) -> Option<(f64, usize)> {
         let seen = |f: usize| {
             (0..self.markers())
                 .filter(|&m| !self.is_missing(f, m))
@@ -176,9 +175,16 @@ impl Take {
             .map(|m| glam::DVec3::from(self.position(best, m)))
             .filter(|p| p.is_finite())
             .collect();
-        let spacing = crate::markerset::median_spacing(&points)?;
+        Some((crate::markerset::median_spacing(&points)?, points.len()))
+    }
+
+    /// A warning when the markers lie too close together or too far apart for a face in the
+    /// units the file gave (a face's markers lie 5–60 mm from their nearest neighbour; a CSV
+    /// without a units line is read as metres): the units are likely wrong.
+    pub fn scale_warning(&self) -> Option<String> {
+        let (spacing, seen) = self.median_spacing()?;
         let mm = spacing * 1e3;
-        (points.len() >= 3 && !(0.5..=600.0).contains(&mm)).then(|| {
+        (seen >= 3 && !(0.5..=600.0).contains(&mm)).then(|| {
             format!(
                 "the markers lie {mm:.3} mm from their nearest neighbours (median) read as {}; a \
                  face's lie 5–60 mm apart: are the file's units right?",

@@ -253,18 +253,23 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     assert_eq!(c.vertices["Chin"], 7338);
     // The default: the embedded head as the template, with a confidence report; a take is
     // refused there.
+    let propose = |landmarks: &Path, out: &Path, extra: &[&str]| {
+        let (l, o) = (landmarks.to_str().unwrap(), out.to_str().unwrap());
+        let mut args = vec![
+            "propose-correspondence",
+            "--mesh",
+            "assets/LeePerrySmith.glb",
+        ];
+        args.extend(["--landmarks", l, "-o", o]);
+        args.extend_from_slice(extra);
+        markerskin(&args)
+    };
     let report = dir.join("report.json");
-    let (code, _, stderr) = markerskin(&[
-        "propose-correspondence",
-        "--mesh",
-        "assets/LeePerrySmith.glb",
-        "--landmarks",
-        landmarks.to_str().unwrap(),
-        "--report",
-        report.to_str().unwrap(),
-        "-o",
-        proposed.to_str().unwrap(),
-    ]);
+    let (code, _, stderr) = propose(
+        &landmarks,
+        &proposed,
+        &["--report", report.to_str().unwrap()],
+    );
     assert_eq!(code, 0, "{stderr}");
     let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
     let hand = markerskin::markerset::Correspondence::load(std::path::Path::new(
@@ -278,32 +283,16 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(json["markers"].as_array().unwrap().len(), 41);
-    let (code, _, stderr) = markerskin(&[
-        "propose-correspondence",
-        "--mesh",
-        "assets/LeePerrySmith.glb",
-        "--landmarks",
-        landmarks.to_str().unwrap(),
-        "--take",
-        "assets/takes/NoseMoCap.trc",
-        "-o",
-        proposed.to_str().unwrap(),
-    ]);
+    let (code, _, stderr) = propose(
+        &landmarks,
+        &proposed,
+        &["--take", "assets/takes/NoseMoCap.trc"],
+    );
     assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("--method rbf"), "{stderr}");
     // Onto the head subdivided: the same picks (its own vertices keep their indices), for
     // `animate --subdivide-to` with the same number.
-    let (code, _, stderr) = markerskin(&[
-        "propose-correspondence",
-        "--mesh",
-        "assets/LeePerrySmith.glb",
-        "--landmarks",
-        landmarks.to_str().unwrap(),
-        "--subdivide-to",
-        "20000",
-        "-o",
-        proposed.to_str().unwrap(),
-    ]);
+    let (code, _, stderr) = propose(&landmarks, &proposed, &["--subdivide-to", "20000"]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stderr.contains("onto 36234 vertices"), "{stderr}");
     let c = markerskin::markerset::Correspondence::load(&proposed).unwrap();
@@ -335,15 +324,7 @@ fn retarget_writes_the_artifact_and_the_holdout_table() {
     )
     .unwrap();
     let refused = dir.join("refused.toml");
-    let (code, _, stderr) = markerskin(&[
-        "propose-correspondence",
-        "--mesh",
-        "assets/LeePerrySmith.glb",
-        "--landmarks",
-        wrong.to_str().unwrap(),
-        "-o",
-        refused.to_str().unwrap(),
-    ]);
+    let (code, _, stderr) = propose(&wrong, &refused, &[]);
     assert_eq!(code, 2, "{stderr}");
     assert!(
         stderr.contains("doubtful") || stderr.contains("look swapped"),
